@@ -1,0 +1,33 @@
+# One GoogleTest binary per library, mirroring the tree: tests/<lib>/*.cc -> tongs_<lib>_tests.
+# Tests read fixtures from ../shared (beside the project root, in CI too) via TONGS_SHARED_DIR.
+include(GoogleTest)
+get_filename_component(TONGS_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+
+function(tongs_add_test_suite lib)
+  cmake_parse_arguments(ARG "" "" "DEPS;LABELS" ${ARGN})
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/*.cc)
+  if(NOT srcs)
+    return()
+  endif()
+  add_executable(tongs_${lib}_tests ${srcs})
+  target_link_libraries(tongs_${lib}_tests PRIVATE tongs::${lib} ${ARG_DEPS} GTest::gtest_main GTest::gmock)
+  target_include_directories(tongs_${lib}_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(tongs_${lib}_tests PRIVATE
+    TONGS_SHARED_DIR="${TONGS_SHARED_DIR}" TONGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  tongs_set_target_properties(tongs_${lib}_tests)
+  gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS "${lib};${ARG_LABELS}" ENVIRONMENT "TONGS_SHARED_DIR=${TONGS_SHARED_DIR}")
+endfunction()
+
+tongs_add_test_suite(geometry DEPS TBB::tbb)
+tongs_add_test_suite(kernels DEPS TBB::tbb embree)
+tongs_add_test_suite(nn DEPS hwy::hwy)
+tongs_add_test_suite(engine DEPS tongs::sim)
+tongs_add_test_suite(robot LABELS tsan)
+tongs_add_test_suite(sim DEPS mujoco::mujoco embree)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tools/CMakeLists.txt)
+  add_subdirectory(tools)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/install/CMakeLists.txt)
+  add_subdirectory(install)
+endif()
