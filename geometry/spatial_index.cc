@@ -1,0 +1,213 @@
+#include "geometry/spatial_index.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <limits>
+
+#include "geometry/error.h"
+
+namespace tongs {
+namespace {
+
+// (squared distance, index) packed so that integer order is (d2, index) order: d2 >= 0, and the
+// bit pattern of a non-negative IEEE float is monotonic in its value.
+inline uint64_t DistKey(float d2, uint32_t idx) {
+  return (static_cast<uint64_t>(std::bit_cast<uint32_t>(d2)) << 32) | idx;
+}
+inline float KeyDist(uint64_t key) { return std::bit_cast<float>(static_cast<uint32_t>(key >> 32)); }
+
+// Per-thread scratch for the convenience overloads: grows once per thread, then reused.
+std::vector<uint64_t>& ThreadScratch() {
+  thread_local std::vector<uint64_t> s;
+  return s;
+}
+
+}  // namespace
+
+void SpatialIndex::Build(const CloudView& cloud, float cell_m) { Build(cloud.x, cloud.y, cloud.z, cloud.n, cell_m); }
+
+void SpatialIndex::Build(const float* x, const float* y, const float* z, std::size_t n, float cell_m) {
+  TONGS_CHECK(std::isfinite(cell_m) && cell_m > 0.0f, "SpatialIndex: cell_m must be > 0, got ", cell_m);
+  TONGS_CHECK(n == 0 || (x && y && z), "SpatialIndex: null coordinate column with n = ", n);
+  TONGS_CHECK(n < std::numeric_limits<uint32_t>::max(), "SpatialIndex: too many points, n = ", n);
+  source_n_ = n;
+
+  // Bounding box of the finite points.
+  float lo[3] = {std::numeric_limits<float>::max(), std::numeric_limits<float>::max(),
+                 std::numeric_limits<float>::max()};
+  float hi[3] = {-lo[0], -lo[1], -lo[2]};
+  std::size_t finite = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(std::isfinite(x[i]) && std::isfinite(y[i]) && std::isfinite(z[i]))) continue;
+    ++finite;
+    lo[0] = std::min(lo[0], x[i]); hi[0] = std::max(hi[0], x[i]);
+    lo[1] = std::min(lo[1], y[i]); hi[1] = std::max(hi[1], y[i]);
+    lo[2] = std::min(lo[2], z[i]); hi[2] = std::max(hi[2], z[i]);
+  }
+  n_ = finite;
+  if (finite == 0) {
+    nx_ = ny_ = nz_ = 0;
+    row_start_.assign(1, 0);
+    sx_.clear(); sy_.clear(); sz_.clear(); sidx_.clear(); scx_.clear();
+    cell_ = cell_m;
+    inv_cell_ = 1.0f / cell_m;
+    return;
+  }
+
+  // Grid size; enlarge the cell (x2) until the row table and each axis fit their budgets.
+  const std::size_t row_budget = std::max(kMinRowBudget, kRowsPerPoint * finite);
+  double cell = cell_m;
+  auto cells = [&](int a) { return static_cast<double>(hi[a] - lo[a]) / cell + 1.0; };
+  while (cells(0) > kMaxCellsPerAxis || cells(1) > kMaxCellsPerAxis || cells(2) > kMaxCellsPerAxis ||
+         std::floor(cells(1)) * std::floor(cells(2)) > static_cast<double>(row_budget))
+    cell *= 2.0;
+  cell_ = static_cast<float>(cell);
+  inv_cell_ = 1.0f / cell_;
+  min_x_ = lo[0]; min_y_ = lo[1]; min_z_ = lo[2];
+  nx_ = static_cast<int>(std::floor((hi[0] - lo[0]) * inv_cell_)) + 1;
+  ny_ = static_cast<int>(std::floor((hi[1] - lo[1]) * inv_cell_)) + 1;
+  nz_ = static_cast<int>(std::floor((hi[2] - lo[2]) * inv_cell_)) + 1;
+  float max_abs = 0.0f;
+  for (int a = 0; a < 3; ++a) max_abs = std::max({max_abs, std::fabs(lo[a]), std::fabs(hi[a])});
+  // 1e-5 relative is ~100 ulp of the largest coordinate: far above any rounding in the cell
+  // index or slab bounds, far below a millimetre for clouds within a few metres.
+  slack_ = 1e-5f * (1.0f + max_abs) + 1e-6f * cell_;
+
+  // Cell of every finite point (clamped: rounding may put a point on the far edge at n).
+  cell_x_.resize(n);
+  cell_row_.resize(n);
+  auto cell_of = [&](float v, float mn, int nc) {
+    const int c = static_cast<int>(std::floor((v - mn) * inv_cell_));
+    return std::clamp(c, 0, nc - 1);
+  };
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(std::isfinite(x[i]) && std::isfinite(y[i]) && std::isfinite(z[i]))) {
+      cell_row_[i] = -1;
+      continue;
+    }
+    cell_x_[i] = cell_of(x[i], min_x_, nx_);
+    cell_row_[i] = cell_of(y[i], min_y_, ny_) + ny_ * cell_of(z[i], min_z_, nz_);
+  }
+
+  // Two stable counting-sort passes (LSD): by x cell, then by row => order (row, ix, index).
+  tmp_idx_.resize(finite);
+  count_.assign(static_cast<std::size_t>(nx_) + 1, 0);
+  for (std::size_t i = 0; i < n; ++i)
+    if (cell_row_[i] >= 0) ++count_[static_cast<std::size_t>(cell_x_[i]) + 1];
+  for (int c = 0; c < nx_; ++c) count_[c + 1] += count_[c];
+  for (std::size_t i = 0; i < n; ++i)
+    if (cell_row_[i] >= 0) tmp_idx_[count_[cell_x_[i]]++] = static_cast<uint32_t>(i);
+
+  const std::size_t rows = static_cast<std::size_t>(ny_) * static_cast<std::size_t>(nz_);
+  row_start_.assign(rows + 1, 0);
+  for (uint32_t i : tmp_idx_) ++row_start_[static_cast<std::size_t>(cell_row_[i]) + 1];
+  for (std::size_t r = 0; r < rows; ++r) row_start_[r + 1] += row_start_[r];
+  // Scatter with a running cursor per row; count_ is reused as the cursor array.
+  count_.resize(rows);
+  std::copy(row_start_.begin(), row_start_.end() - 1, count_.begin());
+  sidx_.resize(finite);
+  for (uint32_t i : tmp_idx_) sidx_[count_[static_cast<std::size_t>(cell_row_[i])]++] = i;
+
+  sx_.resize(finite); sy_.resize(finite); sz_.resize(finite); scx_.resize(finite);
+  for (std::size_t j = 0; j < finite; ++j) {
+    const uint32_t i = sidx_[j];
+    sx_[j] = x[i]; sy_[j] = y[i]; sz_[j] = z[i];
+    scx_[j] = cell_x_[i];
+  }
+}
+
+void SpatialIndex::RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& out, bool sort_by_distance) const {
+  const std::size_t base = out.size();
+  if (!sort_by_distance) {
+    ForEachInRadius(q, r, [&](uint32_t i, float) { out.push_back(i); });
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(base), out.end());
+    return;
+  }
+  std::vector<uint64_t>& keys = ThreadScratch();
+  keys.clear();
+  ForEachInRadius(q, r, [&](uint32_t i, float d2) { keys.push_back(DistKey(d2, i)); });
+  std::sort(keys.begin(), keys.end());
+  for (uint64_t k : keys) out.push_back(static_cast<uint32_t>(k));
+}
+
+void SpatialIndex::RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& out, std::vector<float>& out_d2,
+                                bool sort_by_distance) const {
+  std::vector<uint64_t>& keys = ThreadScratch();
+  keys.clear();
+  ForEachInRadius(q, r, [&](uint32_t i, float d2) { keys.push_back(DistKey(d2, i)); });
+  if (sort_by_distance) {
+    std::sort(keys.begin(), keys.end());
+  } else {
+    std::sort(keys.begin(), keys.end(),
+              [](uint64_t a, uint64_t b) { return static_cast<uint32_t>(a) < static_cast<uint32_t>(b); });
+  }
+  for (uint64_t k : keys) {
+    out.push_back(static_cast<uint32_t>(k));
+    out_d2.push_back(KeyDist(k));
+  }
+}
+
+std::size_t SpatialIndex::CountInRadius(const Vec3f& q, float r) const {
+  std::size_t c = 0;
+  ForEachInRadius(q, r, [&](uint32_t, float) { ++c; });
+  return c;
+}
+
+void SpatialIndex::Knn(const Vec3f& q, int k, std::vector<uint32_t>& out) const {
+  std::vector<float> d2;  // small, per call; hot paths use the scratch overload
+  std::vector<uint64_t>& keys = ThreadScratch();
+  Knn(q, k, out, d2, keys);
+}
+
+void SpatialIndex::Knn(const Vec3f& q, int k, std::vector<uint32_t>& out, std::vector<float>& out_d2,
+                       std::vector<uint64_t>& scratch) const {
+  out.clear();
+  out_d2.clear();
+  if (k <= 0 || n_ == 0 || !q.allFinite()) return;
+  const std::size_t want = std::min<std::size_t>(static_cast<std::size_t>(k), n_);
+  // Radius that surely contains every point: distance from q to the farthest bbox corner.
+  const float fx = std::max(std::fabs(q.x() - min_x_), std::fabs(q.x() - (min_x_ + nx_ * cell_)));
+  const float fy = std::max(std::fabs(q.y() - min_y_), std::fabs(q.y() - (min_y_ + ny_ * cell_)));
+  const float fz = std::max(std::fabs(q.z() - min_z_), std::fabs(q.z() - (min_z_ + nz_ * cell_)));
+  const float r_all = std::sqrt(fx * fx + fy * fy + fz * fz) * 1.001f + slack_;
+  // Grow a sphere until it holds >= k points: then the k nearest are all inside it (exact).
+  float r = cell_;
+  for (;;) {
+    const bool last = r >= r_all;
+    if (last) r = r_all;
+    scratch.clear();
+    ForEachInRadius(q, r, [&](uint32_t i, float d2) { scratch.push_back(DistKey(d2, i)); });
+    if (scratch.size() >= want || last) break;
+    r *= 2.0f;
+  }
+  const std::size_t m = std::min(want, scratch.size());
+  std::partial_sort(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(m), scratch.end());
+  for (std::size_t j = 0; j < m; ++j) {
+    out.push_back(static_cast<uint32_t>(scratch[j]));
+    out_d2.push_back(KeyDist(scratch[j]));
+  }
+}
+
+void RadiusSearchBruteForce(const CloudView& c, const Vec3f& q, float r, std::vector<uint32_t>& out) {
+  const float r2 = r * r;
+  for (std::size_t i = 0; i < c.n; ++i) {
+    if (!(std::isfinite(c.x[i]) && std::isfinite(c.y[i]) && std::isfinite(c.z[i]))) continue;
+    if (SquaredDistance(c.x[i], c.y[i], c.z[i], q.x(), q.y(), q.z()) <= r2) out.push_back(static_cast<uint32_t>(i));
+  }
+}
+
+void KnnBruteForce(const CloudView& c, const Vec3f& q, int k, std::vector<uint32_t>& out) {
+  out.clear();
+  if (k <= 0) return;
+  std::vector<uint64_t> keys;
+  for (std::size_t i = 0; i < c.n; ++i) {
+    if (!(std::isfinite(c.x[i]) && std::isfinite(c.y[i]) && std::isfinite(c.z[i]))) continue;
+    keys.push_back(DistKey(SquaredDistance(c.x[i], c.y[i], c.z[i], q.x(), q.y(), q.z()), static_cast<uint32_t>(i)));
+  }
+  std::sort(keys.begin(), keys.end());
+  const std::size_t m = std::min<std::size_t>(static_cast<std::size_t>(k), keys.size());
+  for (std::size_t j = 0; j < m; ++j) out.push_back(static_cast<uint32_t>(keys[j]));
+}
+
+}  // namespace tongs

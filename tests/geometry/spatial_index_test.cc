@@ -1,0 +1,157 @@
+#include "geometry/spatial_index.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "geometry/cloud.h"
+#include "geometry/error.h"
+#include "geometry/random.h"
+
+namespace tongs {
+namespace {
+
+// A synthetic scene: a noisy plane plus a sphere shell plus a few far outliers and NaNs.
+Cloud SyntheticCloud(std::size_t n, uint64_t seed) {
+  Cloud c(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float u = RandomUniform(seed, i, 0), v = RandomUniform(seed, i, 1);
+    Vec3f p;
+    if (i % 3 == 0) {
+      p = {u * 0.6f - 0.3f, v * 0.6f - 0.3f, 0.002f * RandomNormal(seed, i, 2)};
+    } else {
+      const float th = 6.2831853f * u, ph = std::acos(2.0f * v - 1.0f);
+      p = Vec3f(std::sin(ph) * std::cos(th), std::sin(ph) * std::sin(th), std::cos(ph)) * 0.05f +
+          Vec3f(0.05f, -0.02f, 0.06f);
+    }
+    if (i % 997 == 5) p = {3.0f + u, -2.0f, 1.5f};                       // far outlier
+    if (i % 1009 == 7) p.x() = std::numeric_limits<float>::quiet_NaN();  // dropped
+    c.set_point(i, p);
+  }
+  return c;
+}
+
+TEST(SpatialIndex, RadiusMatchesBruteForceSynthetic) {
+  const Cloud c = SyntheticCloud(20000, 11);
+  for (float cell : {0.003f, 0.01f, 0.05f}) {
+    SpatialIndex index;
+    index.Build(c.view(), cell);
+    EXPECT_EQ(index.size() + 20, c.size());  // 20 NaN points not indexed
+    std::vector<uint32_t> got, ref;
+    for (int s = 0; s < 200; ++s) {
+      const std::size_t qi = RandomBelow(static_cast<uint32_t>(c.size()), 5, s);
+      Vec3f q = c.point(qi);
+      if (!q.allFinite()) q = Vec3f(0.01f, 0.0f, 0.0f);
+      for (float r : {0.0f, 0.001f, 0.01f, 0.03f, 0.11f, 0.5f}) {
+        got.clear();
+        ref.clear();
+        index.RadiusSearch(q, r, got);
+        RadiusSearchBruteForce(c.view(), q, r, ref);
+        ASSERT_EQ(got, ref) << "cell " << cell << " r " << r << " query " << qi;
+      }
+    }
+  }
+}
+
+TEST(SpatialIndex, SortedByDistanceAndDistances) {
+  const Cloud c = SyntheticCloud(5000, 3);
+  SpatialIndex index;
+  index.Build(c.view(), 0.01f);
+  const Vec3f q = c.point(1);
+  std::vector<uint32_t> idx, by_index;
+  std::vector<float> d2;
+  index.RadiusSearch(q, 0.04f, idx, d2, /*sort_by_distance=*/true);
+  index.RadiusSearch(q, 0.04f, by_index);
+  ASSERT_EQ(idx.size(), by_index.size());
+  ASSERT_FALSE(idx.empty());
+  for (std::size_t j = 0; j < idx.size(); ++j) {
+    EXPECT_EQ(d2[j], SquaredDistance(c.x[idx[j]], c.y[idx[j]], c.z[idx[j]], q.x(), q.y(), q.z()));
+    if (j) {
+      EXPECT_TRUE(d2[j - 1] < d2[j] || (d2[j - 1] == d2[j] && idx[j - 1] < idx[j]));
+    }
+  }
+  std::vector<uint32_t> appended = {99999u};
+  index.RadiusSearch(q, 0.04f, appended, true);
+  ASSERT_EQ(appended.size(), idx.size() + 1);
+  EXPECT_EQ(appended[0], 99999u);
+  EXPECT_TRUE(std::equal(idx.begin(), idx.end(), appended.begin() + 1));
+  EXPECT_EQ(index.CountInRadius(q, 0.04f), idx.size());
+}
+
+TEST(SpatialIndex, KnnMatchesBruteForce) {
+  const Cloud c = SyntheticCloud(8000, 21);
+  SpatialIndex index;
+  index.Build(c.view(), 0.01f);
+  std::vector<uint32_t> got, ref;
+  for (int s = 0; s < 100; ++s) {
+    const Vec3f q(RandomUniform(1, s, 0) - 0.5f, RandomUniform(1, s, 1) - 0.5f, RandomUniform(1, s, 2) * 0.2f);
+    for (int k : {1, 8, 50, 200}) {
+      index.Knn(q, k, got);
+      KnnBruteForce(c.view(), q, k, ref);
+      ASSERT_EQ(got, ref) << "k " << k << " query " << s;
+    }
+  }
+  // Far query and k larger than the cloud.
+  index.Knn(Vec3f(100, 100, 100), 3, got);
+  KnnBruteForce(c.view(), Vec3f(100, 100, 100), 3, ref);
+  EXPECT_EQ(got, ref);
+  index.Knn(Vec3f(0, 0, 0), 100000, got);
+  EXPECT_EQ(got.size(), index.size());
+}
+
+TEST(SpatialIndex, EmptyAndDegenerate) {
+  SpatialIndex index;
+  Cloud empty;
+  index.Build(empty.view(), 0.01f);
+  std::vector<uint32_t> out;
+  index.RadiusSearch(Vec3f::Zero(), 1.0f, out);
+  EXPECT_TRUE(out.empty());
+  index.Knn(Vec3f::Zero(), 5, out);
+  EXPECT_TRUE(out.empty());
+  // All points identical.
+  Cloud same(100);
+  for (std::size_t i = 0; i < 100; ++i) same.set_point(i, Vec3f(1, 2, 3));
+  index.Build(same.view(), 0.01f);
+  index.RadiusSearch(Vec3f(1, 2, 3), 0.0f, out);
+  EXPECT_EQ(out.size(), 100u);
+  EXPECT_THROW(index.Build(same.view(), 0.0f), Error);
+  EXPECT_THROW(index.Build(same.view(), std::numeric_limits<float>::quiet_NaN()), Error);
+}
+
+TEST(SpatialIndex, HugeExtentEnlargesCell) {
+  // Points spread over 1 km with a 1 mm cell would need 1e12 rows: the cell grows, results stay exact.
+  Cloud c(2000);
+  for (std::size_t i = 0; i < 2000; ++i)
+    c.set_point(i, Vec3f(RandomUniform(4, i, 0), RandomUniform(4, i, 1), RandomUniform(4, i, 2)) *
+                       (i % 2 ? 1000.0f : 0.1f));
+  SpatialIndex index;
+  index.Build(c.view(), 0.001f);
+  EXPECT_GT(index.cell_m(), 0.001f);
+  EXPECT_LE(static_cast<std::size_t>(index.rows()), std::max(SpatialIndex::kMinRowBudget, 4 * c.size()));
+  std::vector<uint32_t> got, ref;
+  for (std::size_t qi = 0; qi < 50; ++qi) {
+    got.clear();
+    ref.clear();
+    index.RadiusSearch(c.point(qi), 0.02f, got);
+    RadiusSearchBruteForce(c.view(), c.point(qi), 0.02f, ref);
+    ASSERT_EQ(got, ref);
+  }
+}
+
+TEST(SpatialIndex, RebuildReusesStorage) {
+  const Cloud a = SyntheticCloud(10000, 1), b = SyntheticCloud(9000, 2);
+  SpatialIndex index;
+  index.Build(a.view(), 0.01f);
+  const uint32_t* before = index.sorted_index().data();
+  index.Build(b.view(), 0.01f);
+  EXPECT_EQ(before, index.sorted_index().data());  // no reallocation below capacity
+  std::vector<uint32_t> got, ref;
+  index.RadiusSearch(b.point(3), 0.05f, got);
+  RadiusSearchBruteForce(b.view(), b.point(3), 0.05f, ref);
+  EXPECT_EQ(got, ref);
+}
+
+}  // namespace
+}  // namespace tongs
