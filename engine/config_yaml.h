@@ -35,7 +35,7 @@ class YamlReader {
     if (!node_ || node_.IsNull()) return;
     const YAML::Node child = node_[name];
     if (!child) return;
-    const std::string path = prefix_.empty() ? name : prefix_ + "." + name;
+    const std::string path = Join(name);
     if constexpr (std::is_same_v<T, bool>) {
       field = As<bool>(child, path, "true or false");
     } else if constexpr (std::is_integral_v<T>) {
@@ -68,7 +68,7 @@ class YamlReader {
   void Enum(const char* name, E& field, const EnumEntry<E> (&table)[N]) {
     seen_.insert(name);
     if (!node_ || node_.IsNull() || !node_[name]) return;
-    const std::string path = prefix_.empty() ? name : prefix_ + "." + name;
+    const std::string path = Join(name);
     const std::string s = ScalarOf(node_[name], path);
     for (const auto& e : table)
       if (e.name == s) {
@@ -76,7 +76,10 @@ class YamlReader {
         return;
       }
     std::string choices;
-    for (const auto& e : table) choices += (choices.empty() ? "" : "|") + std::string(e.name);
+    for (const auto& e : table) {
+      if (!choices.empty()) choices.push_back('|');
+      choices.append(e.name);
+    }
     throw InvalidInput(path, " must be one of ", choices, ", got '", s, "'");
   }
 
@@ -85,11 +88,21 @@ class YamlReader {
     for (const auto& kv : node_) {
       const std::string key = kv.first.as<std::string>();
       if (!seen_.count(key))
-        throw InvalidInput("unknown config key '", prefix_.empty() ? key : prefix_ + "." + key, "'");
+        throw InvalidInput("unknown config key '", Join(key), "'");
     }
   }
 
  private:
+  // Dotted path of a child key. Appends instead of operator+ chains: GCC 12 raises a false
+  // -Wrestrict on inlined string concatenation (a CI -Werror build would fail on it).
+  std::string Join(std::string_view key) const {
+    std::string path;
+    path.reserve(prefix_.size() + 1 + key.size());
+    path.append(prefix_);
+    if (!prefix_.empty()) path.push_back('.');
+    path.append(key);
+    return path;
+  }
   std::string Where() const { return prefix_.empty() ? std::string("config") : prefix_; }
   static std::string Scalar(const YAML::Node& n) { return n.IsScalar() ? n.Scalar() : std::string("<non-scalar>"); }
   static std::string ScalarOf(const YAML::Node& n, const std::string& path) {

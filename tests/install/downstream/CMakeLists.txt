@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.22)
+project(tongs_downstream LANGUAGES CXX)
+find_package(tongs REQUIRED CONFIG)
+add_executable(downstream main.cpp)
+target_link_libraries(downstream PRIVATE tongs::engine)

@@ -1,0 +1,18 @@
+# Script mode: install, configure downstream, build it, run it.
+function(run)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "command failed (${rc}): ${ARGN}\n${out}\n${err}")
+  endif()
+  set(last_output "${out}" PARENT_SCOPE)
+endfunction()
+file(REMOVE_RECURSE ${PREFIX} ${DOWNSTREAM_BUILD})
+run(${CMAKE_COMMAND} --install ${BUILD_DIR} --prefix ${PREFIX})
+run(${CMAKE_COMMAND} -S ${SOURCE} -B ${DOWNSTREAM_BUILD} -G ${GENERATOR}
+    -DCMAKE_CXX_COMPILER=${CXX} -DCMAKE_PREFIX_PATH=${PREFIX} -DCMAKE_BUILD_TYPE=Release)
+run(${CMAKE_COMMAND} --build ${DOWNSTREAM_BUILD})
+run(${DOWNSTREAM_BUILD}/downstream)
+message(STATUS "downstream says: ${last_output}")
+if(NOT last_output MATCHES "downstream ok")
+  message(FATAL_ERROR "unexpected downstream output: ${last_output}")
+endif()
