@@ -4,3 +4,5 @@ tongs_glob(TONGS_NN_SRC ${CMAKE_CURRENT_SOURCE_DIR})
 tongs_add_library(nn SOURCES ${TONGS_NN_SRC}
   PUBLIC_DEPS tongs::geometry
   PRIVATE_DEPS hwy::hwy TBB::tbb)
+# The int8 kernels' float epilogue must round identically in the VNNI and portable paths.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/int8.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

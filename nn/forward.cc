@@ -1,0 +1,341 @@
+// LeNet-15 forward pass with Highway SIMD and dynamic dispatch (STYLE.md §6): the only dispatch
+// TU of nn/. Per target: direct 5x5 convolutions register-blocked as 5 output channels x kVec
+// pixel vectors (nn/internal.h explains the row-strided pixel layout), 2x2 max pools, ip1 as a
+// k-blocked batched GEMM (kI images x kU unit vectors), ip2 scalar. Dispatch happens once per
+// chunk of images.
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "nn/forward.cc"
+#include "hwy/foreach_target.h"  // IWYU pragma: keep
+#include "hwy/highway.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "geometry/error.h"
+#include "nn/internal.h"
+
+HWY_BEFORE_NAMESPACE();
+namespace tongs {
+namespace nn_internal {
+namespace HWY_NAMESPACE {
+namespace hn = hwy::HWY_NAMESPACE;
+using D = hn::ScalableTag<float>;
+using V = hn::Vec<D>;
+
+// Register blocking. AVX-512 has 32 vector registers: conv1 5 oc x 5 vectors = 25 accumulators
+// (80 pixels per block, 3360 = 42 blocks), conv2 5 x 3 = 15 (48 pixels, 672 = 14 blocks),
+// ip1 6 images x 4 unit vectors = 24. The 16-register targets use 5 x 2 and 3 x 2.
+#if HWY_TARGET <= HWY_AVX3
+constexpr int kVec1 = 5, kVec2 = 3, kIpImages = 6, kIpUnits = 4;
+#else
+constexpr int kVec1 = 2, kVec2 = 2, kIpImages = 3, kIpUnits = 2;
+#endif
+
+// One layer: out[oc][p] = bias[oc] + sum_k w[oc][k] * in[p + off[k]] for p < npos, in the
+// reference's order over k. wp is [n_oc/5][K][5].
+template <int kVec>
+HWY_NOINLINE void ConvLayer(const float* HWY_RESTRICT in, const int* HWY_RESTRICT off, int K,
+                            const float* HWY_RESTRICT wp, const float* HWY_RESTRICT bias, int n_oc,
+                            std::size_t npos, float* HWY_RESTRICT out, std::size_t out_plane) {
+  const D d;
+  const std::size_t L = hn::Lanes(d);
+  const std::size_t step = kVec * L;
+  for (std::size_t p = 0; p < npos; p += step) {
+    for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
+      const float* HWY_RESTRICT w = wp + static_cast<std::size_t>(ob) * K * kOcBlock;
+      V acc[kOcBlock][kVec];
+      for (int o = 0; o < kOcBlock; ++o) {
+        const V b = hn::Set(d, bias[ob * kOcBlock + o]);
+        for (int v = 0; v < kVec; ++v) acc[o][v] = b;
+      }
+      const float* HWY_RESTRICT base = in + p;
+      for (int k = 0; k < K; ++k) {
+        const float* HWY_RESTRICT x = base + off[k];
+        const float* HWY_RESTRICT wk = w + k * kOcBlock;
+        for (int v = 0; v < kVec; ++v) {
+          const V xv = hn::LoadU(d, x + v * L);
+          for (int o = 0; o < kOcBlock; ++o) acc[o][v] = hn::MulAdd(hn::Set(d, wk[o]), xv, acc[o][v]);
+        }
+      }
+      for (int o = 0; o < kOcBlock; ++o) {
+        float* HWY_RESTRICT dst = out + static_cast<std::size_t>(ob * kOcBlock + o) * out_plane + p;
+        for (int v = 0; v < kVec; ++v) hn::StoreU(acc[o][v], d, dst + v * L);
+      }
+    }
+  }
+}
+
+// ip1 over kI images for features [k0, k1): hid[i][u] (+)= sum_k f[i][k] * w[k][u].
+template <int kI>
+HWY_NOINLINE void Ip1Block(const float* HWY_RESTRICT w, const float* HWY_RESTRICT feat,
+                           float* HWY_RESTRICT hid, int k0, int k1) {
+  const D d;
+  const std::size_t L = hn::Lanes(d);
+  for (std::size_t u = 0; u < kHidPad; u += kIpUnits * L) {
+    V acc[kI][kIpUnits];
+    for (int i = 0; i < kI; ++i)
+      for (int v = 0; v < kIpUnits; ++v)
+        acc[i][v] = k0 == 0 ? hn::Zero(d) : hn::Load(d, hid + i * kHidPad + u + v * L);
+    for (int k = k0; k < k1; ++k) {
+      const float* HWY_RESTRICT wk = w + static_cast<std::size_t>(k) * kHidPad + u;
+      V wv[kIpUnits];
+      for (int v = 0; v < kIpUnits; ++v) wv[v] = hn::Load(d, wk + v * L);
+      for (int i = 0; i < kI; ++i) {
+        const V f = hn::Set(d, feat[static_cast<std::size_t>(i) * S::kFlat + k]);
+        for (int v = 0; v < kIpUnits; ++v) acc[i][v] = hn::MulAdd(f, wv[v], acc[i][v]);
+      }
+    }
+    for (int i = 0; i < kI; ++i)
+      for (int v = 0; v < kIpUnits; ++v) hn::Store(acc[i][v], d, hid + i * kHidPad + u + v * L);
+  }
+}
+
+template <int kI>
+void Ip1Rest(const float* w, const float* feat, float* hid, int rest, int k0, int k1) {
+  if constexpr (kI > 0) {
+    if (rest == kI) return Ip1Block<kI>(w, feat, hid, k0, k1);
+    Ip1Rest<kI - 1>(w, feat, hid, rest, k0, k1);
+  }
+}
+
+// ip1 + bias + ReLU for m images (features stride 7200, hidden stride 512). k-blocked so a
+// 480 KiB slab of weights is reused by every image of the chunk; each (image, unit) still sums
+// k in order, so the result does not depend on m or on the image's position in the chunk.
+void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
+  for (int k0 = 0; k0 < S::kFlat; k0 += kIp1KBlock) {
+    const int k1 = std::min(S::kFlat, k0 + kIp1KBlock);
+    std::size_t i = 0;
+    for (; i + kIpImages <= m; i += kIpImages)
+      Ip1Block<kIpImages>(P.ip1.data(), feat + i * S::kFlat, hid + i * kHidPad, k0, k1);
+    if (i < m)
+      Ip1Rest<kIpImages - 1>(P.ip1.data(), feat + i * S::kFlat, hid + i * kHidPad,
+                             static_cast<int>(m - i), k0, k1);
+  }
+  const D d;
+  const std::size_t L = hn::Lanes(d);
+  for (std::size_t i = 0; i < m; ++i)
+    for (std::size_t u = 0; u < kHidPad; u += L) {
+      float* h = hid + i * kHidPad + u;
+      hn::Store(hn::Max(hn::Add(hn::Load(d, h), hn::Load(d, P.ip1_bias_pad.data() + u)), hn::Zero(d)), d, h);
+    }
+}
+
+// 2x2 max pools over the row-strided conv outputs.
+void Pool1(const float* HWY_RESTRICT c1, float* HWY_RESTRICT p1) {
+  for (int c = 0; c < S::kC1; ++c)
+    for (int i = 0; i < S::kP1Size; ++i) {
+      const float* r0 = c1 + c * kC1Pos + (2 * i) * S::kInSize;
+      const float* r1 = r0 + S::kInSize;
+      float* o = p1 + c * kIn2Plane + i * S::kP1Size;
+      for (int j = 0; j < S::kP1Size; ++j)
+        o[j] = std::max(std::max(r0[2 * j], r0[2 * j + 1]), std::max(r1[2 * j], r1[2 * j + 1]));
+    }
+}
+
+// Pool2 and GPD's HWC flatten: feature (r*12 + q)*50 + c.
+void Pool2(const float* HWY_RESTRICT c2, float* HWY_RESTRICT feat) {
+  for (int r = 0; r < S::kP2Size; ++r)
+    for (int q = 0; q < S::kP2Size; ++q) {
+      float* o = feat + (r * S::kP2Size + q) * S::kC2;
+      const std::size_t at = (2 * r) * S::kP1Size + 2 * q;
+      for (int c = 0; c < S::kC2; ++c) {
+        const float* x = c2 + c * kC2Pos + at;
+        o[c] = std::max(std::max(x[0], x[1]), std::max(x[S::kP1Size], x[S::kP1Size + 1]));
+      }
+    }
+}
+
+// Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
+// e == b + 1), receives every intermediate of the image.
+void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
+                  std::size_t e, Slot& s, int precision, int vnni, float* scores, float* logits,
+                  LeNetActivations* act) {
+  const std::size_t m = e - b;
+  for (std::size_t j = 0; j < m; ++j) {
+    const uint8_t* img = images + (b + j) * stride;
+    if (precision == static_cast<int>(Precision::kInt8)) {
+      Conv1Int8(P, img, s, vnni != 0);
+    } else {
+      float* HWY_RESTRICT x = s.in1.data();
+      for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
+      ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+    }
+    Pool1(s.c1.data(), s.p1.data());
+    if (precision == static_cast<int>(Precision::kInt8)) {
+      Conv2Int8(P, s, vnni != 0);
+    } else {
+      ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
+    }
+    Pool2(s.c2.data(), s.feat.data() + j * S::kFlat);
+    if (act) {
+      act->conv1.resize(S::kC1 * S::kC1Size * S::kC1Size);
+      for (int c = 0; c < S::kC1; ++c)
+        for (int y = 0; y < S::kC1Size; ++y)
+          std::memcpy(&act->conv1[(c * S::kC1Size + y) * S::kC1Size], &s.c1[c * kC1Pos + y * S::kInSize],
+                      S::kC1Size * sizeof(float));
+      act->pool1.assign(s.p1.begin(), s.p1.begin() + S::kC1 * kIn2Plane);
+      act->conv2.resize(S::kC2 * S::kC2Size * S::kC2Size);
+      for (int c = 0; c < S::kC2; ++c)
+        for (int y = 0; y < S::kC2Size; ++y)
+          std::memcpy(&act->conv2[(c * S::kC2Size + y) * S::kC2Size], &s.c2[c * kC2Pos + y * S::kP1Size],
+                      S::kC2Size * sizeof(float));
+      act->pool2.assign(s.feat.begin(), s.feat.begin() + S::kFlat);
+    }
+  }
+  Ip1(P, s.feat.data(), s.hid.data(), m);
+  for (std::size_t j = 0; j < m; ++j) {
+    float l[2];
+    Ip2(P.w, s.hid.data() + j * kHidPad, l);
+    scores[j] = l[1] - l[0];
+    if (logits) {
+      logits[2 * j] = l[0];
+      logits[2 * j + 1] = l[1];
+    }
+    if (act) {
+      act->hidden.assign(s.hid.begin(), s.hid.begin() + S::kHidden);
+      act->logits[0] = l[0];
+      act->logits[1] = l[1];
+      act->score = l[1] - l[0];
+    }
+  }
+}
+
+}  // namespace HWY_NAMESPACE
+}  // namespace nn_internal
+}  // namespace tongs
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+namespace tongs {
+namespace nn_internal {
+HWY_EXPORT(ForwardChunk);
+
+void Slot::Allocate() {
+  in1.assign(S::kInChannels * kIn1Plane + kPad, 0.0f);
+  c1.assign(S::kC1 * kC1Pos + kPad, 0.0f);
+  p1.assign(S::kC1 * kIn2Plane + kPad, 0.0f);
+  c2.assign(S::kC2 * kC2Pos + kPad, 0.0f);
+  feat.assign(kMaxGrain * S::kFlat, 0.0f);
+  hid.assign(kMaxGrain * kHidPad, 0.0f);
+  q1.assign(kG1 * kQ1Plane * 4, 0);
+  q2.assign(kG2 * kQ2Plane * 4, 0);
+}
+
+namespace {
+// Takes a free slot; at most exec.threads() chunks run at once and there are that many slots,
+// so the loop finds one at once (it spins only if the workspace is shared across executors).
+std::size_t AcquireSlot(LeNetWorkspace::Impl& ws) {
+  const std::size_t n = ws.slots.size();
+  for (;;) {
+    uint64_t busy = ws.busy.load(std::memory_order_relaxed);
+    for (std::size_t i = 0; i < n; ++i) {
+      const uint64_t bit = uint64_t{1} << i;
+      if (busy & bit) continue;
+      if (ws.busy.compare_exchange_weak(busy, busy | bit, std::memory_order_acquire)) return i;
+      break;
+    }
+  }
+}
+void ReleaseSlot(LeNetWorkspace::Impl& ws, std::size_t i) {
+  ws.busy.fetch_and(~(uint64_t{1} << i), std::memory_order_release);
+}
+}  // namespace
+}  // namespace nn_internal
+
+using nn_internal::Slot;
+
+LeNet::LeNet(LeNetWeights weights) : packed_(std::make_unique<Packed>()) {
+  namespace ni = nn_internal;
+  weights.Validate();
+  Packed& P = *packed_;
+  P.w = std::move(weights);
+  const LeNetWeights& w = P.w;
+  P.w1.assign(static_cast<std::size_t>(S::kC1) * ni::kK1, 0.0f);
+  for (int oc = 0; oc < S::kC1; ++oc)
+    for (int k = 0; k < ni::kK1; ++k)
+      P.w1[(oc / ni::kOcBlock * ni::kK1 + k) * ni::kOcBlock + oc % ni::kOcBlock] = w.conv1_w[oc * ni::kK1 + k];
+  P.w2.assign(static_cast<std::size_t>(S::kC2) * ni::kK2, 0.0f);
+  for (int oc = 0; oc < S::kC2; ++oc)
+    for (int k = 0; k < ni::kK2; ++k)
+      P.w2[(oc / ni::kOcBlock * ni::kK2 + k) * ni::kOcBlock + oc % ni::kOcBlock] = w.conv2_w[oc * ni::kK2 + k];
+  for (int ic = 0; ic < S::kInChannels; ++ic)
+    for (int kr = 0; kr < S::kK; ++kr)
+      for (int kc = 0; kc < S::kK; ++kc)
+        P.off1[(ic * S::kK + kr) * S::kK + kc] = static_cast<int>(ic * ni::kIn1Plane) + kr * S::kInSize + kc;
+  for (int ic = 0; ic < S::kC1; ++ic)
+    for (int kr = 0; kr < S::kK; ++kr)
+      for (int kc = 0; kc < S::kK; ++kc)
+        P.off2[(ic * S::kK + kr) * S::kK + kc] = static_cast<int>(ic * ni::kIn2Plane) + kr * S::kP1Size + kc;
+  P.ip1.assign(static_cast<std::size_t>(S::kFlat) * ni::kHidPad, 0.0f);
+  for (std::size_t k = 0; k < static_cast<std::size_t>(S::kFlat); ++k)
+    std::memcpy(&P.ip1[k * ni::kHidPad], &w.ip1_w[k * S::kHidden], S::kHidden * sizeof(float));
+  P.ip1_bias_pad.assign(ni::kHidPad, 0.0f);
+  std::copy(w.ip1_b.begin(), w.ip1_b.end(), P.ip1_bias_pad.begin());
+  ni::PackInt8(P);
+}
+LeNet::~LeNet() = default;
+LeNet::LeNet(LeNet&&) noexcept = default;
+LeNet& LeNet::operator=(LeNet&&) noexcept = default;
+const LeNetWeights& LeNet::weights() const noexcept { return packed_->w; }
+
+bool Int8HasVnni() { return nn_internal::CpuHasVnni(); }
+
+LeNetWorkspace::LeNetWorkspace() : impl_(std::make_unique<Impl>()) {}
+LeNetWorkspace::~LeNetWorkspace() = default;
+LeNetWorkspace::LeNetWorkspace(LeNetWorkspace&&) noexcept = default;
+LeNetWorkspace& LeNetWorkspace::operator=(LeNetWorkspace&&) noexcept = default;
+
+void LeNetWorkspace::Reserve(std::size_t max_batch, int threads) {
+  const std::size_t want = static_cast<std::size_t>(std::clamp(threads, 1, 64));
+  while (impl_->slots.size() < want) {
+    impl_->slots.emplace_back();
+    impl_->slots.back().Allocate();
+  }
+  impl_->max_batch = std::max(impl_->max_batch, max_batch);
+}
+
+namespace {
+std::size_t Grain(std::size_t n, int threads) {
+  const std::size_t t = static_cast<std::size_t>(std::max(threads, 1));
+  return std::clamp<std::size_t>((n + t - 1) / t, 1, nn_internal::kMaxGrain);
+}
+}  // namespace
+
+void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::size_t stride,
+                  float* scores, float* logits, LeNetWorkspace& ws, const Executor& exec,
+                  Precision precision) {
+  if (n == 0) return;
+  ws.Reserve(n, exec.threads());
+  LeNetWorkspace::Impl& impl = ws.impl();
+  const int vnni = precision == Precision::kInt8 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const LeNet::Packed& P = net.packed();
+  exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
+    const std::size_t slot = nn_internal::AcquireSlot(impl);
+    HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(P, images, stride, b, e, impl.slots[slot],
+                                                    static_cast<int>(precision), vnni, scores + b,
+                                                    logits ? logits + 2 * b : nullptr, nullptr);
+    nn_internal::ReleaseSlot(impl, slot);
+  });
+}
+
+void ForwardBatch(const LeNet& net, const ImageBatch& images, std::span<float> scores,
+                  LeNetWorkspace& ws, const Executor& exec, Precision precision) {
+  TONGS_CHECK(scores.size() >= images.size, "ForwardBatch: scores has ", scores.size(),
+              " slots for ", images.size, " images");
+  ForwardBatch(net, images.data.data(), images.size, ImageBatch::kStride, scores.data(), nullptr, ws,
+               exec, precision);
+}
+
+void ForwardActivations(const LeNet& net, const uint8_t* image, LeNetActivations& out,
+                        Precision precision) {
+  Slot s;
+  s.Allocate();
+  float score;
+  const int vnni = precision == Precision::kInt8 && nn_internal::CpuHasVnni() ? 1 : 0;
+  HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(net.packed(), image, 0, 0, 1, s,
+                                                  static_cast<int>(precision), vnni, &score,
+                                                  nullptr, &out);
+}
+
+}  // namespace tongs
+#endif  // HWY_ONCE

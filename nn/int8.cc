@@ -1,0 +1,259 @@
+// int8 convolutions (issue 4 item 4): conv1 and conv2 as u8 x s8 -> int32 dot products, the
+// shape AVX-512 VNNI's VPDPBUSD computes (16 lanes x 4 byte products per instruction, 4x the
+// fp32 FMA rate on Zen 5).
+//
+// Quantization (symmetric, per output channel for weights, per image for activations):
+//   conv1: the input is already uint8 (0..255, unscaled, SPEC (d)), so only the weights are
+//          quantized: w ~ s1[oc] * q, q in [-127, 127].  conv1 = s1[oc] * sum(q * x) + b.
+//   conv2: pool1 activations a ~ sa * qa with sa = max|a| / 127 of THIS image (so the score never
+//          depends on other images of the batch); qa + 128 is stored as u8 and the offset is
+//          removed with the weight sums: sum(q * qa) = sum(q * (qa + 128)) - 128 * sum(q).
+// Channels are interleaved in groups of 4 (the 4 bytes one VNNI lane sums): byte (g, pos, j) =
+// channel 4g + j at pixel pos; conv1's 15 channels get a zero 16th. The pixel layout is the
+// row-strided one of nn/internal.h.
+//
+// Integer sums are exact, so the VNNI kernel and the portable loop give bit-identical int32 and,
+// with the same float epilogue (this file is compiled with -ffp-contract=off), identical outputs.
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstring>
+
+#include "nn/internal.h"
+
+#if defined(__x86_64__) || defined(_M_X64)
+#include <immintrin.h>
+#define TONGS_NN_X86 1
+// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
+// -Wuninitialized reports at every inlined use: a header false positive.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#else
+#define TONGS_NN_X86 0
+#endif
+
+namespace tongs::nn_internal {
+namespace {
+
+std::atomic<bool> g_force_portable{false};
+
+int8_t QuantizeWeight(float w, float s) {
+  const long q = std::lrint(w / s);
+  return static_cast<int8_t>(std::clamp<long>(q, -127, 127));
+}
+
+int32_t PackBytes(int8_t b0, int8_t b1, int8_t b2, int8_t b3) {
+  const uint32_t u = static_cast<uint8_t>(b0) | static_cast<uint32_t>(static_cast<uint8_t>(b1)) << 8 |
+                     static_cast<uint32_t>(static_cast<uint8_t>(b2)) << 16 |
+                     static_cast<uint32_t>(static_cast<uint8_t>(b3)) << 24;
+  int32_t v;
+  std::memcpy(&v, &u, 4);
+  return v;
+}
+
+// Quantizes one conv layer's weights: out [n_oc/5][groups][25][5] packed s8 quadruples.
+void PackLayer(const std::vector<float>& w, int n_oc, int n_ic, int groups, float* scale,
+               int32_t* wsum, AlignedVec<int32_t>& out) {
+  out.assign(static_cast<std::size_t>(n_oc) * groups * kTaps, 0);
+  for (int oc = 0; oc < n_oc; ++oc) {
+    const float* wo = w.data() + static_cast<std::size_t>(oc) * n_ic * kTaps;
+    float m = 0.0f;
+    for (int i = 0; i < n_ic * kTaps; ++i) m = std::max(m, std::fabs(wo[i]));
+    scale[oc] = m > 0.0f ? m / 127.0f : 1.0f;
+    int32_t sum = 0;
+    for (int g = 0; g < groups; ++g)
+      for (int t = 0; t < kTaps; ++t) {
+        int8_t q[4] = {0, 0, 0, 0};
+        for (int j = 0; j < 4; ++j) {
+          const int ic = 4 * g + j;
+          if (ic < n_ic) q[j] = QuantizeWeight(wo[ic * kTaps + t], scale[oc]);
+          sum += q[j];
+        }
+        out[((static_cast<std::size_t>(oc / kOcBlock) * groups + g) * kTaps + t) * kOcBlock + oc % kOcBlock] =
+            PackBytes(q[0], q[1], q[2], q[3]);
+      }
+    if (wsum) wsum[oc] = sum;
+  }
+}
+
+// ---- portable kernels (reference for the VNNI ones; used where the CPU has no VNNI) ----
+
+int32_t Dot4(const uint8_t* x, int32_t w) {
+  uint32_t u;
+  std::memcpy(&u, &w, 4);
+  int32_t s = 0;
+  for (int j = 0; j < 4; ++j) s += static_cast<int32_t>(x[j]) * static_cast<int8_t>(u >> (8 * j));
+  return s;
+}
+
+// out[oc][p] = float(sum over groups, taps of dot4(q[g][p + tap_off], w) - offset[oc]) * scale[oc]
+// + bias[oc] for p < npos (the epilogue both kernels share).
+void ConvInt8Portable(const uint8_t* q, std::size_t q_plane, int row, int groups, const int32_t* wq,
+                      int n_oc, std::size_t npos, const int32_t* offset, const float* scale,
+                      const float* bias, float* out, std::size_t out_plane) {
+  for (int oc = 0; oc < n_oc; ++oc) {
+    const int32_t* w = wq + static_cast<std::size_t>(oc / kOcBlock) * groups * kTaps * kOcBlock + oc % kOcBlock;
+    for (std::size_t p = 0; p < npos; ++p) {
+      int32_t acc = 0;
+      for (int g = 0; g < groups; ++g)
+        for (int t = 0; t < kTaps; ++t) {
+          const std::size_t pos = g * q_plane + p + (t / 5) * row + t % 5;
+          acc += Dot4(q + pos * 4, w[(g * kTaps + t) * kOcBlock]);
+        }
+      out[oc * out_plane + p] = static_cast<float>(acc - offset[oc]) * scale[oc] + bias[oc];
+    }
+  }
+}
+
+void InterleaveInputPortable(const uint8_t* img, uint8_t* q1) {
+  for (int g = 0; g < kG1; ++g)
+    for (std::size_t pos = 0; pos < kIn1Plane; ++pos)
+      for (int j = 0; j < 4; ++j) {
+        const int c = 4 * g + j;
+        q1[(g * kQ1Plane + pos) * 4 + j] = c < S::kInChannels ? img[c * kIn1Plane + pos] : 0;
+      }
+}
+
+float ActScale(const float* p1) {
+  float m = 0.0f;
+  for (std::size_t i = 0; i < S::kC1 * kIn2Plane; ++i) m = std::max(m, std::fabs(p1[i]));
+  return m > 0.0f ? m / 127.0f : 1.0f;
+}
+
+void QuantizeActPortable(const float* p1, float inv, uint8_t* q2) {
+  for (int g = 0; g < kG2; ++g)
+    for (std::size_t pos = 0; pos < kIn2Plane; ++pos)
+      for (int j = 0; j < 4; ++j) {
+        const float x = p1[(4 * g + j) * kIn2Plane + pos] * inv;
+        const long q = std::clamp<long>(std::lrint(x), -127, 127);
+        q2[(g * kQ2Plane + pos) * 4 + j] = static_cast<uint8_t>(q + 128);
+      }
+}
+
+#if TONGS_NN_X86
+#define TONGS_VNNI __attribute__((target("avx512f,avx512bw,avx512vnni")))
+
+// Register block: 5 output channels x kVec vectors of 16 pixels, int32 accumulators.
+template <int kVec>
+TONGS_VNNI void ConvInt8Vnni(const uint8_t* q, std::size_t q_plane, int row, int groups,
+                             const int32_t* wq, int n_oc, std::size_t npos, const int32_t* offset,
+                             const float* scale, const float* bias, float* out, std::size_t out_plane) {
+  for (std::size_t p = 0; p < npos; p += 16 * kVec)
+    for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
+      const int32_t* w = wq + static_cast<std::size_t>(ob) * groups * kTaps * kOcBlock;
+      __m512i acc[kOcBlock][kVec];
+      for (int o = 0; o < kOcBlock; ++o)
+        for (int v = 0; v < kVec; ++v) acc[o][v] = _mm512_setzero_si512();
+      for (int g = 0; g < groups; ++g)
+        for (int kr = 0; kr < S::kK; ++kr)
+          for (int kc = 0; kc < S::kK; ++kc) {
+            const uint8_t* x = q + (g * q_plane + p + kr * row + kc) * 4;
+            const int32_t* wk = w + (g * kTaps + kr * S::kK + kc) * kOcBlock;
+            for (int v = 0; v < kVec; ++v) {
+              const __m512i xv = _mm512_loadu_si512(x + 64 * v);
+              for (int o = 0; o < kOcBlock; ++o)
+                acc[o][v] = _mm512_dpbusd_epi32(acc[o][v], xv, _mm512_set1_epi32(wk[o]));
+            }
+          }
+      for (int o = 0; o < kOcBlock; ++o) {
+        const int oc = ob * kOcBlock + o;
+        const __m512i vo = _mm512_set1_epi32(offset[oc]);
+        const __m512 vs = _mm512_set1_ps(scale[oc]), vb = _mm512_set1_ps(bias[oc]);
+        for (int v = 0; v < kVec; ++v) {
+          const __m512 y = _mm512_add_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(acc[o][v], vo)), vs), vb);
+          _mm512_storeu_ps(out + oc * out_plane + p + 16 * v, y);
+        }
+      }
+    }
+}
+
+TONGS_VNNI void InterleaveInputVnni(const uint8_t* img, uint8_t* q1) {
+  for (int g = 0; g < kG1; ++g)
+    for (std::size_t pos = 0; pos < kIn1Plane; pos += 16) {  // 3600 = 225 x 16
+      __m512i v = _mm512_setzero_si512();
+      for (int j = 0; j < 4; ++j) {
+        const int c = 4 * g + j;
+        if (c >= S::kInChannels) continue;
+        const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(img + c * kIn1Plane + pos));
+        v = _mm512_or_si512(v, _mm512_slli_epi32(_mm512_cvtepu8_epi32(b), 8 * j));
+      }
+      _mm512_storeu_si512(q1 + (g * kQ1Plane + pos) * 4, v);
+    }
+}
+
+TONGS_VNNI void QuantizeActVnni(const float* p1, float inv, uint8_t* q2) {
+  const __m512 vinv = _mm512_set1_ps(inv);
+  const __m512i lo = _mm512_set1_epi32(-127), hi = _mm512_set1_epi32(127), off = _mm512_set1_epi32(128);
+  for (int g = 0; g < kG2; ++g)
+    for (std::size_t pos = 0; pos < kIn2Plane; pos += 16) {  // 784 = 49 x 16
+      __m512i v = _mm512_setzero_si512();
+      for (int j = 0; j < 4; ++j) {
+        const __m512 x = _mm512_mul_ps(_mm512_loadu_ps(p1 + (4 * g + j) * kIn2Plane + pos), vinv);
+        __m512i q = _mm512_cvtps_epi32(x);  // round to nearest even, as lrint
+        q = _mm512_add_epi32(_mm512_min_epi32(_mm512_max_epi32(q, lo), hi), off);
+        v = _mm512_or_si512(v, _mm512_slli_epi32(q, 8 * j));
+      }
+      _mm512_storeu_si512(q2 + (g * kQ2Plane + pos) * 4, v);
+    }
+}
+
+#endif  // TONGS_NN_X86
+
+}  // namespace
+
+bool CpuHasVnni() {
+  if (g_force_portable.load(std::memory_order_relaxed)) return false;
+#if TONGS_NN_X86
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vnni");
+  return has;
+#else
+  return false;
+#endif
+}
+
+void ForcePortableInt8ForTest(bool portable) { g_force_portable.store(portable); }
+
+void PackInt8(LeNet::Packed& P) {
+  PackLayer(P.w.conv1_w, S::kC1, S::kInChannels, kG1, P.s1, nullptr, P.w1q);
+  PackLayer(P.w.conv2_w, S::kC2, S::kC1, kG2, P.s2, P.wsum2, P.w2q);
+}
+
+void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni) {
+  static constexpr int32_t kZero[S::kC1] = {};
+#if TONGS_NN_X86
+  if (vnni) {
+    InterleaveInputVnni(image, s.q1.data());
+    ConvInt8Vnni<5>(s.q1.data(), kQ1Plane, S::kInSize, kG1, P.w1q.data(), S::kC1, kC1Pos, kZero, P.s1,
+                    P.w.conv1_b.data(), s.c1.data(), kC1Pos);
+    return;
+  }
+#endif
+  InterleaveInputPortable(image, s.q1.data());
+  ConvInt8Portable(s.q1.data(), kQ1Plane, S::kInSize, kG1, P.w1q.data(), S::kC1, kC1Pos, kZero, P.s1,
+                   P.w.conv1_b.data(), s.c1.data(), kC1Pos);
+}
+
+void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
+  const float sa = ActScale(s.p1.data());
+  const float inv = 1.0f / sa;
+  float scale[S::kC2];
+  int32_t offset[S::kC2];
+  for (int oc = 0; oc < S::kC2; ++oc) {
+    scale[oc] = sa * P.s2[oc];
+    offset[oc] = 128 * P.wsum2[oc];
+  }
+#if TONGS_NN_X86
+  if (vnni) {
+    QuantizeActVnni(s.p1.data(), inv, s.q2.data());
+    ConvInt8Vnni<3>(s.q2.data(), kQ2Plane, S::kP1Size, kG2, P.w2q.data(), S::kC2, kC2Pos, offset, scale,
+                    P.w.conv2_b.data(), s.c2.data(), kC2Pos);
+    return;
+  }
+#endif
+  QuantizeActPortable(s.p1.data(), inv, s.q2.data());
+  ConvInt8Portable(s.q2.data(), kQ2Plane, S::kP1Size, kG2, P.w2q.data(), S::kC2, kC2Pos, offset, scale,
+                   P.w.conv2_b.data(), s.c2.data(), kC2Pos);
+}
+
+}  // namespace tongs::nn_internal

@@ -1,0 +1,111 @@
+// Internal layouts shared by nn/*.cc (not part of the public API).
+//
+// Direct convolution over "row-strided pixel vectors": an output pixel (oy, ox) is stored at
+// p = oy * W_in + ox, using the INPUT row stride W_in. Then for every tap (ic, kr, kc) the inputs
+// of consecutive p are consecutive in memory: in[ic][p + kr * W_in + kc], so one unaligned vector
+// load feeds 16 output pixels and a broadcast weight. Columns ox >= W_out (4 of every row) are
+// computed but never read (93% useful lanes in conv1, 86% in conv2).
+#pragma once
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "geometry/aligned.h"
+#include "nn/lenet.h"
+
+namespace tongs::nn_internal {
+
+using S = LeNetShape;
+
+inline constexpr int kOcBlock = 5;                          // output channels per register block
+inline constexpr int kTaps = S::kK * S::kK;                 // 25
+inline constexpr std::size_t kPad = 256;                    // floats/bytes of slack after buffers
+
+// conv1: input planes 60x60 (stride 3600), output positions p < 56 * 60 = 3360.
+inline constexpr std::size_t kIn1Plane = S::kInSize * S::kInSize;       // 3600
+inline constexpr std::size_t kC1Pos = S::kC1Size * S::kInSize;          // 3360
+inline constexpr int kK1 = S::kInChannels * kTaps;                      // 375
+// conv2: input planes 28x28 (stride 784), output positions p < 24 * 28 = 672.
+inline constexpr std::size_t kIn2Plane = S::kP1Size * S::kP1Size;       // 784
+inline constexpr std::size_t kC2Pos = S::kC2Size * S::kP1Size;          // 672
+inline constexpr int kK2 = S::kC1 * kTaps;                              // 500
+// ip1: units padded to 512 so every target's unit blocks divide it.
+inline constexpr std::size_t kHidPad = 512;
+// ip1 k-block: 240 features x 512 units x 4 B = 480 KiB of weights stay in L2 while every image
+// of the chunk passes over them.
+inline constexpr int kIp1KBlock = 240;
+inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
+
+// int8: channels interleaved in groups of 4 (the 4 bytes one VNNI lane sums).
+inline constexpr int kG1 = 4;                        // ceil(15 / 4), channel 15 is zero
+inline constexpr int kG2 = S::kC1 / 4;               // 5
+inline constexpr std::size_t kQ1Plane = kIn1Plane + kPad;  // positions per group
+inline constexpr std::size_t kQ2Plane = kIn2Plane + kPad;
+
+}  // namespace tongs::nn_internal
+
+namespace tongs {
+using namespace nn_internal;  // NOLINT: constants of the layout below
+struct LeNet::Packed {
+  LeNetWeights w;                 // original layouts (reference path, ip2)
+  AlignedVec<float> w1;           // [20/5][375][5]   k = ic*25 + kr*5 + kc
+  AlignedVec<float> w2;           // [50/5][500][5]
+  AlignedVec<float> ip1;          // [7200][512]     zero-padded units
+  AlignedVec<float> ip1_bias_pad; // [512]
+  int off1[kK1];                  // input offset of tap k in conv1 (ic*3600 + kr*60 + kc)
+  int off2[kK2];                  // ... in conv2 (ic*784 + kr*28 + kc)
+  // int8 (symmetric per-output-channel weight scales)
+  AlignedVec<int32_t> w1q;        // [20/5][4 groups][25 taps][5]: 4 s8 (channels 4g..4g+3)
+  AlignedVec<int32_t> w2q;        // [50/5][5 groups][25 taps][5]
+  float s1[S::kC1], s2[S::kC2];   // weight scales
+  int32_t wsum2[S::kC2];          // sum of conv2 s8 weights (for the +128 activation offset)
+};
+}  // namespace tongs
+
+namespace tongs::nn_internal {
+
+// Per-thread scratch of one chunk (at most kMaxGrain images).
+struct Slot {
+  AlignedVec<float> in1;    // 15 x 3600 + pad
+  AlignedVec<float> c1;     // 20 x 3360 + pad
+  AlignedVec<float> p1;     // 20 x 784 + pad
+  AlignedVec<float> c2;     // 50 x 672 + pad
+  AlignedVec<float> feat;   // kMaxGrain x 7200
+  AlignedVec<float> hid;    // kMaxGrain x 512
+  AlignedVec<uint8_t> q1;   // 4 x kQ1Plane x 4
+  AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
+  void Allocate();
+};
+
+}  // namespace tongs::nn_internal
+
+namespace tongs {
+struct LeNetWorkspace::Impl {
+  std::vector<nn_internal::Slot> slots;
+  std::atomic<uint64_t> busy{0};  // bit s set: slot s is in use by a running chunk
+  std::size_t max_batch = 0;
+};
+}  // namespace tongs
+
+namespace tongs::nn_internal {
+
+// Stages shared by both precisions (nn/forward.cc, dispatched per target).
+// int8 convolutions (nn/int8.cc): vnni selects the AVX-512 VNNI kernel, else the portable loop.
+void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, bool vnni);
+void Conv2Int8(const LeNet::Packed& p, Slot& s, bool vnni);
+void PackInt8(LeNet::Packed& p);
+bool CpuHasVnni();  // and not disabled by ForcePortableInt8ForTest
+void ForcePortableInt8ForTest(bool portable);
+
+// ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).
+inline void Ip2(const LeNetWeights& w, const float* hid, float* logits) {
+  for (int u = 0; u < S::kOut; ++u) {
+    float acc = 0.0f;
+    for (int k = 0; k < S::kHidden; ++k) acc = __builtin_fmaf(w.ip2_w[k * 2 + u], hid[k], acc);
+    logits[u] = acc + w.ip2_b[u];
+  }
+}
+
+}  // namespace tongs::nn_internal
