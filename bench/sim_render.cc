@@ -1,0 +1,35 @@
+// Render time of the embedded demo scene (512x424 Kinect-v2-like camera, Embree rtcIntersect16),
+// with 1 and 2 threads, and the scene build on its own.
+#include <benchmark/benchmark.h>
+
+#include "sim/render.h"
+
+namespace tongs {
+namespace {
+
+void BM_DemoSceneBuild(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(MakeDemoScene());
+}
+BENCHMARK(BM_DemoSceneBuild)->Unit(benchmark::kMillisecond);
+
+void BM_DemoRender(benchmark::State& state) {
+  const Scene scene = MakeDemoScene();
+  const RayScene rays = BuildRayScene(scene);
+  const Camera cam = MakeCamera(CameraConfig{});
+  const int threads = static_cast<int>(state.range(0));
+  const Executor exec(threads > 1 ? Backend::kTbb : Backend::kSerial, threads);
+  uint64_t seed = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(Render(rays, cam, ++seed, exec));
+  state.counters["pixels/s"] = benchmark::Counter(512.0 * 424.0, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_DemoRender)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_DemoCloud(benchmark::State& state) {
+  for (auto _ : state) benchmark::DoNotOptimize(DemoCloud(1));
+}
+BENCHMARK(BM_DemoCloud)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace tongs
+
+BENCHMARK_MAIN();
