@@ -1,0 +1,240 @@
+// LeNet-15 against GPD's conformance vectors, SIMD targets against the scalar reference,
+// determinism across threads and batch composition (issue 4 items 2-3, network side).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+
+#include "conformance_data.h"
+#include "hwy/highway.h"
+#include "hwy/targets.h"
+#include "nn/internal.h"
+#include "nn/lenet.h"
+
+namespace tongs {
+namespace {
+using test::Conformance;
+using test::MaxAbs;
+
+const LeNet& Net() {
+  static const LeNet net(Conformance::Get().weights);
+  return net;
+}
+
+// |a - b| <= tol for every element; reports the worst.
+void ExpectClose(const float* a, const float* b, std::size_t n, float tol, const char* what) {
+  float worst = 0;
+  std::size_t at = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float d = std::fabs(a[i] - b[i]);
+    if (!(d <= worst)) {
+      worst = d;
+      at = i;
+    }
+  }
+  EXPECT_LE(worst, tol) << what << ": worst |diff| at " << at << " (" << a[at] << " vs " << b[at] << ")";
+}
+
+void ExpectScoresConform(const std::vector<float>& got, const std::vector<float>& ref, std::size_t n) {
+  for (std::size_t i = 0; i < n; ++i)
+    EXPECT_LE(std::fabs(got[i] - ref[i]), 1e-5f * std::max(std::fabs(ref[i]), 1.0f))
+        << "image " << i << ": " << got[i] << " vs GPD " << ref[i];
+}
+
+TEST(LeNetConformance, SubstituteIp1MatchesDocumentedValues) {
+  const std::vector<float> v = test::SubstituteIp1Weights();
+  // conformance/README.md: first four values.
+  EXPECT_NEAR(v[0], 0.00592916f, 1e-8f);
+  EXPECT_NEAR(v[1], 0.00070821f, 1e-8f);
+  EXPECT_NEAR(v[2], -0.00165517f, 1e-8f);
+  EXPECT_NEAR(v[3], -0.00780695f, 1e-8f);
+}
+
+TEST(LeNetConformance, SimdScoresAndLogitsMatchGpd) {
+  const Conformance& c = Conformance::Get();
+  ASSERT_EQ(c.n, 64u);
+  std::vector<float> scores(c.n), logits(2 * c.n);
+  LeNetWorkspace ws;
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
+               SerialExecutor());
+  ExpectScoresConform(scores, c.scores, c.n);
+  // A logit is held to the scale of its image's score (the two logits are sums of the same
+  // magnitude, and a small logit is the difference of large terms): 1e-5 * max(|score|, |logit|, 1).
+  for (std::size_t i = 0; i < 2 * c.n; ++i)
+    EXPECT_LE(std::fabs(logits[i] - c.logits[i]),
+              1e-5f * std::max({std::fabs(c.scores[i / 2]), std::fabs(c.logits[i]), 1.0f})) << i;
+}
+
+TEST(LeNetConformance, SimdActivationsMatchGpd) {
+  const Conformance& c = Conformance::Get();
+  LeNetActivations a;
+  ForwardActivations(Net(), c.images.image(0), a);
+  ExpectClose(a.conv1.data(), c.conv1.data(), c.conv1.size(), 1e-5f * MaxAbs(c.conv1), "img0 conv1");
+  ExpectClose(a.pool1.data(), c.pool1.data(), c.pool1.size(), 1e-5f * MaxAbs(c.pool1), "img0 pool1");
+  ExpectClose(a.conv2.data(), c.conv2.data(), c.conv2.size(), 1e-5f * MaxAbs(c.conv2), "img0 conv2");
+  const float tol = 1e-5f * MaxAbs(c.pool2);
+  for (std::size_t i = 0; i < c.n; ++i) {
+    ForwardActivations(Net(), c.images.image(i), a);
+    ExpectClose(a.pool2.data(), c.pool2.data() + i * 7200, 7200, tol, "pool2_features");
+  }
+}
+
+TEST(LeNetConformance, ReferenceMatchesGpd) {
+  // The scalar reference is slow (~0.1 s per image): images 0..7 and image 0's activations.
+  const Conformance& c = Conformance::Get();
+  LeNetActivations a;
+  std::vector<float> scores;
+  for (std::size_t i = 0; i < 8; ++i) {
+    ForwardReference(c.weights, c.images.image(i), a);
+    scores.push_back(a.score);
+    for (int u = 0; u < 2; ++u)
+      EXPECT_LE(std::fabs(a.logits[u] - c.logits[2 * i + u]),
+                1e-5f * std::max({std::fabs(c.scores[i]), std::fabs(c.logits[2 * i + u]), 1.0f}));
+    ExpectClose(a.pool2.data(), c.pool2.data() + i * 7200, 7200, 1e-5f * MaxAbs(c.pool2), "ref pool2");
+    if (i == 0) {
+      ExpectClose(a.conv1.data(), c.conv1.data(), c.conv1.size(), 1e-5f * MaxAbs(c.conv1), "ref conv1");
+      ExpectClose(a.pool1.data(), c.pool1.data(), c.pool1.size(), 1e-5f * MaxAbs(c.pool1), "ref pool1");
+      ExpectClose(a.conv2.data(), c.conv2.data(), c.conv2.size(), 1e-5f * MaxAbs(c.conv2), "ref conv2");
+    }
+  }
+  ExpectScoresConform(scores, c.scores, scores.size());
+}
+
+// Every SIMD target this CPU runs and this build compiled agrees with the scalar reference.
+// FMA targets (AVX2, AVX3*) sum in the reference's order with fused multiply-adds and must match
+// it bit for bit; SSE4/SSSE3/SCALAR have no FMA (separate rounding of each product), so they are
+// held to the conformance tolerance instead.
+TEST(LeNetTargets, EveryTargetAgreesWithReference) {
+  const Conformance& c = Conformance::Get();
+  constexpr std::size_t kN = 3;
+  std::vector<LeNetActivations> ref(kN);
+  for (std::size_t i = 0; i < kN; ++i) ForwardReference(c.weights, c.images.image(i), ref[i]);
+  int tested = 0;
+  for (int64_t target : hwy::SupportedAndGeneratedTargets()) {
+    hwy::SetSupportedTargetsForTest(target);
+    SCOPED_TRACE(hwy::TargetName(target));
+    const bool fma = (target & (HWY_AVX2 | HWY_AVX3 | HWY_AVX3_DL)) != 0;
+    std::vector<float> scores(kN);
+    LeNetWorkspace ws;
+    ForwardBatch(Net(), c.images.data.data(), kN, ImageBatch::kStride, scores.data(), nullptr, ws,
+                 SerialExecutor());
+    for (std::size_t i = 0; i < kN; ++i) {
+      LeNetActivations a;
+      ForwardActivations(Net(), c.images.image(i), a);
+      if (fma) {
+        EXPECT_EQ(0, std::memcmp(a.conv1.data(), ref[i].conv1.data(), a.conv1.size() * 4)) << "conv1 " << i;
+        EXPECT_EQ(0, std::memcmp(a.conv2.data(), ref[i].conv2.data(), a.conv2.size() * 4)) << "conv2 " << i;
+        EXPECT_EQ(0, std::memcmp(a.pool2.data(), ref[i].pool2.data(), a.pool2.size() * 4)) << "pool2 " << i;
+        EXPECT_EQ(0, std::memcmp(a.hidden.data(), ref[i].hidden.data(), a.hidden.size() * 4)) << "ip1 " << i;
+        EXPECT_EQ(scores[i], ref[i].score) << i;
+      } else {
+        ExpectClose(a.conv1.data(), ref[i].conv1.data(), a.conv1.size(), 1e-5f * MaxAbs(ref[i].conv1), "conv1");
+        ExpectClose(a.conv2.data(), ref[i].conv2.data(), a.conv2.size(), 1e-5f * MaxAbs(ref[i].conv2), "conv2");
+        ExpectClose(a.pool2.data(), ref[i].pool2.data(), a.pool2.size(), 1e-5f * MaxAbs(ref[i].pool2), "pool2");
+        EXPECT_LE(std::fabs(scores[i] - ref[i].score), 1e-5f * std::max(std::fabs(ref[i].score), 1.0f)) << i;
+      }
+      EXPECT_EQ(scores[i], a.score) << "batch and single-image paths differ, image " << i;
+    }
+    ++tested;
+  }
+  hwy::SetSupportedTargetsForTest(0);
+  EXPECT_GE(tested, 2);
+}
+
+// Replicates the 64 images into a larger batch in a scrambled order.
+struct BigBatch {
+  ImageBatch batch;
+  std::vector<std::size_t> source;
+  explicit BigBatch(std::size_t n) {
+    const Conformance& c = Conformance::Get();
+    batch.Reserve(n);
+    batch.size = n;
+    for (std::size_t i = 0; i < n; ++i) {
+      source.push_back((i * 37 + 11) % c.n);
+      std::memcpy(batch.image(i), c.images.image(source.back()), ImageBatch::kStride);
+    }
+  }
+};
+
+TEST(LeNetDeterminism, IdenticalWithOneAndTwoThreadsAndIndependentOfBatch) {
+  const Conformance& c = Conformance::Get();
+  for (Precision p : {Precision::kFp32, Precision::kInt8}) {
+    SCOPED_TRACE(EnumName(kPrecisionNames, p));
+    // Reference: each image scored alone.
+    std::vector<float> alone(c.n);
+    LeNetWorkspace ws;
+    for (std::size_t i = 0; i < c.n; ++i)
+      ForwardBatch(Net(), c.images.image(i), 1, ImageBatch::kStride, &alone[i], nullptr, ws, SerialExecutor(), p);
+    const BigBatch big(150);
+    std::vector<std::vector<float>> runs;
+    for (int threads : {1, 2}) {
+      const Executor exec(Backend::kTbb, threads);
+      std::vector<float> s(big.batch.size);
+      LeNetWorkspace w2;
+      ForwardBatch(Net(), big.batch, s, w2, exec, p);
+      runs.push_back(s);
+    }
+    ASSERT_EQ(0, std::memcmp(runs[0].data(), runs[1].data(), runs[0].size() * 4)) << "1 vs 2 threads";
+    for (std::size_t i = 0; i < big.batch.size; ++i)
+      ASSERT_EQ(runs[1][i], alone[big.source[i]]) << "batch position " << i;
+  }
+}
+
+TEST(LeNetInt8, VnniMatchesPortableIntegerPath) {
+  if (!Int8HasVnni()) {
+    GTEST_SKIP() << "no AVX-512 VNNI on this CPU";
+  }
+  const Conformance& c = Conformance::Get();
+  for (std::size_t i = 0; i < 2; ++i) {
+    LeNetActivations vnni, portable;
+    ForwardActivations(Net(), c.images.image(i), vnni, Precision::kInt8);
+    nn_internal::ForcePortableInt8ForTest(true);
+    ForwardActivations(Net(), c.images.image(i), portable, Precision::kInt8);
+    nn_internal::ForcePortableInt8ForTest(false);
+    EXPECT_EQ(0, std::memcmp(vnni.conv1.data(), portable.conv1.data(), vnni.conv1.size() * 4));
+    EXPECT_EQ(0, std::memcmp(vnni.conv2.data(), portable.conv2.data(), vnni.conv2.size() * 4));
+    EXPECT_EQ(vnni.score, portable.score);
+  }
+}
+
+// Accuracy cost of int8 on the 64 conformance images (measured numbers are printed; the bounds
+// are what nn/README.md states).
+TEST(LeNetInt8, AccuracyCostAgainstFp32) {
+  const Conformance& c = Conformance::Get();
+  std::vector<float> f(c.n), q(c.n);
+  LeNetWorkspace ws;
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, f.data(), nullptr, ws, SerialExecutor());
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, q.data(), nullptr, ws, SerialExecutor(),
+               Precision::kInt8);
+  float worst_rel = 0, sum_rel = 0;
+  for (std::size_t i = 0; i < c.n; ++i) {
+    const float rel = std::fabs(q[i] - f[i]) / std::max(std::fabs(f[i]), 1.0f);
+    worst_rel = std::max(worst_rel, rel);
+    sum_rel += rel;
+  }
+  auto top = [&](const std::vector<float>& s, std::size_t k) {
+    std::vector<std::size_t> idx(s.size());
+    std::iota(idx.begin(), idx.end(), 0);
+    std::stable_sort(idx.begin(), idx.end(), [&](std::size_t a, std::size_t b) { return s[a] > s[b]; });
+    idx.resize(k);
+    std::sort(idx.begin(), idx.end());
+    return idx;
+  };
+  std::printf("int8 vs fp32 on %zu images: max rel score error %.4g, mean %.4g\n", c.n, worst_rel,
+              sum_rel / c.n);
+  for (std::size_t k : {1, 5, 10}) {
+    const auto a = top(f, k), b = top(q, k);
+    std::vector<std::size_t> both;
+    std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(both));
+    std::printf("  top-%zu agreement: %zu/%zu\n", k, both.size(), k);
+    if (k == 5) {
+      EXPECT_GE(both.size(), 4u);
+    }
+  }
+  EXPECT_LT(worst_rel, 0.05f);
+}
+
+}  // namespace
+}  // namespace tongs
