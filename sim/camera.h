@@ -11,6 +11,7 @@
 #include <string_view>
 
 #include "geometry/config_fields.h"
+#include "geometry/io/cloud_io.h"
 #include "geometry/types.h"
 
 namespace tongs {
@@ -29,6 +30,8 @@ struct CameraIntrinsics {
     v("fx", fx); v("fy", fy); v("cx", cx); v("cy", cy);
   }
   void Validate(std::string_view prefix) const;
+  /// The geometry/io form (no image size), for CloudFromDepth and the depth readers.
+  Intrinsics pinhole() const { return Intrinsics{fx, fy, cx, cy}; }
 };
 
 /// Where the camera looks from: a point on a sphere around `target`, looking at it, image "up"

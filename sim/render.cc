@@ -162,25 +162,9 @@ Cloud DepthToCloud(const DepthImage& depth, const CameraIntrinsics& K, const Iso
                    std::vector<uint32_t>* pixel_index) {
   TONGS_CHECK(depth.width == K.width && depth.height == K.height, "depth image is ", depth.width, "x",
               depth.height, " but the intrinsics say ", K.width, "x", K.height);
-  TONGS_CHECK(depth.depth_m.size() == static_cast<std::size_t>(depth.width) * depth.height,
-              "depth image has ", depth.depth_m.size(), " values, expected ", depth.width * depth.height);
-  std::size_t n = 0;
-  for (float z : depth.depth_m) n += (z > 0 && std::isfinite(z)) ? 1 : 0;
-  Cloud cloud(n);
-  if (pixel_index) pixel_index->resize(n);
-  const Isometry3 T = T_base_camera;
-  std::size_t i = 0;
-  for (int v = 0; v < depth.height; ++v)
-    for (int u = 0; u < depth.width; ++u) {
-      const std::size_t pix = static_cast<std::size_t>(v) * depth.width + u;
-      const float z = depth.depth_m[pix];
-      if (!(z > 0 && std::isfinite(z))) continue;
-      const Vec3 p_camera(z * (u - K.cx) / K.fx, z * (v - K.cy) / K.fy, z);
-      cloud.set_point(i, (T * p_camera).cast<float>());
-      if (pixel_index) (*pixel_index)[i] = static_cast<uint32_t>(pix);
-      ++i;
-    }
-  cloud.viewpoints = {T.translation().cast<float>()};
+  ReadInfo info;
+  Cloud cloud = CloudFromDepth(depth, K.pinhole(), T_base_camera, pixel_index ? &info : nullptr);
+  if (pixel_index) *pixel_index = std::move(info.source_index);
   return cloud;
 }
 

@@ -12,22 +12,15 @@
 
 #include "geometry/cloud.h"
 #include "geometry/exec.h"
+#include "geometry/io/cloud_io.h"
 #include "sim/camera.h"
 #include "sim/ray_scene.h"
 #include "sim/scene.h"
 
 namespace tongs {
 
-/// Row-major float depth image: depth_m[v * width + u] is the z of pixel (u, v) in the camera
-/// frame [m]; 0 = missing (dropout, out of range, or nothing hit).
-struct DepthImage {
-  int width = 0, height = 0;
-  std::vector<float> depth_m;
-  float at(int u, int v) const { return depth_m[static_cast<std::size_t>(v) * width + u]; }
-};
-
 struct RenderResult {
-  DepthImage depth;                       ///< the sensor's output
+  DepthImage depth;                       ///< the sensor's output: camera z [m], 0 = missing (geometry/io)
   std::vector<uint32_t> label;            ///< per pixel, what the true ray hit: kTableLabel, ObjectLabel(i), kNoHit
   CameraIntrinsics intrinsics;            ///< as rendered
   Isometry3 T_base_camera = Isometry3::Identity();
@@ -45,6 +38,7 @@ RenderResult Render(const RayScene& scene, const Camera& camera, uint64_t seed,
 
 /// Back-projects the valid pixels (depth > 0) into the base frame, in row-major pixel order, with
 /// viewpoints = {camera origin}; no normals. pixel_index (optional) receives v * width + u.
+/// (geometry/io CloudFromDepth, after checking the image size against the intrinsics.)
 Cloud DepthToCloud(const DepthImage& depth, const CameraIntrinsics& intrinsics, const Isometry3& T_base_camera,
                    std::vector<uint32_t>* pixel_index = nullptr);
 
