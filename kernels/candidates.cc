@@ -1,0 +1,407 @@
+#include "kernels/candidates.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <string>
+
+#include "geometry/embree_scene.h"
+#include "geometry/error.h"
+#include "geometry/spatial_index.h"
+
+namespace tongs {
+
+void CandidateConfig::Validate(std::string_view prefix) const {
+  const std::string p(prefix);
+  gripper.Validate(p + "gripper.");
+  sampler.Validate(p + "sampler.");
+  frames.Validate(p + "frames.");
+  grid.Validate(p + "grid.");
+  collision.Validate(p + "collision.");
+  projection.Validate(p + "projection.");
+  antipodal.Validate(p + "antipodal.");
+  TONGS_CHECK(grain >= 1, p, "grain must be >= 1, got ", grain);
+  const HandSearchParams hp = MakeHandSearchParams(gripper, grid, collision, antipodal);
+  TONGS_CHECK(frames.nn_radius_m <= hp.reach_m, p, "frames.nn_radius_m must be <= the hand query radius ",
+              hp.reach_m, ", got ", frames.nn_radius_m);
+  TONGS_CHECK(grid.num_finger_placements <= HandSearchParams::kMaxFingers, p,
+              "grid.num_finger_placements too large: ", grid.num_finger_placements);
+}
+
+CandidateConfig CandidateConfigFor(CandidateMode mode, GripperModel gripper) {
+  CandidateConfig c;
+  c.gripper.model = gripper;
+  c.gripper.hand = HandGeometryFor(gripper);
+  c.sampler.zone_height_m = c.gripper.hand.depth_m;
+  if (mode == CandidateMode::kGpd) return c;  // the struct defaults are GPD's
+  c.sampler.mode = SamplingMode::kAttentional;       // §3.2.1
+  c.grid.num_y_rotations = 5;                        // §3.2.2 (grid_search.h: why 5 over +-pi/4)
+  c.projection.enabled = true;                       // §3.2.3
+  c.collision.depth_mode = DepthMode::kConservative; // §3.2.4
+  c.collision.check_support_plane = true;
+  c.collision.cover_hand_volume = true;
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Workspace
+
+namespace {
+
+struct Worker {
+  std::vector<uint32_t> idx, lrf, cidx;
+  std::vector<float> d2;
+  AlignedVec<float> col[6];    // neighbourhood d = p - s, normals
+  AlignedVec<float> slab[6];   // hand slab of the current hand axis
+  AlignedVec<float> pslab[6];  // slab of a projected frame
+  AlignedVec<float> x, y, cx, label[6];
+  std::size_t cap = 0;
+  void Reserve(std::size_t n) {
+    if (n <= cap) return;
+    cap = n;
+    idx.reserve(n); lrf.reserve(n); cidx.resize(n); d2.reserve(n);
+    for (int k = 0; k < 6; ++k) {
+      col[k].resize(n); slab[k].resize(n); pslab[k].resize(n); label[k].resize(n);
+    }
+    x.resize(n); y.resize(n); cx.resize(n);
+  }
+};
+
+}  // namespace
+
+struct CandidateWorkspace::Impl {
+  std::vector<std::unique_ptr<Worker>> workers;
+  std::unique_ptr<std::atomic<bool>[]> busy;
+  std::size_t max_points = 0;
+  std::unique_ptr<EmbreeDevice> device;
+  std::unique_ptr<EmbreePointScene> scene;
+  SpatialIndex grid;
+  CandidateBatch slots;
+  std::vector<uint8_t> sample_ok;
+  std::vector<uint32_t> sample_nb;
+  std::vector<uint32_t> samples;
+  std::size_t num_drawn = 0;
+  SamplerWorkspace sampler;
+
+  void EnsureWorkers(int threads, std::size_t points) {
+    const std::size_t want = static_cast<std::size_t>(std::max(threads, 1)) + 1;
+    if (workers.size() < want) {
+      while (workers.size() < want) workers.push_back(std::make_unique<Worker>());
+      busy = std::make_unique<std::atomic<bool>[]>(workers.size());
+      for (std::size_t i = 0; i < workers.size(); ++i) busy[i].store(false);
+    }
+    for (auto& w : workers) w->Reserve(points);
+    max_points = std::max(max_points, points);
+  }
+  std::size_t Acquire() {
+    for (;;)
+      for (std::size_t i = 0; i < workers.size(); ++i)
+        if (!busy[i].load(std::memory_order_relaxed) && !busy[i].exchange(true, std::memory_order_acquire)) return i;
+  }
+  void Release(std::size_t i) { busy[i].store(false, std::memory_order_release); }
+};
+
+CandidateWorkspace::CandidateWorkspace() : impl_(std::make_unique<Impl>()) {}
+std::span<const uint32_t> CandidateWorkspace::samples() const {
+  return std::span<const uint32_t>(impl_->samples.data(), impl_->num_drawn);
+}
+CandidateWorkspace::~CandidateWorkspace() = default;
+CandidateWorkspace::CandidateWorkspace(CandidateWorkspace&&) noexcept = default;
+CandidateWorkspace& CandidateWorkspace::operator=(CandidateWorkspace&&) noexcept = default;
+
+void CandidateWorkspace::Reserve(const CandidateConfig& config, std::size_t max_points, int threads) {
+  config.Validate("candidates.");
+  Impl& w = *impl_;
+  w.EnsureWorkers(threads, max_points);
+  w.slots.Reserve(config.max_candidates());
+  const std::size_t ns = static_cast<std::size_t>(config.sampler.num_samples);
+  if (w.sample_ok.size() < ns) w.sample_ok.resize(ns);
+  if (w.sample_nb.size() < ns) w.sample_nb.resize(ns);
+  if (w.samples.size() < ns) w.samples.resize(ns);
+  w.sampler.Reserve(max_points);
+  if (config.collision.backend == NeighbourBackend::kEmbree && !w.device) {
+    w.device = std::make_unique<EmbreeDevice>("verbose=0");
+    w.scene = std::make_unique<EmbreePointScene>(*w.device);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shared per-candidate helpers (fast path and reference)
+
+namespace {
+
+// R of grid cell (ky, iz), projected when it approaches from below (§3.2.3). False: dropped.
+bool CellRotation(const CandidateConfig& cfg, const SupportPlane& plane, const Mat3& F, int ky, int iz, Mat3& R,
+                  bool& projected) {
+  R = HandRotation(F, GridTheta(cfg.grid, iz), GridPhi(cfg.grid, ky));
+  projected = false;
+  if (cfg.projection.enabled && plane.valid) {
+    const Vec3 n_up = plane.normal_up.cast<double>();
+    if (ApproachesFromBelow(R, n_up)) {
+      if (!ProjectApproach(n_up, cfg.projection.min_norm, R)) return false;
+      projected = true;
+    }
+  }
+  return true;
+}
+
+void WriteCandidate(CandidateBatch& b, std::size_t i, const HandSearchParams& p, const Vec3f& s, const Mat3& R,
+                    const HandResult& r, uint32_t sample, uint32_t cell, uint8_t extra_flags) {
+  b.sx[i] = s.x(); b.sy[i] = s.y(); b.sz[i] = s.z();
+  b.set_rotation(i, R);
+  const bool has = r.finger >= 0;
+  const Vec3 palm = s.cast<double>() + R * Vec3(has ? static_cast<double>(r.bottom_m) : 0.0, has ? r.center_m : 0.0, 0.0);
+  b.px[i] = static_cast<float>(palm.x()); b.py[i] = static_cast<float>(palm.y()); b.pz[i] = static_cast<float>(palm.z());
+  b.bottom_m[i] = has ? r.bottom_m : 0.0f;
+  b.top_m[i] = has ? r.top_m : 0.0f;
+  b.center_m[i] = has ? static_cast<float>(r.center_m) : 0.0f;
+  b.width_m[i] = r.width_m;
+  b.depth_m[i] = has ? static_cast<float>(p.top_d[r.step] - p.hand.init_bite_m) : 0.0f;
+  b.score[i] = 0.0f;
+  b.sample_index[i] = sample;
+  b.cell_index[i] = cell;
+  b.flags[i] = static_cast<uint8_t>(r.flags | extra_flags);
+}
+
+void WriteEmpty(CandidateBatch& b, std::size_t i, uint32_t sample, uint32_t cell) {
+  b.sx[i] = b.sy[i] = b.sz[i] = 0.0f;
+  b.px[i] = b.py[i] = b.pz[i] = 0.0f;
+  for (int r = 0; r < 3; ++r) b.approach[r][i] = b.binormal[r][i] = b.axis[r][i] = 0.0f;
+  b.bottom_m[i] = b.top_m[i] = b.center_m[i] = b.width_m[i] = b.depth_m[i] = b.score[i] = 0.0f;
+  b.sample_index[i] = sample;
+  b.cell_index[i] = cell;
+  b.flags[i] = 0;
+}
+
+inline uint32_t CellIndex(const CandidateConfig& c, int ky, int iz, int finger) {
+  return static_cast<uint32_t>((ky * c.grid.num_orientations + iz) * c.grid.num_finger_placements +
+                               std::max(finger, 0));
+}
+
+inline bool Keep(const CandidateConfig& c, uint8_t flags, bool sample_ok) {
+  return (flags & cand::kValid) || (c.collision.keep_invalid && sample_ok);
+}
+
+// One sample: neighbourhood, LRF, every grid cell into slots [si * cells, (si + 1) * cells).
+void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
+                   const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
+                   uint32_t sample) {
+  const int cells = cfg.grid.num_cells();
+  const std::size_t base = si * static_cast<std::size_t>(cells);
+  CandidateBatch& slots = ws.slots;
+  const Vec3f s(cloud.x[sample], cloud.y[sample], cloud.z[sample]);
+  const float reach = hp.reach_m;
+
+  // Neighbourhood within reach (exact predicate, any backend gives the same set).
+  w.idx.clear();
+  w.d2.clear();
+  auto push = [&](uint32_t i, float d2) {
+    w.idx.push_back(i);
+    w.d2.push_back(d2);
+  };
+  switch (cfg.collision.backend) {
+    case NeighbourBackend::kGrid:
+      ws.grid.ForEachInRadius(s, reach, push);
+      break;
+    case NeighbourBackend::kEmbree:
+      ws.scene->ForEachInRadius(s, reach, push);
+      break;
+    case NeighbourBackend::kBruteForce: {
+      const float r2 = reach * reach;
+      for (std::size_t i = 0; i < cloud.n; ++i) {
+        const float d2 = SquaredDistance(cloud.x[i], cloud.y[i], cloud.z[i], s.x(), s.y(), s.z());
+        if (d2 <= r2) push(static_cast<uint32_t>(i), d2);
+      }
+      break;
+    }
+  }
+  const std::size_t n = w.idx.size();
+  ws.sample_nb[si] = static_cast<uint32_t>(n);
+  float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
+  float *nx = w.col[3].data(), *ny = w.col[4].data(), *nz = w.col[5].data();
+  const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
+  w.lrf.clear();
+  for (std::size_t q = 0; q < n; ++q) {
+    const uint32_t i = w.idx[q];
+    dx[q] = cloud.x[i] - s.x();
+    dy[q] = cloud.y[i] - s.y();
+    dz[q] = cloud.z[i] - s.z();
+    nx[q] = cloud.nx[i];
+    ny[q] = cloud.ny[i];
+    nz[q] = cloud.nz[i];
+    if (w.d2[q] <= nn_r2) w.lrf.push_back(i);
+  }
+  // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
+  std::sort(w.lrf.begin(), w.lrf.end());
+  Mat3 F;
+  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, w.lrf.data(), w.lrf.size(), F);
+  ws.sample_ok[si] = ok ? 1 : 0;
+  if (!ok) {
+    for (int c = 0; c < cells; ++c) WriteEmpty(slots, base + static_cast<std::size_t>(c), static_cast<uint32_t>(si), 0);
+    return;
+  }
+  const Neighbourhood nb{dx, dy, dz, nx, ny, nz, n};
+  HandScratch sc{w.x.data(), w.y.data(), w.cx.data(), w.cidx.data(),
+                 {w.label[0].data(), w.label[1].data(), w.label[2].data(), w.label[3].data(), w.label[4].data(),
+                  w.label[5].data()}};
+  float slab_axis[3] = {0, 0, 0};
+  std::size_t slab_n = 0;
+  bool slab_valid = false;
+  for (int ky = 0; ky < cfg.grid.num_y_rotations; ++ky) {
+    for (int iz = 0; iz < cfg.grid.num_orientations; ++iz) {
+      const int cell = ky * cfg.grid.num_orientations + iz;
+      const std::size_t slot = base + static_cast<std::size_t>(cell);
+      Mat3 R;
+      bool projected = false;
+      if (!CellRotation(cfg, plane, F, ky, iz, R, projected)) {  // dropped (§3.2.3)
+        WriteEmpty(slots, slot, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, -1));
+        continue;
+      }
+      const HandAxes ax = ToHandAxes(R);
+      Neighbourhood slab;
+      if (projected) {
+        const std::size_t m = CropToSlab(hp, ax.c, nb, w.pslab[0].data(), w.pslab[1].data(), w.pslab[2].data(),
+                                         w.pslab[3].data(), w.pslab[4].data(), w.pslab[5].data());
+        slab = {w.pslab[0].data(), w.pslab[1].data(), w.pslab[2].data(),
+                w.pslab[3].data(), w.pslab[4].data(), w.pslab[5].data(), m};
+      } else {
+        // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
+        // differs in any bit, so the result never depends on the sharing.
+        if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
+          slab_n = CropToSlab(hp, ax.c, nb, w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab[3].data(),
+                              w.slab[4].data(), w.slab[5].data());
+          slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
+          slab_valid = true;
+        }
+        slab = {w.slab[0].data(), w.slab[1].data(), w.slab[2].data(),
+                w.slab[3].data(), w.slab[4].data(), w.slab[5].data(), slab_n};
+      }
+      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
+      const HandResult r = EvaluateHand(hp, ax, slab, pl, sc);
+      WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
+                     projected ? cand::kProjected : 0);
+    }
+  }
+}
+
+void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
+                 const CandidateBatch& out) {
+  config.Validate("candidates.");
+  TONGS_CHECK(cloud.n == 0 || (cloud.x && cloud.y && cloud.z), "candidates: cloud has no positions (n = ", cloud.n,
+              ")");
+  TONGS_CHECK(cloud.n == 0 || (cloud.nx && cloud.ny && cloud.nz), "candidates: cloud has no normals (n = ", cloud.n,
+              ")");
+  TONGS_CHECK(!plane.valid || (plane.normal_up.allFinite() && std::isfinite(plane.offset_m) &&
+                               std::abs(plane.normal_up.norm() - 1.0f) < 1e-3f),
+              "candidates: support plane must have a finite unit normal, got normal (", plane.normal_up.x(), ", ",
+              plane.normal_up.y(), ", ", plane.normal_up.z(), ") offset ", plane.offset_m);
+  TONGS_CHECK(out.capacity() >= config.max_candidates(), "candidates: output capacity ", out.capacity(),
+              " < num_samples x cells = ", config.max_candidates());
+}
+
+}  // namespace
+
+void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
+                          std::span<const uint32_t> samples, const Executor& exec, CandidateWorkspace& workspace,
+                          CandidateBatch& out, CandidateStats* stats) {
+  CheckInputs(config, cloud, plane, out);
+  for (uint32_t i : samples) TONGS_CHECK(i < cloud.n, "candidates: sample index ", i, " >= cloud size ", cloud.n);
+  CandidateWorkspace::Impl& ws = workspace.impl();
+  // Grows only when the config or the cloud outgrow the reservation (first frames).
+  if (ws.slots.capacity() < config.max_candidates() || ws.max_points < cloud.n ||
+      ws.workers.size() < static_cast<std::size_t>(exec.threads()) + 1 || ws.sample_ok.size() < samples.size() ||
+      (config.collision.backend == NeighbourBackend::kEmbree && !ws.device))
+    workspace.Reserve(config, std::max(ws.max_points, cloud.n), std::max(exec.threads(), 1));
+
+  const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
+  // Per-frame neighbour index over the cloud.
+  if (config.collision.backend == NeighbourBackend::kGrid) ws.grid.Build(cloud, hp.reach_m * 0.5f);
+  if (config.collision.backend == NeighbourBackend::kEmbree) ws.scene->Build(cloud);
+
+  const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));
+  const int cells = config.grid.num_cells();
+  ws.slots.Resize(ns * static_cast<std::size_t>(cells));
+  exec.ForEach(ns, static_cast<std::size_t>(config.grain), [&](std::size_t b, std::size_t e) {
+    const std::size_t wi = ws.Acquire();
+    for (std::size_t si = b; si < e; ++si) ProcessSample(config, hp, cloud, plane, ws, *ws.workers[wi], si, samples[si]);
+    ws.Release(wi);
+  });
+
+  // Ordered compaction (serial, in slot order).
+  std::size_t k = 0;
+  CandidateStats st;
+  st.samples = ns;
+  for (std::size_t si = 0; si < ns; ++si) {
+    st.frames += ws.sample_ok[si];
+    st.neighbours += ws.sample_nb[si];
+    if (ws.sample_ok[si]) st.evaluated += static_cast<std::size_t>(cells);
+    for (int c = 0; c < cells; ++c) {
+      const std::size_t slot = si * static_cast<std::size_t>(cells) + static_cast<std::size_t>(c);
+      const uint8_t f = ws.slots.flags[slot];
+      st.valid += (f & cand::kValid) ? 1 : 0;
+      st.projected += (f & cand::kProjected) ? 1 : 0;
+      if (Keep(config, f, ws.sample_ok[si])) {
+        out.CopyFrom(k, ws.slots, slot);
+        ++k;
+      }
+    }
+  }
+  out.Resize(k);
+  if (stats) *stats = st;
+}
+
+void GenerateCandidates(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
+                        uint64_t seed, const Executor& exec, CandidateWorkspace& workspace, CandidateBatch& out,
+                        CandidateStats* stats) {
+  CheckInputs(config, cloud, plane, out);
+  CandidateWorkspace::Impl& ws = workspace.impl();
+  if (ws.samples.size() < static_cast<std::size_t>(config.sampler.num_samples) || ws.max_points < cloud.n)
+    workspace.Reserve(config, std::max(ws.max_points, cloud.n), std::max(exec.threads(), 1));
+  const std::size_t k = SampleIndices(config.sampler, cloud, plane, seed, ws.sampler,
+                                      std::span<uint32_t>(ws.samples.data(), ws.samples.size()));
+  ws.num_drawn = k;
+  GenerateCandidatesAt(config, cloud, plane, std::span<const uint32_t>(ws.samples.data(), k), exec, workspace, out,
+                       stats);
+}
+
+void GenerateCandidatesReference(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
+                                 std::span<const uint32_t> samples, CandidateBatch& out) {
+  CheckInputs(config, cloud, plane, out);
+  const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
+  const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));
+  CandidateBatch one;
+  one.Reserve(1);
+  one.Resize(1);
+  std::size_t k = 0;
+  const float nn_r = static_cast<float>(config.frames.nn_radius_m);
+  for (std::size_t si = 0; si < ns; ++si) {
+    const uint32_t sample = samples[si];
+    const Vec3f s(cloud.x[sample], cloud.y[sample], cloud.z[sample]);
+    std::vector<uint32_t> lrf;
+    RadiusSearchBruteForce(cloud, s, nn_r, lrf);
+    Mat3 F;
+    const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf.data(), lrf.size(), F);
+    if (!ok) continue;
+    for (int ky = 0; ky < config.grid.num_y_rotations; ++ky) {
+      for (int iz = 0; iz < config.grid.num_orientations; ++iz) {
+        Mat3 R;
+        bool projected = false;
+        if (!CellRotation(config, plane, F, ky, iz, R, projected)) {
+          WriteEmpty(one, 0, static_cast<uint32_t>(si), CellIndex(config, ky, iz, -1));
+        } else {
+          const HandAxes ax = ToHandAxes(R);
+          const HandResult r = EvaluateHandReference(hp, ax, s, cloud, MakeHandPlane(hp, plane, ax, s));
+          WriteCandidate(one, 0, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(config, ky, iz, r.finger),
+                         projected ? cand::kProjected : 0);
+        }
+        if (Keep(config, one.flags[0], true)) {
+          out.CopyFrom(k, one, 0);
+          ++k;
+        }
+      }
+    }
+  }
+  out.Resize(k);
+}
+
+}  // namespace tongs

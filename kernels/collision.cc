@@ -1,0 +1,374 @@
+#include "kernels/collision.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "geometry/error.h"
+#include "kernels/candidate_batch.h"
+#include "kernels/sampler.h"
+
+namespace tongs {
+
+void CollisionConfig::Validate(std::string_view prefix) const {
+  TONGS_CHECK(depth_step_m > 0 && std::isfinite(depth_step_m), prefix, "depth_step_m must be > 0, got ",
+              depth_step_m);
+  TONGS_CHECK(std::isfinite(plane_clearance_m), prefix, "plane_clearance_m must be finite, got ",
+              plane_clearance_m);
+}
+
+HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSearchConfig& grid,
+                                      const CollisionConfig& collision, const AntipodalConfig& antipodal) {
+  HandSearchParams p;
+  const HandGeometry& h = gripper.hand;
+  p.hand = h;
+  p.antipodal = antipodal;
+  p.depth_mode = collision.depth_mode;
+  p.check_plane = collision.check_support_plane;
+  p.plane_clearance_m = static_cast<float>(collision.plane_clearance_m);
+  p.half_height_m = static_cast<float>(h.height_m);
+  p.depth_m = static_cast<float>(h.depth_m);
+  p.num_fingers = std::clamp(grid.num_finger_placements, 1, HandSearchParams::kMaxFingers);
+
+  // Depth steps: GPD finger_hand.cpp deepenHand: for (d = init + step; d <= depth; d += step),
+  // in double, so the last step is 0.05999999999999999 for the default hand.
+  int k = 0;
+  double t = h.init_bite_m;
+  p.top_d[k++] = t;
+  for (t = h.init_bite_m + collision.depth_step_m; t <= h.depth_m && k < HandSearchParams::kMaxSteps;
+       t += collision.depth_step_m)
+    p.top_d[k++] = t;
+  p.num_steps = k;
+  for (int i = 0; i < k; ++i) {
+    p.top[i] = static_cast<float>(p.top_d[i]);
+    p.bottom[i] = static_cast<float>(p.top_d[i] - h.depth_m);
+  }
+
+  // Query ball. GPD (hand_search.cpp): max(outer - fw, depth, height / 2). Covering radius: the
+  // farthest corner of any finger / closing box over all placements and depth steps.
+  const double gpd_reach = std::max({h.outer_diameter_m - h.finger_width_m, h.depth_m, h.height_m / 2.0});
+  const double max_x = std::max(std::abs(h.init_bite_m - h.depth_m), std::abs(p.top_d[k - 1]));
+  const double max_y = std::max(h.outer_diameter_m - h.finger_width_m, h.outer_diameter_m);
+  const double cover = std::sqrt(max_x * max_x + max_y * max_y + h.height_m * h.height_m);
+  p.reach_m = static_cast<float>(collision.cover_hand_volume ? cover : gpd_reach);
+
+  for (int j = 0; j < p.num_fingers; ++j) {
+    const double o = FingerPlacementOffset(h, j, p.num_fingers);
+    const HandVolumes v = MakeHandVolumes(h, o, h.init_bite_m, p.reach_m);
+    p.offset[j] = o;
+    p.left_lo[j] = v.left_finger.lo[1];
+    p.left_hi[j] = v.left_finger.hi[1];
+    p.right_lo[j] = v.right_finger.lo[1];
+    p.right_hi[j] = v.right_finger.hi[1];
+    p.close_lo[j] = v.closing.lo[1];
+    p.close_hi[j] = v.closing.hi[1];
+    // GPD: center = (left + right) / 2 of the closing region, in double.
+    const double left = (o - h.outer_diameter_m + h.finger_width_m) + h.finger_width_m;
+    p.center[j] = 0.5 * (left + o);
+  }
+  return p;
+}
+
+HandAxes ToHandAxes(const Mat3& R) {
+  HandAxes a;
+  for (int r = 0; r < 3; ++r) {
+    a.a[r] = static_cast<float>(R(r, 0));
+    a.b[r] = static_cast<float>(R(r, 1));
+    a.c[r] = static_cast<float>(R(r, 2));
+  }
+  return a;
+}
+
+HandPlane MakeHandPlane(const HandSearchParams& p, const SupportPlane& plane, const HandAxes& R, const Vec3f& s) {
+  HandPlane hp;
+  if (!p.check_plane || !plane.valid) return hp;
+  hp.active = true;
+  hp.h0 = plane.Height(s.x(), s.y(), s.z());
+  const float nx = plane.normal_up.x(), ny = plane.normal_up.y(), nz = plane.normal_up.z();
+  hp.g[0] = R.a[0] * nx + R.a[1] * ny + R.a[2] * nz;
+  hp.g[1] = R.b[0] * nx + R.b[1] * ny + R.b[2] * nz;
+  hp.g[2] = R.c[0] * nx + R.c[1] * ny + R.c[2] * nz;
+  return hp;
+}
+
+namespace {
+
+// Hand-frame coordinate of d along axis e: the ONE float expression every path uses.
+inline float Dot(const float e[3], float dx, float dy, float dz) { return e[0] * dx + e[1] * dy + e[2] * dz; }
+
+// Lowest point of a closed box [lo, hi] (hand frame) above the plane, separably per axis.
+inline bool PlaneHitsBox(const HandPlane& hp, float clearance, float x0, float x1, float y0, float y1, float z0,
+                         float z1) {
+  const float m = hp.h0 + std::min(hp.g[0] * x0, hp.g[0] * x1) + std::min(hp.g[1] * y0, hp.g[1] * y1) +
+                  std::min(hp.g[2] * z0, hp.g[2] * z1);
+  return m < clearance;
+}
+
+// Physical boxes of placement j at depth step k (fingers over [bottom, top], palm body behind).
+inline bool PlaneHitsHand(const HandSearchParams& p, const HandPlane& hp, int j, int k) {
+  if (!hp.active) return false;
+  const float h = p.half_height_m, t = p.top[k], b = p.bottom[k];
+  const float palm_lo = static_cast<float>(p.top_d[k] - p.hand.depth_m - p.hand.palm_thickness_m);
+  const float c = p.plane_clearance_m;
+  return PlaneHitsBox(hp, c, b, t, p.left_lo[j], p.left_hi[j], -h, h) ||
+         PlaneHitsBox(hp, c, b, t, p.right_lo[j], p.right_hi[j], -h, h) ||
+         PlaneHitsBox(hp, c, palm_lo, b, p.left_lo[j], p.right_hi[j], -h, h);
+}
+
+inline int MiddleOf(const int* list, int count) { return list[(count + 1) / 2 - 1]; }  // ceil(c/2.0) - 1
+
+// Antipodal flags from an AntipodalLabel.
+inline uint8_t AntipodalFlags(AntipodalLabel l) {
+  if (l == AntipodalLabel::kFull) return cand::kAntipodal | cand::kHalfAntipodal;
+  if (l == AntipodalLabel::kHalf) return cand::kHalfAntipodal;
+  return 0;
+}
+
+}  // namespace
+
+std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx, float* sdy,
+                       float* sdz, float* snx, float* sny, float* snz) {
+  const float h = p.half_height_m, nh = -p.half_height_m;
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < nb.n; ++i) {
+    const float dx = nb.dx[i], dy = nb.dy[i], dz = nb.dz[i];
+    const float z = Dot(c, dx, dy, dz);
+    sdx[m] = dx;
+    sdy[m] = dy;
+    sdz[m] = dz;
+    snx[m] = nb.nx[i];
+    sny[m] = nb.ny[i];
+    snz[m] = nb.nz[i];
+    m += (z > nh && z < h) ? 1 : 0;  // branch-free compaction
+  }
+  return m;
+}
+
+HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
+                        const HandPlane& plane, const HandScratch& sc) {
+  HandResult res;
+  const std::size_t n = slab.n;
+  if (n == 0) return res;
+  float* __restrict x = sc.x;
+  float* __restrict y = sc.y;
+  // Pass 1: hand-frame approach / binormal coordinates and the lowest approach coordinate.
+  float min_x = std::numeric_limits<float>::infinity();
+  for (std::size_t i = 0; i < n; ++i) {
+    const float xi = Dot(R.a, slab.dx[i], slab.dy[i], slab.dz[i]);
+    x[i] = xi;
+    y[i] = Dot(R.b, slab.dx[i], slab.dy[i], slab.dz[i]);
+    min_x = xi < min_x ? xi : min_x;
+  }
+  const float t0 = p.top[0];
+  if (min_x < p.bottom[0]) {  // palm collides at the initial bite: the whole orientation fails
+    res.flags = cand::kCollides;
+    return res;
+  }
+  if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
+
+  // Pass 2: per placement, the lowest approach coordinate of a point inside either finger. A
+  // point lies in at most one left and one right interval (placement spacing > finger width);
+  // the candidate index comes from a floor and is confirmed by the exact strict test.
+  const int nf = p.num_fingers;
+  float fmin[HandSearchParams::kMaxFingers];
+  for (int j = 0; j < nf; ++j) fmin[j] = std::numeric_limits<float>::infinity();
+  const float x_cut = p.top[p.num_steps - 1];
+  const double span = p.hand.placement_span_m();
+  const float inv_step = nf > 1 ? static_cast<float>((nf - 1) / span) : 0.0f;
+  const float fspan = static_cast<float>(span);
+  const bool spaced = nf > 1 && span / (nf - 1) > p.hand.finger_width_m * 1.0001;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float xi = x[i];
+    if (!(xi < x_cut)) continue;
+    const float yi = y[i];
+    if (spaced) {
+      const int cr = static_cast<int>(std::floor(yi * inv_step));
+      const int cl = static_cast<int>(std::floor((yi + fspan) * inv_step));
+      for (int j = cr; j <= cr + 1; ++j)
+        if (j >= 0 && j < nf && yi > p.right_lo[j] && yi < p.right_hi[j] && xi < fmin[j]) fmin[j] = xi;
+      for (int j = cl; j <= cl + 1; ++j)
+        if (j >= 0 && j < nf && yi > p.left_lo[j] && yi < p.left_hi[j] && xi < fmin[j]) fmin[j] = xi;
+    } else {
+      for (int j = 0; j < nf; ++j)
+        if (((yi > p.right_lo[j] && yi < p.right_hi[j]) || (yi > p.left_lo[j] && yi < p.left_hi[j])) && xi < fmin[j])
+          fmin[j] = xi;
+    }
+  }
+  int feasible[HandSearchParams::kMaxFingers];
+  int count = 0;
+  for (int j = 0; j < nf; ++j)
+    if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+  if (count == 0) {
+    res.flags = cand::kCollides;
+    return res;
+  }
+  const int jm = MiddleOf(feasible, count);
+  const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
+
+  // Closing-interval points (y strictly between the fingers), for depth counts and the region.
+  float* __restrict cx = sc.cx;
+  uint32_t* __restrict cidx = sc.cidx;
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float yi = y[i];
+    if (yi > cl_lo && yi < cl_hi && x[i] < x_cut) {
+      cx[m] = x[i];
+      cidx[m] = static_cast<uint32_t>(i);
+      ++m;
+    }
+  }
+  auto closing_count = [&](int k) {
+    const float b = p.bottom[k], t = p.top[k];
+    uint32_t c = 0;
+    for (std::size_t q = 0; q < m; ++q) c += (cx[q] > b && cx[q] < t) ? 1u : 0u;
+    return c;
+  };
+
+  // Approach depth: GPD deepens while the chosen placement stays free; HCR'18 §3.2.4 also stops
+  // when a step brings no new point into the closing region.
+  int k = 0;
+  uint32_t cnt = p.depth_mode == DepthMode::kConservative ? closing_count(0) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    const float t = p.top[kk];
+    if (min_x < p.bottom[kk] || fmin[jm] < t || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (p.depth_mode == DepthMode::kConservative) {
+      const uint32_t c = closing_count(kk);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+
+  // Closing region at the final depth: count, width and (hand-frame) points for the label.
+  const float b = p.bottom[k], t = p.top[k];
+  float ymin = std::numeric_limits<float>::infinity(), ymax = -std::numeric_limits<float>::infinity();
+  uint32_t c = 0;
+  for (std::size_t q = 0; q < m; ++q) {
+    if (cx[q] > b && cx[q] < t) {
+      const float yi = y[cidx[q]];
+      ymin = yi < ymin ? yi : ymin;
+      ymax = yi > ymax ? yi : ymax;
+      cidx[c++] = cidx[q];
+    }
+  }
+  res.closing_count = c;
+  if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+  res.width_m = ymax - ymin;
+  res.flags = cand::kValid;
+
+  // Antipodal label over the closing region, normals and points in the hand frame.
+  float *lx = sc.label[0], *ly = sc.label[1], *lz = sc.label[2];
+  float *lnx = sc.label[3], *lny = sc.label[4], *lnz = sc.label[5];
+  for (uint32_t q = 0; q < c; ++q) {
+    const uint32_t i = cidx[q];
+    lx[q] = x[i];
+    ly[q] = y[i];
+    lz[q] = Dot(R.c, slab.dx[i], slab.dy[i], slab.dz[i]);
+    lnx[q] = Dot(R.a, slab.nx[i], slab.ny[i], slab.nz[i]);
+    lny[q] = Dot(R.b, slab.nx[i], slab.ny[i], slab.nz[i]);
+    lnz[q] = Dot(R.c, slab.nx[i], slab.ny[i], slab.nz[i]);
+  }
+  res.flags |= AntipodalFlags(AntipodalGrasp(p.antipodal, lx, ly, lz, lnx, lny, lnz, c));
+  return res;
+}
+
+HandResult EvaluateHandReference(const HandSearchParams& p, const HandAxes& R, const Vec3f& s, const CloudView& cloud,
+                                 const HandPlane& plane) {
+  // Every point of the cloud in the query ball, in the hand frame.
+  struct P {
+    float x, y, z, nx, ny, nz;
+  };
+  std::vector<P> pts;
+  const float r2 = p.reach_m * p.reach_m;
+  for (std::size_t i = 0; i < cloud.n; ++i) {
+    const float dx = cloud.x[i] - s.x(), dy = cloud.y[i] - s.y(), dz = cloud.z[i] - s.z();
+    if (!(dx * dx + dy * dy + dz * dz <= r2)) continue;
+    P q;
+    q.x = Dot(R.a, dx, dy, dz);
+    q.y = Dot(R.b, dx, dy, dz);
+    q.z = Dot(R.c, dx, dy, dz);
+    q.nx = Dot(R.a, cloud.nx[i], cloud.ny[i], cloud.nz[i]);
+    q.ny = Dot(R.b, cloud.nx[i], cloud.ny[i], cloud.nz[i]);
+    q.nz = Dot(R.c, cloud.nx[i], cloud.ny[i], cloud.nz[i]);
+    pts.push_back(q);
+  }
+  auto any_in = [&](const HandBox& box) {
+    for (const P& q : pts)
+      if (box.ContainsOpen(q.x, q.y, q.z)) return true;
+    return false;
+  };
+  auto volumes = [&](int j, int k) { return MakeHandVolumes(p.hand, p.offset[j], p.top_d[k], p.reach_m); };
+  // Placement j is feasible at step k: palm and both fingers free, something below the tips,
+  // hand boxes above the support plane (GPD finger_hand.cpp evaluateFingers).
+  auto feasible = [&](int j, int k) {
+    const HandVolumes v = volumes(j, k);
+    HandBox below_top = v.palm;
+    below_top.hi[0] = v.left_finger.hi[0];
+    return !any_in(v.palm) && any_in(below_top) && !any_in(v.left_finger) && !any_in(v.right_finger) &&
+           !PlaneHitsHand(p, plane, j, k);
+  };
+  auto closing = [&](int j, int k) {
+    const HandBox cb = volumes(j, k).closing;
+    uint32_t c = 0;
+    for (const P& q : pts) c += cb.ContainsOpen(q.x, q.y, q.z) ? 1u : 0u;
+    return c;
+  };
+
+  HandResult res;
+  int list[HandSearchParams::kMaxFingers];
+  int count = 0;
+  for (int j = 0; j < p.num_fingers; ++j)
+    if (feasible(j, 0)) list[count++] = j;
+  if (count == 0) {
+    // A collision unless simply nothing lies below the fingertips (then: no grasp, no collision).
+    const HandVolumes v = volumes(0, 0);
+    HandBox below_top = v.palm;  // the palm's half space extended to the fingertips
+    below_top.hi[0] = v.left_finger.hi[0];
+    res.flags = any_in(below_top) ? cand::kCollides : 0;
+    return res;
+  }
+  const int jm = MiddleOf(list, count);
+  int k = 0;
+  uint32_t cnt = closing(jm, 0);
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (!feasible(jm, kk)) break;
+    if (p.depth_mode == DepthMode::kConservative) {
+      const uint32_t c = closing(jm, kk);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+  const HandBox cb = volumes(jm, k).closing;
+  std::vector<float> lx, ly, lz, lnx, lny, lnz;
+  for (const P& q : pts) {
+    if (!cb.ContainsOpen(q.x, q.y, q.z)) continue;
+    lx.push_back(q.x);
+    ly.push_back(q.y);
+    lz.push_back(q.z);
+    lnx.push_back(q.nx);
+    lny.push_back(q.ny);
+    lnz.push_back(q.nz);
+  }
+  res.closing_count = static_cast<uint32_t>(lx.size());
+  if (lx.empty()) return res;
+  const auto [mn, mx] = std::minmax_element(ly.begin(), ly.end());
+  res.width_m = *mx - *mn;
+  res.flags = cand::kValid | AntipodalFlags(AntipodalGrasp(p.antipodal, lx.data(), ly.data(), lz.data(), lnx.data(),
+                                                           lny.data(), lnz.data(), lx.size()));
+  return res;
+}
+
+}  // namespace tongs
