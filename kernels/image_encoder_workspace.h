@@ -1,0 +1,71 @@
+// EncoderWorkspace::Impl: the encoder's preallocated scratch (per-slot buffers, grouping of
+// candidates by sample). Internal to image_encoder*.cc.
+#pragma once
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "geometry/aligned.h"
+#include "kernels/image_encoder.h"
+
+namespace tongs {
+
+struct EncoderWorkspace::Impl {
+  /// Scratch of one running task; slots are handed out through a lock-free bit mask.
+  struct Slot {
+    // Neighbourhood of the current sample, gathered once per group (double, SoA).
+    AlignedVec<double> px, py, pz, nx, ny, nz;
+    AlignedVec<double> h0, h1, h2;  // hand-frame coordinates of every neighbour (current hand)
+    // Neighbours inside the image box: unit coordinates, cells, |normal| (float).
+    AlignedVec<double> u[3];
+    AlignedVec<uint8_t> cell[3];
+    AlignedVec<float> an[3];
+    std::size_t n_in = 0;
+    // Per-view cell state (GPD's float32 images), zeroed as the view is finalised.
+    AlignedVec<float> nstate;        // 3 x kPlane, AoS (v0, v1, v2) per pixel
+    AlignedVec<float> dcount, davg;  // kPlane each, indexed by pixel
+    AlignedVec<float> scount, savg;  // 3 views x kPlane (shadow is accumulated for all views at once)
+    AlignedVec<float> planes, tmp;   // 5 x kPlane dilated planes, kPlane scratch
+    // Shadow voxel bitmap over a region of the world voxel grid: rows of (ix, iy), words along iz.
+    AlignedVec<uint64_t> bitmap;
+  };
+
+  std::vector<Slot> slots;
+  std::atomic<uint64_t> free_mask{0};
+  // Grouping by sample (counting sort, ordered): members of group g are
+  // members[group_offsets[g] .. group_offsets[g+1]), candidate order kept.
+  AlignedVec<uint32_t> group_offsets, group_sample, members, sample_count;
+  std::vector<HandPose> poses;  // widened CandidateBatch poses
+
+  // Sizes the slots were built for.
+  int max_neighbours = 0;
+  int bitmap_axis = 0;   // voxels per region axis the bitmap holds
+  int bitmap_words = 0;  // 64-bit words per (ix, iy) row
+  double voxel_m = 0;
+  ImageGeometry geometry;
+  double jitter_reach_m = 0;
+
+  void Reserve(const ImageEncoderConfig& config, int n_slots);
+  void ReserveCandidates(std::size_t candidates, std::size_t samples);
+  void ReservePoses(std::size_t n) {
+    if (poses.size() < n) poses.resize(n);
+  }
+  bool Fits(const ImageEncoderConfig& config) const;
+  int Acquire();
+  void Release(int slot);
+};
+
+namespace encoder_detail {
+/// The fast path (image_encoder_fast.cc); inputs already validated.
+void EncodeFast(const EncoderInputs& in, std::span<const HandPose> poses,
+                const ImageEncoderConfig& config, EncoderWorkspace::Impl& ws, const Executor& exec,
+                ImageBatch& out);
+/// True when the CPU runs the fast path's AVX2+FMA code (always true off x86).
+bool CpuHasFma();
+/// Voxels per axis a single hand's shadow region can span (sizes the bitmap).
+int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s);
+}  // namespace encoder_detail
+
+}  // namespace tongs
