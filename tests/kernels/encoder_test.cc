@@ -1,0 +1,225 @@
+// Image encoder: fast path == reference (byte for byte), thread-count independence, the shadow's
+// box restriction is exact, invalid candidates, input validation, the jitter's normal law.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "encoder_npy.h"
+#include "encoder_synthetic.h"
+#include "geometry/error.h"
+#include "geometry/exec.h"
+#include "kernels/image_encoder.h"
+#include "kernels/image_encoder_internal.h"
+
+namespace tongs {
+namespace {
+
+std::size_t DifferingBytes(const ImageBatch& a, const ImageBatch& b, std::size_t n) {
+  std::size_t d = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t k = 0; k < ImageBatch::kBytes; ++k) d += a.image(i)[k] != b.image(i)[k];
+  return d;
+}
+
+ImageBatch RunFast(const EncoderInputs& in, std::span<const HandPose> poses, const ImageEncoderConfig& cfg,
+                   Backend backend, int threads) {
+  Executor exec(backend, threads);
+  EncoderWorkspace ws(cfg, threads);
+  ImageBatch out;
+  out.Reserve(poses.size());
+  EncodeImages(in, poses, cfg, ws, exec, out);
+  return out;
+}
+
+ImageBatch RunRef(const EncoderInputs& in, std::span<const HandPose> poses, const ImageEncoderConfig& cfg) {
+  ImageBatch out;
+  out.Reserve(poses.size());
+  EncodeImagesReference(in, poses, cfg, out);
+  return out;
+}
+
+const test::SyntheticEncoderScene& Scene() {
+  static const test::SyntheticEncoderScene s = test::MakeSyntheticEncoderScene(6, 5, 17, /*with_invalid=*/true);
+  return s;
+}
+
+class EncoderModes : public testing::TestWithParam<ShadowMode> {};
+
+// The box-restricted bitmap shadow equals the full shadow (every draw, sorted set) of the
+// reference: not "close", identical, on GPD's hands and on the synthetic scene.
+TEST_P(EncoderModes, FastEqualsReferenceOnGpdHands) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  ImageEncoderConfig cfg;
+  cfg.shadow.mode = GetParam();
+  // 24 of the 64 hands keep the reference's full shadow affordable in a unit test.
+  std::span<const HandPose> poses(d.poses.data(), 24);
+  const ImageBatch ref = RunRef(d.inputs(), poses, cfg);
+  const ImageBatch fast = RunFast(d.inputs(), poses, cfg, Backend::kSerial, 1);
+  EXPECT_EQ(DifferingBytes(ref, fast, poses.size()), 0u);
+}
+
+TEST_P(EncoderModes, FastEqualsReferenceOnSyntheticScene) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  cfg.shadow.mode = GetParam() == ShadowMode::kGiven ? ShadowMode::kNone : GetParam();
+  const ImageBatch ref = RunRef(s.inputs(), s.poses, cfg);
+  const ImageBatch fast = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  EXPECT_EQ(DifferingBytes(ref, fast, s.poses.size()), 0u);
+}
+
+INSTANTIATE_TEST_SUITE_P(Shadow, EncoderModes,
+                         testing::Values(ShadowMode::kGenerate, ShadowMode::kGiven, ShadowMode::kNone));
+
+// Hands of one sample spread so far apart that their union region exceeds the bitmap: the
+// per-hand fallback must give the same bytes.
+TEST(Encoder, WideSpreadFallsBackPerHandAndStaysExact) {
+  const auto s = test::MakeSyntheticEncoderScene(3, 6, 5, false, /*spread_m=*/0.25);
+  ImageEncoderConfig cfg;
+  const ImageBatch ref = RunRef(s.inputs(), s.poses, cfg);
+  const ImageBatch fast = RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1);
+  EXPECT_EQ(DifferingBytes(ref, fast, s.poses.size()), 0u);
+}
+
+TEST(Encoder, IdenticalForEveryBackendAndThreadCount) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  const ImageBatch a = RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1);
+  const ImageBatch b = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 1);
+  const ImageBatch c = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  EXPECT_EQ(DifferingBytes(a, b, s.poses.size()), 0u);
+  EXPECT_EQ(DifferingBytes(a, c, s.poses.size()), 0u);
+}
+
+TEST(Encoder, CandidateBatchEntryMatchesWidenedPoses) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  Executor exec(Backend::kTbb, 2);
+  EncoderWorkspace ws(cfg, 2);
+  ImageBatch from_batch, from_poses;
+  from_batch.Reserve(s.batch.size);
+  from_poses.Reserve(s.batch.size);
+  EncodeImages(s.inputs(), s.batch, cfg, ws, exec, from_batch);
+  std::vector<HandPose> widened;
+  for (std::size_t i = 0; i < s.batch.size; ++i) widened.push_back(HandPoseFromBatch(s.batch, i));
+  EncodeImages(s.inputs(), widened, cfg, ws, exec, from_poses);  // same workspace, reused
+  EXPECT_EQ(from_batch.size, s.batch.size);
+  EXPECT_EQ(DifferingBytes(from_batch, from_poses, s.batch.size), 0u);
+}
+
+TEST(Encoder, InvalidCandidatesGetZeroImagesAndValidOnesAreNotEmpty) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  ImageBatch out;
+  out.Reserve(s.poses.size());
+  std::memset(out.data.data(), 0xAB, out.data.size());
+  Executor exec(Backend::kTbb, 2);
+  EncoderWorkspace ws(cfg, 2);
+  EncodeImages(s.inputs(), s.poses, cfg, ws, exec, out);
+  int invalid = 0;
+  for (std::size_t i = 0; i < s.poses.size(); ++i) {
+    std::size_t nz = 0;
+    for (std::size_t k = 0; k < ImageBatch::kBytes; ++k) nz += out.image(i)[k] != 0;
+    if (!s.poses[i].valid) {
+      ++invalid;
+      EXPECT_EQ(nz, 0u) << i;
+    } else {
+      EXPECT_GT(nz, 1000u) << i;  // a hand on the ball sees points in every view
+    }
+  }
+  EXPECT_GT(invalid, 0);
+}
+
+TEST(Encoder, SeedChangesOnlyTheShadowChannels) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  const ImageBatch a = RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1);
+  cfg.shadow.seed += 1;
+  const ImageBatch b = RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1);
+  std::size_t shadow_diff = 0, other_diff = 0;
+  for (std::size_t i = 0; i < s.poses.size(); ++i)
+    for (int c = 0; c < 15; ++c)
+      for (int k = 0; k < 3600; ++k) {
+        const bool d = a.image(i)[c * 3600 + k] != b.image(i)[c * 3600 + k];
+        (c % 5 == 4 ? shadow_diff : other_diff) += d;
+      }
+  EXPECT_EQ(other_diff, 0u);
+  EXPECT_GT(shadow_diff, 0u);
+}
+
+TEST(Encoder, ValidatesInputs) {
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  Executor exec(Backend::kTbb, 2);
+  EncoderWorkspace ws(cfg, 2);
+  ImageBatch out;
+  out.Reserve(s.poses.size());
+  {
+    ImageEncoderConfig bad = cfg;
+    bad.geometry.depth_m = -1;
+    try {
+      EncodeImages(s.inputs(), s.poses, bad, ws, exec, out);
+      FAIL() << "no error";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("geometry.depth_m"), std::string::npos) << e.what();
+    }
+  }
+  {
+    std::vector<uint32_t> idx = s.nn_indices;
+    idx[5] = static_cast<uint32_t>(s.cloud.size());
+    EncoderInputs in = s.inputs();
+    in.neighbours.indices = idx;
+    EXPECT_THROW(EncodeImages(in, s.poses, cfg, ws, exec, out), Error);
+  }
+  {
+    std::vector<HandPose> poses = s.poses;
+    poses[0].sample_index = 99;
+    EXPECT_THROW(EncodeImages(s.inputs(), poses, cfg, ws, exec, out), Error);
+    poses = s.poses;
+    poses[1].R(0, 0) = NAN;
+    EXPECT_THROW(EncodeImages(s.inputs(), poses, cfg, ws, exec, out), Error);
+  }
+  {
+    EncoderWorkspace small(cfg, 1);
+    EXPECT_THROW(EncodeImages(s.inputs(), s.poses, cfg, small, exec, out), Error);
+  }
+  {
+    ImageBatch tiny;
+    tiny.Reserve(1);
+    EXPECT_THROW(EncodeImages(s.inputs(), s.poses, cfg, ws, exec, tiny), Error);
+  }
+  {
+    ImageEncoderConfig given = cfg;
+    given.shadow.mode = ShadowMode::kGiven;  // no shadow lists supplied
+    EXPECT_THROW(EncodeImages(s.inputs(), s.poses, given, ws, exec, out), Error);
+  }
+}
+
+// The jitter's normal law (ziggurat on counter-based bits): moments and tail mass of N(0,1).
+TEST(Encoder, ZigguratDrawsAreStandardNormal) {
+  const encoder_detail::DrawStream st(123, 456);
+  const int n = 400000;
+  double m1 = 0, m2 = 0, m4 = 0;
+  int beyond1 = 0, beyond2 = 0, beyond3 = 0;
+  for (int i = 0; i < n; ++i) {
+    const double g = encoder_detail::ZigguratNormal(st, static_cast<uint64_t>(i), 8.0);
+    m1 += g;
+    m2 += g * g;
+    m4 += g * g * g * g;
+    beyond1 += std::fabs(g) > 1;
+    beyond2 += std::fabs(g) > 2;
+    beyond3 += std::fabs(g) > 3;
+  }
+  m1 /= n;
+  m2 /= n;
+  m4 /= n;
+  EXPECT_NEAR(m1, 0.0, 0.01);
+  EXPECT_NEAR(m2, 1.0, 0.01);
+  EXPECT_NEAR(m4, 3.0, 0.06);
+  EXPECT_NEAR(double(beyond1) / n, 0.3173, 0.004);
+  EXPECT_NEAR(double(beyond2) / n, 0.0455, 0.0015);
+  EXPECT_NEAR(double(beyond3) / n, 0.0027, 0.0004);
+}
+
+}  // namespace
+}  // namespace tongs
