@@ -154,7 +154,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
   for (std::size_t j = 0; j < m; ++j) {
     const uint8_t* img = images + (b + j) * stride;
     if (precision == static_cast<int>(Precision::kInt8)) {
-      Conv1Int8(P, img, s, vnni != 0);
+      Conv1Int8(P, img, s, vnni != 0, /*interleave=*/true);
     } else {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
@@ -200,6 +200,29 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
   }
 }
 
+// One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
+// layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
+void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int vnni, int reps) {
+  const bool int8 = precision == static_cast<int>(Precision::kInt8);
+  for (int r = 0; r < reps; ++r) {
+    if (layer == 1) {
+      if (int8) {
+        Conv1Int8(P, s.q1.data(), s, vnni != 0, /*interleave=*/false);
+      } else {
+        ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+      }
+    } else if (layer == 2) {
+      if (int8) {
+        Conv2Int8(P, s, vnni != 0);
+      } else {
+        ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
+      }
+    } else {
+      Ip1(P, s.feat.data(), s.hid.data(), kMaxGrain);
+    }
+  }
+}
+
 }  // namespace HWY_NAMESPACE
 }  // namespace nn_internal
 }  // namespace tongs
@@ -209,6 +232,13 @@ HWY_AFTER_NAMESPACE();
 namespace tongs {
 namespace nn_internal {
 HWY_EXPORT(ForwardChunk);
+HWY_EXPORT(RunLayer);
+
+void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps) {
+  ws.Reserve(1, 1);
+  HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
+                                 precision == Precision::kInt8 && CpuHasVnni() ? 1 : 0, reps);
+}
 
 void Slot::Allocate() {
   in1.assign(S::kInChannels * kIn1Plane + kPad, 0.0f);

@@ -219,17 +219,17 @@ void PackInt8(LeNet::Packed& P) {
   PackLayer(P.w.conv2_w, S::kC2, S::kC1, kG2, P.s2, P.wsum2, P.w2q);
 }
 
-void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni) {
+void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni, bool interleave) {
   static constexpr int32_t kZero[S::kC1] = {};
 #if TONGS_NN_X86
   if (vnni) {
-    InterleaveInputVnni(image, s.q1.data());
+    if (interleave) InterleaveInputVnni(image, s.q1.data());
     ConvInt8Vnni<5>(s.q1.data(), kQ1Plane, S::kInSize, kG1, P.w1q.data(), S::kC1, kC1Pos, kZero, P.s1,
                     P.w.conv1_b.data(), s.c1.data(), kC1Pos);
     return;
   }
 #endif
-  InterleaveInputPortable(image, s.q1.data());
+  if (interleave) InterleaveInputPortable(image, s.q1.data());
   ConvInt8Portable(s.q1.data(), kQ1Plane, S::kInSize, kG1, P.w1q.data(), S::kC1, kC1Pos, kZero, P.s1,
                    P.w.conv1_b.data(), s.c1.data(), kC1Pos);
 }

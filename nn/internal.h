@@ -93,11 +93,14 @@ namespace tongs::nn_internal {
 
 // Stages shared by both precisions (nn/forward.cc, dispatched per target).
 // int8 convolutions (nn/int8.cc): vnni selects the AVX-512 VNNI kernel, else the portable loop.
-void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, bool vnni);
+// interleave: build s.q1 from `image` first (false: reuse s.q1, for the layer benchmark).
+void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, bool vnni, bool interleave);
 void Conv2Int8(const LeNet::Packed& p, Slot& s, bool vnni);
 void PackInt8(LeNet::Packed& p);
 bool CpuHasVnni();  // and not disabled by ForcePortableInt8ForTest
 void ForcePortableInt8ForTest(bool portable);
+// Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
+void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).
 inline void Ip2(const LeNetWeights& w, const float* hid, float* logits) {
