@@ -162,31 +162,100 @@ void SpatialIndex::Knn(const Vec3f& q, int k, std::vector<uint32_t>& out) const 
 
 void SpatialIndex::Knn(const Vec3f& q, int k, std::vector<uint32_t>& out, std::vector<float>& out_d2,
                        std::vector<uint64_t>& scratch) const {
-  out.clear();
-  out_d2.clear();
-  if (k <= 0 || n_ == 0 || !q.allFinite()) return;
-  const std::size_t want = std::min<std::size_t>(static_cast<std::size_t>(k), n_);
-  // Radius that surely contains every point: distance from q to the farthest bbox corner.
-  const float fx = std::max(std::fabs(q.x() - min_x_), std::fabs(q.x() - (min_x_ + nx_ * cell_)));
-  const float fy = std::max(std::fabs(q.y() - min_y_), std::fabs(q.y() - (min_y_ + ny_ * cell_)));
-  const float fz = std::max(std::fabs(q.z() - min_z_), std::fabs(q.z() - (min_z_ + nz_ * cell_)));
-  const float r_all = std::sqrt(fx * fx + fy * fy + fz * fz) * 1.001f + slack_;
-  // Grow a sphere until it holds >= k points: then the k nearest are all inside it (exact).
-  float r = cell_;
-  for (;;) {
-    const bool last = r >= r_all;
-    if (last) r = r_all;
-    scratch.clear();
-    ForEachInRadius(q, r, [&](uint32_t i, float d2) { scratch.push_back(DistKey(d2, i)); });
-    if (scratch.size() >= want || last) break;
-    r *= 2.0f;
+  const std::size_t kk = k > 0 ? std::min<std::size_t>(static_cast<std::size_t>(k), n_) : 0;
+  out.resize(kk);
+  out_d2.resize(kk);
+  if (scratch.size() < kk) scratch.resize(kk);
+  const std::size_t got = Knn(q, std::span<uint32_t>(out.data(), kk), std::span<float>(out_d2.data(), kk),
+                              std::span<uint64_t>(scratch.data(), kk));
+  out.resize(got);
+  out_d2.resize(got);
+}
+
+std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap) const {
+  const std::size_t k = idx.size();
+  TONGS_DASSERT(d2.size() >= k && heap.size() >= k);
+  if (k == 0 || n_ == 0 || !q.allFinite()) return 0;
+  const std::size_t want = std::min(k, n_);
+  // Best-first over rows: rings of rows around the query's (clamped) row, at Chebyshev ring
+  // distance rho in (iy, iz). Within a row, points are scanned outward from the query's x cell.
+  // With a full heap the k-th distance bounds everything: a ring whose nearest possible row is
+  // beyond it ends the search, and a row scan stops at the first cell beyond it. Cost ~ rows and
+  // points within the k-th distance, also for isolated points far from the rest (outliers), where
+  // a growing-radius search would scan huge balls. Pruning is conservative (slack_), so the
+  // result equals KnnBruteForce exactly.
+  uint64_t* h = heap.data();
+  std::size_t size = 0;
+  const float qx = q.x(), qy = q.y(), qz = q.z();
+  auto bound2 = [&]() { return size < want ? std::numeric_limits<float>::infinity() : KeyDist(h[0]); };
+  auto offer = [&](uint32_t j) {
+    const float dd = SquaredDistance(sx_[j], sy_[j], sz_[j], qx, qy, qz);
+    const uint64_t key = DistKey(dd, sidx_[j]);
+    if (size < want) {
+      h[size++] = key;
+      std::push_heap(h, h + size);
+    } else if (key < h[0]) {
+      std::pop_heap(h, h + size);
+      h[size - 1] = key;
+      std::push_heap(h, h + size);
+    }
+  };
+  auto clamp_cell = [&](float v, float mn, int nc) {
+    const float f = std::floor((v - mn) * inv_cell_);
+    return f < 0.0f ? 0 : (f >= static_cast<float>(nc - 1) ? nc - 1 : static_cast<int>(f));
+  };
+  auto gap = [&](float v, float mn, int i) {
+    const float lo = mn + static_cast<float>(i) * cell_, hi = lo + cell_;
+    const float g = v < lo ? lo - v : (v > hi ? v - hi : 0.0f);
+    return std::max(0.0f, g - slack_);
+  };
+  const int cy = clamp_cell(qy, min_y_, ny_), cz = clamp_cell(qz, min_z_, nz_);
+  const int cxq = clamp_cell(qx, min_x_, nx_);
+  const int max_ring = std::max({cy, ny_ - 1 - cy, cz, nz_ - 1 - cz});
+  auto scan_row = [&](int iy, int iz) {
+    const float gy = gap(qy, min_y_, iy), gz = gap(qz, min_z_, iz);
+    const float g2 = gy * gy + gz * gz;
+    if (g2 > bound2()) return;
+    const std::size_t row = static_cast<std::size_t>(iy) + static_cast<std::size_t>(ny_) * static_cast<std::size_t>(iz);
+    const uint32_t b = row_start_[row], e = row_start_[row + 1];
+    if (b == e) return;
+    const int32_t* cx = scx_.data();
+    const uint32_t mid = static_cast<uint32_t>(std::lower_bound(cx + b, cx + e, cxq) - cx);
+    for (uint32_t j = mid; j < e; ++j) {  // rightward: cells at or after the query's
+      const float lo = min_x_ + static_cast<float>(cx[j]) * cell_;
+      const float dx = std::max(0.0f, lo - qx - slack_);
+      if (dx * dx + g2 > bound2()) break;
+      offer(j);
+    }
+    for (uint32_t j = mid; j > b; --j) {  // leftward: cells before the query's
+      const float hi = min_x_ + static_cast<float>(cx[j - 1] + 1) * cell_;
+      const float dx = std::max(0.0f, qx - hi - slack_);
+      if (dx * dx + g2 > bound2()) break;
+      offer(j - 1);
+    }
+  };
+  for (int ring = 0; ring <= max_ring; ++ring) {
+    if (size == want && ring > 0) {
+      // Any row of this ring is at least (ring - 1) cells away in y or z.
+      const float lb = std::max(0.0f, static_cast<float>(ring - 1) * cell_ - slack_);
+      if (lb * lb > bound2()) break;
+    }
+    const int y0 = cy - ring, y1 = cy + ring, z0 = cz - ring, z1 = cz + ring;
+    for (int iz = std::max(z0, 0); iz <= std::min(z1, nz_ - 1); ++iz) {
+      if (iz == z0 || iz == z1) {
+        for (int iy = std::max(y0, 0); iy <= std::min(y1, ny_ - 1); ++iy) scan_row(iy, iz);
+      } else {
+        if (y0 >= 0) scan_row(y0, iz);
+        if (y1 < ny_ && y1 != y0) scan_row(y1, iz);
+      }
+    }
   }
-  const std::size_t m = std::min(want, scratch.size());
-  std::partial_sort(scratch.begin(), scratch.begin() + static_cast<std::ptrdiff_t>(m), scratch.end());
-  for (std::size_t j = 0; j < m; ++j) {
-    out.push_back(static_cast<uint32_t>(scratch[j]));
-    out_d2.push_back(KeyDist(scratch[j]));
+  std::sort_heap(h, h + size);
+  for (std::size_t j = 0; j < size; ++j) {
+    idx[j] = static_cast<uint32_t>(h[j]);
+    d2[j] = KeyDist(h[j]);
   }
+  return size;
 }
 
 void RadiusSearchBruteForce(const CloudView& c, const Vec3f& q, float r, std::vector<uint32_t>& out) {

@@ -26,6 +26,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "geometry/cloud.h"
@@ -70,6 +71,10 @@ class SpatialIndex {
   void Knn(const Vec3f& q, int k, std::vector<uint32_t>& out) const;
   void Knn(const Vec3f& q, int k, std::vector<uint32_t>& out, std::vector<float>& out_d2,
            std::vector<uint64_t>& scratch) const;
+  /// Allocation-free kNN for kernels: k = idx.size(); writes the min(k, size()) nearest into
+  /// idx/d2 (same order as above) and returns that count. `heap` needs >= k entries. Best-first
+  /// over rows, so isolated query points (outliers) cost no more than dense ones.
+  std::size_t Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap) const;
 
   std::size_t size() const noexcept { return n_; }        ///< indexed (finite) points
   std::size_t source_size() const noexcept { return source_n_; }  ///< points given to Build

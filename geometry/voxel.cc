@@ -1,0 +1,167 @@
+#include "geometry/voxel.h"
+
+#include <algorithm>
+#include <limits>
+#include <map>
+#include <tuple>
+
+#include "geometry/error.h"
+
+namespace tongs {
+
+void VoxelConfig::Validate(std::string_view p) const {
+  TONGS_CHECK(std::isfinite(leaf_m) && leaf_m > 0.0f, p, "leaf_m must be > 0, got ", leaf_m);
+}
+
+void VoxelWorkspace::Reserve(std::size_t n) {
+  key.reserve(n); key_tmp.reserve(n);
+  order.reserve(n); order_tmp.reserve(n);
+  voxel_start.reserve(n + 1);
+  hist.reserve(2048);
+  ox.reserve(PadToBlock(n)); oy.reserve(PadToBlock(n)); oz.reserve(PadToBlock(n));
+  oview.reserve(n);
+}
+
+namespace {
+
+constexpr int64_t kMaxVoxelsPerAxis = int64_t{1} << 21;  // 3 x 21 bits fit one uint64 key
+constexpr std::size_t kGrain = 4096;
+
+struct Extent {
+  float min[3];
+  int64_t dims[3];
+};
+
+Extent ComputeExtent(const Cloud& c, float leaf_m) {
+  Extent e{};
+  const float* col[3] = {c.x.data(), c.y.data(), c.z.data()};
+  for (int a = 0; a < 3; ++a) {
+    float lo = std::numeric_limits<float>::max(), hi = -lo;
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      lo = std::min(lo, col[a][i]);
+      hi = std::max(hi, col[a][i]);
+    }
+    e.min[a] = lo;
+    e.dims[a] = VoxelCoord(hi, lo, leaf_m) + 1;
+    TONGS_CHECK(e.dims[a] <= kMaxVoxelsPerAxis, "voxel grid: cloud extent ", hi - lo, " m over leaf_m ", leaf_m,
+                " needs more than 2^21 voxels per axis (crop the workspace first)");
+  }
+  return e;
+}
+
+}  // namespace
+
+std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelWorkspace& ws) {
+  TONGS_CHECK(std::isfinite(leaf_m) && leaf_m > 0.0f, "voxel grid: leaf_m must be > 0, got ", leaf_m);
+  const std::size_t n = c.size();
+  if (n == 0) return 0;
+  const Extent e = ComputeExtent(c, leaf_m);
+  ws.key.resize(n);
+  ws.key_tmp.resize(n);
+  ws.order.resize(n);
+  ws.order_tmp.resize(n);
+  // Keys per point (parallel, slot i).
+  exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t end) {
+    for (std::size_t i = b; i < end; ++i) {
+      const uint64_t ix = static_cast<uint64_t>(VoxelCoord(c.x[i], e.min[0], leaf_m));
+      const uint64_t iy = static_cast<uint64_t>(VoxelCoord(c.y[i], e.min[1], leaf_m));
+      const uint64_t iz = static_cast<uint64_t>(VoxelCoord(c.z[i], e.min[2], leaf_m));
+      ws.key[i] = ix + static_cast<uint64_t>(e.dims[0]) * (iy + static_cast<uint64_t>(e.dims[1]) * iz);
+      ws.order[i] = static_cast<uint32_t>(i);
+    }
+  });
+  // Stable LSD radix sort of (key, index) by key, 11-bit digits, only as many passes as the
+  // largest key needs (a 1 m cube at 3 mm: 26 bits, 3 passes). Stability keeps each voxel's
+  // points in index order, so centroid sums have a fixed order.
+  uint64_t max_key = 0;
+  for (std::size_t i = 0; i < n; ++i) max_key = std::max(max_key, ws.key[i]);
+  constexpr int kBits = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kBits;
+  ws.hist.resize(kBuckets);
+  for (int shift = 0; shift < 64 && (shift == 0 || (max_key >> shift) != 0); shift += kBits) {
+    std::fill(ws.hist.begin(), ws.hist.end(), 0u);
+    for (std::size_t i = 0; i < n; ++i) ++ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)];
+    uint32_t sum = 0;
+    for (std::size_t b = 0; b < kBuckets; ++b) {
+      const uint32_t h = ws.hist[b];
+      ws.hist[b] = sum;
+      sum += h;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const uint32_t dst = ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)]++;
+      ws.key_tmp[dst] = ws.key[i];
+      ws.order_tmp[dst] = ws.order[i];
+    }
+    ws.key.swap(ws.key_tmp);
+    ws.order.swap(ws.order_tmp);
+  }
+  // Voxel boundaries in sorted order.
+  ws.voxel_start.clear();
+  for (std::size_t j = 0; j < n; ++j)
+    if (j == 0 || ws.key[j] != ws.key[j - 1]) ws.voxel_start.push_back(static_cast<uint32_t>(j));
+  const std::size_t m = ws.voxel_start.size();
+  ws.voxel_start.push_back(static_cast<uint32_t>(n));
+  ws.ox.resize(m); ws.oy.resize(m); ws.oz.resize(m); ws.oview.resize(m);
+  // Centroids (parallel over voxels; each voxel summed serially in index order, double).
+  exec.ForEach(m, 1024, [&](std::size_t b, std::size_t end) {
+    for (std::size_t v = b; v < end; ++v) {
+      double sx = 0, sy = 0, sz = 0;
+      const uint32_t s = ws.voxel_start[v], t = ws.voxel_start[v + 1];
+      for (uint32_t j = s; j < t; ++j) {
+        const uint32_t i = ws.order[j];
+        sx += c.x[i]; sy += c.y[i]; sz += c.z[i];
+      }
+      const double inv = 1.0 / (t - s);
+      ws.ox[v] = static_cast<float>(sx * inv);
+      ws.oy[v] = static_cast<float>(sy * inv);
+      ws.oz[v] = static_cast<float>(sz * inv);
+      ws.oview[v] = c.view_index[ws.order[s]];
+    }
+  });
+  c.Resize(m);
+  std::copy(ws.ox.begin(), ws.ox.begin() + static_cast<std::ptrdiff_t>(m), c.x.begin());
+  std::copy(ws.oy.begin(), ws.oy.begin() + static_cast<std::ptrdiff_t>(m), c.y.begin());
+  std::copy(ws.oz.begin(), ws.oz.begin() + static_cast<std::ptrdiff_t>(m), c.z.begin());
+  std::copy(ws.oview.begin(), ws.oview.begin() + static_cast<std::ptrdiff_t>(m), c.view_index.begin());
+  std::fill(c.nx.begin(), c.nx.begin() + static_cast<std::ptrdiff_t>(m), 0.0f);
+  std::fill(c.ny.begin(), c.ny.begin() + static_cast<std::ptrdiff_t>(m), 0.0f);
+  std::fill(c.nz.begin(), c.nz.begin() + static_cast<std::ptrdiff_t>(m), 0.0f);
+  std::fill(c.curvature.begin(), c.curvature.begin() + static_cast<std::ptrdiff_t>(m), 0.0f);
+  c.set_has_normals(false);
+  return m;
+}
+
+Cloud VoxelDownsampleReference(const Cloud& c, float leaf_m) {
+  Cloud out;
+  if (c.empty()) return out;
+  const Extent e = ComputeExtent(c, leaf_m);
+  struct Acc {
+    double sx = 0, sy = 0, sz = 0;
+    std::size_t n = 0;
+    uint16_t view = 0;
+  };
+  // Ordered by (iz, iy, ix): the same order as the linear key ix + nx (iy + ny iz).
+  std::map<std::tuple<int64_t, int64_t, int64_t>, Acc> voxels;
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const auto k = std::make_tuple(VoxelCoord(c.z[i], e.min[2], leaf_m), VoxelCoord(c.y[i], e.min[1], leaf_m),
+                                   VoxelCoord(c.x[i], e.min[0], leaf_m));
+    Acc& a = voxels[k];
+    if (a.n == 0) a.view = c.view_index[i];
+    a.sx += c.x[i]; a.sy += c.y[i]; a.sz += c.z[i];
+    ++a.n;
+  }
+  out.Resize(voxels.size());
+  out.viewpoints = c.viewpoints;
+  std::size_t o = 0;
+  for (const auto& [k, a] : voxels) {
+    const double inv = 1.0 / static_cast<double>(a.n);
+    out.x[o] = static_cast<float>(a.sx * inv);
+    out.y[o] = static_cast<float>(a.sy * inv);
+    out.z[o] = static_cast<float>(a.sz * inv);
+    out.view_index[o] = a.view;
+    ++o;
+  }
+  return out;
+}
+
+}  // namespace tongs

@@ -1,0 +1,428 @@
+#include "geometry/preprocess.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "geometry/error.h"
+#include "geometry/io/cloud_io.h"
+#include "geometry/random.h"
+
+namespace tongs {
+namespace {
+
+std::string Cloud_(const std::string& name) { return std::string(TONGS_SHARED_DIR) + "/data/clouds/" + name; }
+
+const char* kAllClouds[] = {"frame_20121214T142255.814212.pcd", "krylon.pcd", "milk.pcd",
+                            "milk_cartoon_all_small_clorox.pcd", "table_mug.pcd",
+                            "table_scene_mug_stereo_textured.pcd"};
+// Clouds with a table (checked by eye in the PCL tutorials these come from and by the fits).
+const char* kTableClouds[] = {"frame_20121214T142255.814212.pcd", "milk_cartoon_all_small_clorox.pcd",
+                              "table_mug.pcd", "table_scene_mug_stereo_textured.pcd"};
+
+// The camera-frame clouds reach 2.6 m; the test workspace keeps the tabletop (z < 1.5 m, as in
+// PCL's cylinder-segmentation tutorial on table_scene_mug_stereo_textured.pcd).
+PreprocessConfig TestConfig() {
+  PreprocessConfig c = PreprocessConfigFor(PreprocessMode::kImproved);
+  c.workspace.min_x = -1.5f; c.workspace.max_x = 1.5f;
+  c.workspace.min_y = -1.5f; c.workspace.max_y = 1.5f;
+  c.workspace.min_z = 0.0f;  c.workspace.max_z = 1.5f;
+  c.seed = 42;
+  return c;
+}
+
+void ExpectSameColumns(const Cloud& a, const Cloud& b, bool normals) {
+  ASSERT_EQ(a.size(), b.size());
+  const std::size_t n = a.size() * sizeof(float);
+  EXPECT_EQ(0, std::memcmp(a.x.data(), b.x.data(), n));
+  EXPECT_EQ(0, std::memcmp(a.y.data(), b.y.data(), n));
+  EXPECT_EQ(0, std::memcmp(a.z.data(), b.z.data(), n));
+  EXPECT_EQ(0, std::memcmp(a.view_index.data(), b.view_index.data(), a.size() * sizeof(uint16_t)));
+  if (normals) {
+    EXPECT_EQ(0, std::memcmp(a.nx.data(), b.nx.data(), n));
+    EXPECT_EQ(0, std::memcmp(a.ny.data(), b.ny.data(), n));
+    EXPECT_EQ(0, std::memcmp(a.nz.data(), b.nz.data(), n));
+    EXPECT_EQ(0, std::memcmp(a.curvature.data(), b.curvature.data(), n));
+  }
+}
+
+TEST(Voxel, MatchesReferenceOnRealClouds) {
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    const Cloud in = ReadCloud(Cloud_(name));
+    for (float leaf : {0.003f, 0.01f}) {
+      Cloud fast = in;
+      VoxelWorkspace ws;
+      const std::size_t m = VoxelDownsample(fast, leaf, tbb, ws);
+      const Cloud ref = VoxelDownsampleReference(in, leaf);
+      EXPECT_EQ(m, ref.size());
+      ExpectSameColumns(fast, ref, false);
+      EXPECT_LT(m, in.size());
+    }
+  }
+}
+
+TEST(Voxel, KrylonOccupiedCellsMatchGpdDistinctCells) {
+  // GPD SPEC (b): krylon.pcd, 3 mm: 2373 occupied cells (GPD outputs 3366 points because of its
+  // set comparator, NOTE 2; a correct grid outputs each cell once).
+  Cloud c = ReadCloud(Cloud_("krylon.pcd"));
+  VoxelWorkspace ws;
+  EXPECT_EQ(VoxelDownsample(c, 0.003f, SerialExecutor(), ws), 2373u);
+}
+
+TEST(Voxel, CentroidsAndViewIndex) {
+  Cloud c;
+  c.PushBack(Vec3f(0.0f, 0.0f, 0.0f), 1);
+  c.PushBack(Vec3f(0.004f, 0.0f, 0.0f), 0);
+  c.PushBack(Vec3f(0.002f, 0.002f, 0.002f), 0);  // same 5 mm voxel as the first
+  c.viewpoints = {Vec3f(0, 0, 1), Vec3f(1, 0, 1)};
+  VoxelWorkspace ws;
+  ASSERT_EQ(VoxelDownsample(c, 0.005f, SerialExecutor(), ws), 1u);
+  EXPECT_NEAR(c.x[0], 0.002f, 1e-7f);
+  EXPECT_NEAR(c.y[0], 0.002f / 3, 1e-7f);
+  EXPECT_EQ(c.view_index[0], 1);  // the first point's view
+}
+
+TEST(Outliers, MaskMatchesBruteForce) {
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : {"krylon.pcd", "milk.pcd"}) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, SerialExecutor(), vw);
+    OutlierConfig cfg;
+    const std::vector<uint8_t> ref = StatisticalOutlierMaskReference(c.view(), cfg);
+    OutlierWorkspace ws;
+    Cloud fast = c;
+    const std::size_t removed = RemoveStatisticalOutliers(fast, cfg, tbb, ws);
+    ASSERT_EQ(ws.keep.size(), ref.size());
+    EXPECT_EQ(ws.keep, ref);
+    std::size_t ref_removed = 0;
+    for (uint8_t k : ref) ref_removed += !k;
+    EXPECT_EQ(removed, ref_removed);
+    EXPECT_GT(removed, 0u);
+    EXPECT_LT(removed, c.size() / 4);
+  }
+}
+
+TEST(Outliers, RemovesInjectedFarPoints) {
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0f));
+  for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(0.5f + 0.1f * k, 0.5f, 0.3f));
+  OutlierConfig cfg;
+  OutlierWorkspace ws;
+  EXPECT_EQ(RemoveStatisticalOutliers(c, cfg, SerialExecutor(), ws), 5u);
+  for (std::size_t i = 0; i < c.size(); ++i) EXPECT_LT(c.x[i], 0.2f);
+}
+
+TEST(Plane, FindsTheTableInTabletopClouds) {
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kTableClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig cfg = TestConfig();
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, cfg.workspace, SerialExecutor(), keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, SerialExecutor(), vw);
+    PlaneWorkspace ws;
+    const PlaneFit fit = FitPlaneRansac(c.view(), c.viewpoints[0], cfg.plane, cfg.seed, tbb, ws);
+    ASSERT_TRUE(fit.found);
+    EXPECT_NEAR(fit.normal.norm(), 1.0f, 1e-5f);
+    // Toward the camera at the origin, which lies above the table.
+    EXPECT_GT(fit.SignedDistance(0, 0, 0), 0.3f);
+    // The table holds a large share of each scene and little lies below it.
+    EXPECT_GT(static_cast<double>(fit.inliers), 0.3 * static_cast<double>(c.size()));
+    EXPECT_LE(static_cast<double>(fit.below), 0.1 * static_cast<double>(c.size() - fit.inliers));
+    // The camera looks down at the table: image "up" is -y, so the normal has -y and -z parts.
+    EXPECT_LT(fit.normal.y(), -0.4f);
+    EXPECT_LT(fit.normal.z(), -0.4f);
+    // Serial reference: bit-identical plane.
+    const PlaneFit ref = FitPlaneRansacReference(c.view(), c.viewpoints[0], cfg.plane, cfg.seed);
+    EXPECT_EQ(0, std::memcmp(ref.normal.data(), fit.normal.data(), sizeof(float) * 3));
+    EXPECT_EQ(ref.offset_m, fit.offset_m);
+    EXPECT_EQ(ref.inliers, fit.inliers);
+  }
+}
+
+TEST(Plane, AgreesWithPclTutorialCoefficients) {
+  // PCL's planar/cylinder segmentation tutorial on this scene reports the table as
+  // 0.015 x - 0.836 y - 0.547 z + 0.528 = 0 (normal toward the camera, offset -0.528).
+  for (const char* name : {"table_mug.pcd", "table_scene_mug_stereo_textured.pcd"}) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig cfg = TestConfig();
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, cfg.workspace, SerialExecutor(), keep);
+    PlaneWorkspace ws;
+    const PlaneFit fit = FitPlaneRansac(c.view(), c.viewpoints[0], cfg.plane, cfg.seed, SerialExecutor(), ws);
+    ASSERT_TRUE(fit.found);
+    const Vec3f pcl_normal = Vec3f(0.015f, -0.836f, -0.547f).normalized();
+    EXPECT_GT(fit.normal.dot(pcl_normal), std::cos(3.0f * 3.14159265f / 180.0f));
+    EXPECT_NEAR(fit.offset_m, -0.528f, 0.01f);
+  }
+}
+
+TEST(Plane, SyntheticPlaneAndRemoval) {
+  Cloud c;
+  for (int i = 0; i < 10000; ++i) {
+    const float u = RandomUniform(3, i, 0) - 0.5f, v = RandomUniform(3, i, 1) - 0.5f;
+    c.PushBack(Vec3f(u, v, 0.7f + 0.002f * RandomNormal(3, i, 2)));  // table at z = 0.7, camera at 0
+  }
+  for (int i = 0; i < 2000; ++i) {
+    const float u = RandomUniform(4, i, 0) * 0.1f, v = RandomUniform(4, i, 1) * 0.1f;
+    c.PushBack(Vec3f(u, v, 0.6f + 0.05f * RandomUniform(4, i, 2)));  // object toward the camera
+  }
+  PlaneConfig cfg;
+  PlaneWorkspace ws;
+  const PlaneFit fit = FitPlaneRansac(c.view(), Vec3f::Zero(), cfg, 7, SerialExecutor(), ws);
+  ASSERT_TRUE(fit.found);
+  EXPECT_GT(fit.normal.dot(Vec3f(0, 0, -1)), 0.9999f);
+  EXPECT_NEAR(fit.offset_m, -0.7f, 1e-3f);
+  std::vector<uint8_t> keep;
+  const std::size_t removed = MarkPlanePoints(c.view(), fit, cfg, SerialExecutor(), keep);
+  EXPECT_EQ(removed, 10000u);
+  for (int i = 0; i < 10000; ++i) ASSERT_EQ(keep[static_cast<std::size_t>(i)], 0);
+  for (int i = 10000; i < 12000; ++i) ASSERT_EQ(keep[static_cast<std::size_t>(i)], 1);
+}
+
+TEST(Normals, MatchBruteForceReference) {
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : {"krylon.pcd", "table_mug.pcd"}) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.004f, SerialExecutor(), vw);
+    NormalsConfig cfg;  // 3 cm, GPD's default
+    SpatialIndex index;
+    index.Build(c.view(), cfg.IndexCell());
+    Cloud fast = c;
+    std::vector<uint8_t> ok;
+    EstimateNormals(fast, cfg, index, tbb, ok);
+    Cloud ref;
+    EstimateNormalsReference(c, cfg, ref);
+    ASSERT_EQ(fast.size(), ref.size());
+    std::size_t checked = 0;
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      if (!ok[i]) {
+        EXPECT_EQ(ref.normal(i), Vec3f::Zero());
+        continue;
+      }
+      // Same neighbours, other summation order: equal to float rounding.
+      ASSERT_GT(fast.normal(i).dot(ref.normal(i)), 1.0f - 1e-5f) << i;
+      ASSERT_NEAR(fast.curvature[i], ref.curvature[i], 1e-5f) << i;
+      // Oriented toward the camera at the origin.
+      ASSERT_GE(fast.normal(i).dot(-c.point(i)), 0.0f);
+      ++checked;
+    }
+    EXPECT_GT(checked, c.size() * 9 / 10);
+  }
+}
+
+TEST(Normals, AnalyticSurfaces) {
+  // A plane seen from above and a sphere seen from outside.
+  Cloud c;
+  for (int i = 0; i < 50; ++i)
+    for (int j = 0; j < 50; ++j) c.PushBack(Vec3f(0.004f * i, 0.004f * j, 0.0f));
+  const std::size_t plane_n = c.size();
+  for (int i = 0; i < 4000; ++i) {
+    const float th = 6.2831853f * RandomUniform(8, i, 0), ph = std::acos(2.0f * RandomUniform(8, i, 1) - 1.0f);
+    c.PushBack(Vec3f(std::sin(ph) * std::cos(th), std::sin(ph) * std::sin(th), std::cos(ph)) * 0.1f +
+               Vec3f(1.0f, 0.0f, 0.0f));
+  }
+  c.viewpoints = {Vec3f(0.1f, 0.1f, 1.0f)};
+  NormalsConfig cfg;
+  cfg.radius_m = 0.02f;
+  SpatialIndex index;
+  index.Build(c.view(), cfg.IndexCell());
+  std::vector<uint8_t> ok;
+  EXPECT_EQ(EstimateNormals(c, cfg, index, SerialExecutor(), ok), 0u);
+  for (std::size_t i = 0; i < plane_n; ++i) {
+    ASSERT_GT(c.normal(i).z(), 0.99999f) << i;
+    ASSERT_LT(c.curvature[i], 1e-6f);
+  }
+  for (std::size_t i = plane_n; i < c.size(); ++i) {
+    const Vec3f radial = (c.point(i) - Vec3f(1.0f, 0.0f, 0.0f)).normalized();
+    // Toward the camera: outward where the camera sees the outside, inward on the far side.
+    const float d = std::fabs(c.normal(i).dot(radial));
+    ASSERT_GT(d, 0.98f) << i;
+    ASSERT_GE(c.normal(i).dot(c.viewpoints[0] - c.point(i)), 0.0f);
+  }
+}
+
+TEST(Preprocess, BitIdenticalSerialAndTwoThreads) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    const Cloud in = ReadCloud(Cloud_(name));
+    for (PreprocessMode mode : {PreprocessMode::kImproved, PreprocessMode::kGpd}) {
+      PreprocessConfig cfg = PreprocessConfigFor(mode);
+      const PreprocessConfig box = TestConfig();
+      cfg.workspace = box.workspace;
+      cfg.seed = 42;
+      if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;  // centred at the origin
+      cfg.Validate("preprocess.");
+      Cloud a = in, b = in;
+      PreprocessWorkspace wa, wb;
+      const PreprocessResult ra = Preprocess(a, cfg, serial, wa);
+      const PreprocessResult rb = Preprocess(b, cfg, tbb, wb);
+      ExpectSameColumns(a, b, true);
+      EXPECT_TRUE(b.has_normals());
+      EXPECT_EQ(ra.plane.found, rb.plane.found);
+      EXPECT_EQ(0, std::memcmp(ra.plane.normal.data(), rb.plane.normal.data(), sizeof(float) * 3));
+      EXPECT_EQ(ra.plane.offset_m, rb.plane.offset_m);
+      EXPECT_EQ(ra.counts.output, rb.counts.output);
+      EXPECT_EQ(ra.counts.voxelized, rb.counts.voxelized);
+      EXPECT_GT(rb.counts.output, 0u);
+      EXPECT_LE(rb.counts.output, rb.counts.input);
+      EXPECT_GE(rb.times.total_ms, rb.times.normals_ms);
+      if (mode == PreprocessMode::kGpd) {
+        EXPECT_EQ(rb.counts.inliers, rb.counts.voxelized);  // no outlier filter in GPD
+        EXPECT_EQ(rb.counts.plane_removed, 0u);
+      }
+      // The workspace index covers the output cloud.
+      EXPECT_EQ(wb.index.source_size(), b.size());
+    }
+  }
+}
+
+TEST(Preprocess, SteadyStateReusesStorage) {
+  const Cloud in = ReadCloud(Cloud_("table_mug.pcd"));
+  PreprocessConfig cfg = TestConfig();
+  PreprocessWorkspace ws;
+  ws.Reserve(cfg, in.size());
+  const Executor tbb(Backend::kTbb, 2);
+  Cloud c = in;
+  Preprocess(c, cfg, tbb, ws);
+  const void* keys = ws.voxel.key.data();
+  const void* sorted = ws.index.sorted_index().data();
+  const void* cx = c.x.data();
+  const std::size_t first = c.size();
+  Cloud d = in;
+  d.Reserve(in.size());
+  const void* dx = d.x.data();
+  Preprocess(d, cfg, tbb, ws);
+  EXPECT_EQ(first, d.size());
+  EXPECT_EQ(keys, static_cast<const void*>(ws.voxel.key.data()));
+  EXPECT_EQ(sorted, static_cast<const void*>(ws.index.sorted_index().data()));
+  EXPECT_EQ(dx, static_cast<const void*>(d.x.data()));
+  (void)cx;
+}
+
+TEST(Preprocess, RemovesTableKeepsObjects) {
+  Cloud c = ReadCloud(Cloud_("table_mug.pcd"));
+  const std::size_t n = c.size();
+  PreprocessWorkspace ws;
+  const PreprocessResult r = Preprocess(c, TestConfig(), SerialExecutor(), ws);
+  ASSERT_TRUE(r.plane.found);
+  EXPECT_GT(r.counts.plane_removed, r.counts.inliers / 2);
+  EXPECT_GT(c.size(), 500u);  // the mug (and clutter) survive
+  EXPECT_LT(c.size(), n / 10);
+  for (std::size_t i = 0; i < c.size(); ++i) ASSERT_GT(r.plane.SignedDistance(c.x[i], c.y[i], c.z[i]), 0.01f);
+}
+
+TEST(Preprocess, NonFiniteAndBadViewIndex) {
+  Cloud c;
+  c.PushBack(Vec3f(0, 0, 0.5f));
+  c.PushBack(Vec3f(std::nanf(""), 0, 0.5f));
+  PreprocessConfig cfg;
+  cfg.outliers.enabled = false;
+  cfg.plane.enabled = false;
+  cfg.normals.enabled = false;
+  PreprocessWorkspace ws;
+  const PreprocessResult r = Preprocess(c, cfg, SerialExecutor(), ws);
+  EXPECT_EQ(r.counts.finite, 1u);
+  EXPECT_EQ(c.size(), 1u);
+  c.view_index[0] = 3;
+  EXPECT_THROW(Preprocess(c, cfg, SerialExecutor(), ws), Error);
+  Cloud empty;
+  EXPECT_NO_THROW(Preprocess(empty, PreprocessConfig{}, SerialExecutor(), ws));
+}
+
+std::string ValidateMessage(const PreprocessConfig& c) {
+  try {
+    c.Validate("preprocess.");
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidInput);
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PreprocessConfig, ValidateNamesTheField) {
+  EXPECT_EQ(ValidateMessage(PreprocessConfig{}), "");
+  EXPECT_EQ(ValidateMessage(PreprocessConfigFor(PreprocessMode::kGpd)), "");
+  {
+    PreprocessConfig c;
+    c.workspace.min_z = 0.5f;
+    c.workspace.max_z = 0.2f;
+    EXPECT_EQ(ValidateMessage(c), "preprocess.workspace.min_z must be < preprocess.workspace.max_z, got 0.5 >= 0.2");
+  }
+  {
+    PreprocessConfig c;
+    c.voxel.leaf_m = 0.0f;
+    EXPECT_EQ(ValidateMessage(c), "preprocess.voxel.leaf_m must be > 0, got 0");
+  }
+  {
+    PreprocessConfig c;
+    c.outliers.mean_k = 0;
+    EXPECT_NE(ValidateMessage(c).find("preprocess.outliers.mean_k must be in [1, 1024], got 0"), std::string::npos);
+  }
+  {
+    PreprocessConfig c;
+    c.plane.iterations = -3;
+    EXPECT_NE(ValidateMessage(c).find("preprocess.plane.iterations"), std::string::npos);
+    c.plane.iterations = 10;
+    c.plane.min_inlier_fraction = 1.5f;
+    EXPECT_NE(ValidateMessage(c).find("preprocess.plane.min_inlier_fraction must be in [0, 1], got 1.5"),
+              std::string::npos);
+  }
+  {
+    PreprocessConfig c;
+    c.normals.radius_m = -0.03f;
+    EXPECT_EQ(ValidateMessage(c), "preprocess.normals.radius_m must be > 0, got -0.03");
+    c.normals.radius_m = 0.03f;
+    c.normals.min_neighbors = 2;
+    EXPECT_NE(ValidateMessage(c).find("preprocess.normals.min_neighbors"), std::string::npos);
+  }
+}
+
+// VisitFields enumerates every field once with a dotted name (what the YAML binding relies on).
+struct NameCollector {
+  std::vector<std::string> names;
+  std::string prefix;
+  template <class T>
+  void operator()(const char* name, T& value) {
+    if constexpr (requires(T& t, NameCollector& v) { t.VisitFields(v); }) {
+      NameCollector sub;
+      sub.prefix = prefix + name + ".";
+      value.VisitFields(sub);
+      names.insert(names.end(), sub.names.begin(), sub.names.end());
+    } else {
+      names.push_back(prefix + name);
+    }
+  }
+  template <class E, std::size_t N>
+  void Enum(const char* name, E&, const EnumEntry<E> (&)[N]) {
+    names.push_back(prefix + name);
+  }
+};
+
+TEST(PreprocessConfig, VisitFieldsCoversEveryStep) {
+  PreprocessConfig c;
+  NameCollector v;
+  c.VisitFields(v);
+  for (const char* want : {"workspace.min_z", "voxel.leaf_m", "outliers.mean_k", "outliers.stddev_mul",
+                           "plane.inlier_distance_m", "plane.remove_margin_m", "normals.radius_m", "seed"})
+    EXPECT_NE(std::find(v.names.begin(), v.names.end(), want), v.names.end()) << want;
+  EXPECT_EQ(v.names.size(), 7u + 2u + 4u + 9u + 4u + 1u);
+}
+
+}  // namespace
+}  // namespace tongs
