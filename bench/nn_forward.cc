@@ -133,11 +133,11 @@ void BM_Forward(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * n));
   state.counters["images/s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["GFLOP/s"] = benchmark::Counter(2.0 * macs * n * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(EnumName(kPrecisionNames, p)) + (p == Precision::kInt8 && !Int8HasVnni() ? " (portable)" : ""));
+  state.SetLabel(std::string(EnumName(kPrecisionNames, p)) + (p != Precision::kFp32 && !Int8HasVnni() ? " (portable)" : ""));
 }
 BENCHMARK(BM_Forward)
-    ->ArgNames({"batch", "threads", "int8"})
-    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1}})
+    ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full
+    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2}})
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
@@ -161,13 +161,13 @@ void BM_Layer(benchmark::State& state) {
   const double flops = 2.0 * macs * reps;
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["of_peak"] = benchmark::Counter(flops * 1e-9 / PeakGflops(1), benchmark::Counter::kIsIterationInvariantRate);
-  static const char* kNames[] = {"", "conv1", "conv2", "ip1 (16 images)"};
+  static const char* kNames[] = {"", "conv1", "conv2", "ip1 (per 16 images)"};
   state.SetLabel(std::string(kNames[layer]) + " " + std::string(EnumName(kPrecisionNames, p)));
 }
 // Single-threaded, so rates use the CPU time of this thread (robust on a shared machine).
 BENCHMARK(BM_Layer)
-    ->ArgNames({"layer", "int8"})
-    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})
+    ->ArgNames({"layer", "precision"})
+    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace bench_nn

@@ -153,7 +153,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
   const std::size_t m = e - b;
   for (std::size_t j = 0; j < m; ++j) {
     const uint8_t* img = images + (b + j) * stride;
-    if (precision == static_cast<int>(Precision::kInt8)) {
+    if (precision != static_cast<int>(Precision::kFp32)) {
       Conv1Int8(P, img, s, vnni != 0, /*interleave=*/true);
     } else {
       float* HWY_RESTRICT x = s.in1.data();
@@ -161,7 +161,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
     }
     Pool1(s.c1.data(), s.p1.data());
-    if (precision == static_cast<int>(Precision::kInt8)) {
+    if (precision != static_cast<int>(Precision::kFp32)) {
       Conv2Int8(P, s, vnni != 0);
     } else {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
@@ -182,7 +182,11 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       act->pool2.assign(s.feat.begin(), s.feat.begin() + S::kFlat);
     }
   }
-  Ip1(P, s.feat.data(), s.hid.data(), m);
+  if (precision == static_cast<int>(Precision::kInt8Full)) {
+    Ip1Int8(P, s, m, vnni != 0);
+  } else {
+    Ip1(P, s.feat.data(), s.hid.data(), m);
+  }
   for (std::size_t j = 0; j < m; ++j) {
     float l[2];
     Ip2(P.w, s.hid.data() + j * kHidPad, l);
@@ -203,7 +207,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
 // layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int vnni, int reps) {
-  const bool int8 = precision == static_cast<int>(Precision::kInt8);
+  const bool int8 = precision != static_cast<int>(Precision::kFp32);
   for (int r = 0; r < reps; ++r) {
     if (layer == 1) {
       if (int8) {
@@ -217,6 +221,8 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int vnn
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }
+    } else if (precision == static_cast<int>(Precision::kInt8Full)) {
+      Ip1Int8(P, s, kMaxGrain, vnni != 0);
     } else {
       Ip1(P, s.feat.data(), s.hid.data(), kMaxGrain);
     }
@@ -237,7 +243,7 @@ HWY_EXPORT(RunLayer);
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps) {
   ws.Reserve(1, 1);
   HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
-                                 precision == Precision::kInt8 && CpuHasVnni() ? 1 : 0, reps);
+                                 precision != Precision::kFp32 && CpuHasVnni() ? 1 : 0, reps);
 }
 
 void Slot::Allocate() {
@@ -249,6 +255,7 @@ void Slot::Allocate() {
   hid.assign(kMaxGrain * kHidPad, 0.0f);
   q1.assign(kG1 * kQ1Plane * 4, 0);
   q2.assign(kG2 * kQ2Plane * 4, 0);
+  qf.assign(kMaxGrain * S::kFlat, 0);
 }
 
 namespace {
@@ -337,7 +344,7 @@ void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::s
   if (n == 0) return;
   ws.Reserve(n, exec.threads());
   LeNetWorkspace::Impl& impl = ws.impl();
-  const int vnni = precision == Precision::kInt8 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
   const LeNet::Packed& P = net.packed();
   exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
     const std::size_t slot = nn_internal::AcquireSlot(impl);
@@ -361,7 +368,7 @@ void ForwardActivations(const LeNet& net, const uint8_t* image, LeNetActivations
   Slot s;
   s.Allocate();
   float score;
-  const int vnni = precision == Precision::kInt8 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
   HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(net.packed(), image, 0, 0, 1, s,
                                                   static_cast<int>(precision), vnni, &score,
                                                   nullptr, &out);

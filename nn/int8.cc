@@ -5,9 +5,10 @@
 // Quantization (symmetric, per output channel for weights, per image for activations):
 //   conv1: the input is already uint8 (0..255, unscaled, SPEC (d)), so only the weights are
 //          quantized: w ~ s1[oc] * q, q in [-127, 127].  conv1 = s1[oc] * sum(q * x) + b.
-//   conv2: pool1 activations a ~ sa * qa with sa = max|a| / 127 of THIS image (so the score never
-//          depends on other images of the batch); qa + 128 is stored as u8 and the offset is
-//          removed with the weight sums: sum(q * qa) = sum(q * (qa + 128)) - 128 * sum(q).
+//   conv2 (and ip1 for kInt8Full): activations are quantized asymmetrically over THIS image's
+//          range [min(lo, 0), max(hi, 0)] (so a score never depends on other images of the batch):
+//          a ~ sa * (qa - z), qa in [0, 255] stored as u8, z the zero point; the offset is removed
+//          with the weight sums: sum(q * (qa - z)) = sum(q * qa) - z * sum(q).
 // Channels are interleaved in groups of 4 (the 4 bytes one VNNI lane sums): byte (g, pos, j) =
 // channel 4g + j at pixel pos; conv1's 15 channels get a zero 16th. The pixel layout is the
 // row-strided one of nn/internal.h.
@@ -114,20 +115,45 @@ void InterleaveInputPortable(const uint8_t* img, uint8_t* q1) {
       }
 }
 
-float ActScale(const float* p1) {
-  float m = 0.0f;
-  for (std::size_t i = 0; i < S::kC1 * kIn2Plane; ++i) m = std::max(m, std::fabs(p1[i]));
-  return m > 0.0f ? m / 127.0f : 1.0f;
+// Asymmetric per-image activation quantization: x ~ scale * (q - zero), q in [0, 255].
+struct ActQuant {
+  float scale, inv;
+  int32_t zero;
+};
+ActQuant ActRange(const float* x, std::size_t n) {
+  float lo = 0.0f, hi = 0.0f;  // the range always holds 0, so zero is in [0, 255]
+  for (std::size_t i = 0; i < n; ++i) {
+    lo = std::min(lo, x[i]);
+    hi = std::max(hi, x[i]);
+  }
+  ActQuant a;
+  a.scale = hi > lo ? (hi - lo) / 255.0f : 1.0f;
+  a.inv = 1.0f / a.scale;
+  a.zero = static_cast<int32_t>(std::clamp<long>(std::lrint(-lo * a.inv), 0, 255));
+  return a;
+}
+inline uint8_t QuantizeAct(float x, const ActQuant& a) {
+  return static_cast<uint8_t>(std::clamp<long>(std::lrint(x * a.inv) + a.zero, 0, 255));
 }
 
-void QuantizeActPortable(const float* p1, float inv, uint8_t* q2) {
+void QuantizeActPortable(const float* p1, const ActQuant& a, uint8_t* q2) {
   for (int g = 0; g < kG2; ++g)
     for (std::size_t pos = 0; pos < kIn2Plane; ++pos)
-      for (int j = 0; j < 4; ++j) {
-        const float x = p1[(4 * g + j) * kIn2Plane + pos] * inv;
-        const long q = std::clamp<long>(std::lrint(x), -127, 127);
-        q2[(g * kQ2Plane + pos) * 4 + j] = static_cast<uint8_t>(q + 128);
-      }
+      for (int j = 0; j < 4; ++j) q2[(g * kQ2Plane + pos) * 4 + j] = QuantizeAct(p1[(4 * g + j) * kIn2Plane + pos], a);
+}
+
+// The ip1 epilogue shared by both kernels: ReLU(float(acc - z * wsum) * (sa * sw) + b).
+inline float Ip1Epilogue(const LeNet::Packed& P, int32_t acc, std::size_t u, const ActQuant& a) {
+  const float y = static_cast<float>(acc - a.zero * P.wsum_ip1[u]) * (a.scale * P.sip1[u]) + P.ip1_bias_pad[u];
+  return y > 0.0f ? y : 0.0f;  // == _mm512_max_ps(y, 0) bit for bit (also for -0)
+}
+
+void Ip1Int8Portable(const LeNet::Packed& P, const uint8_t* qf, const ActQuant& sa, float* hid) {
+  for (std::size_t u = 0; u < kHidPad; ++u) {
+    int32_t acc = 0;
+    for (int kq = 0; kq < S::kFlat / 4; ++kq) acc += Dot4(qf + 4 * kq, P.ip1q[kq * kHidPad + u]);
+    hid[u] = Ip1Epilogue(P, acc, u, sa);
+  }
 }
 
 #if TONGS_NN_X86
@@ -181,22 +207,62 @@ TONGS_VNNI void InterleaveInputVnni(const uint8_t* img, uint8_t* q1) {
     }
 }
 
-TONGS_VNNI void QuantizeActVnni(const float* p1, float inv, uint8_t* q2) {
-  const __m512 vinv = _mm512_set1_ps(inv);
-  const __m512i lo = _mm512_set1_epi32(-127), hi = _mm512_set1_epi32(127), off = _mm512_set1_epi32(128);
+TONGS_VNNI void QuantizeActVnni(const float* p1, const ActQuant& a, uint8_t* q2) {
+  const __m512 vinv = _mm512_set1_ps(a.inv);
+  const __m512i lo = _mm512_setzero_si512(), hi = _mm512_set1_epi32(255), off = _mm512_set1_epi32(a.zero);
   for (int g = 0; g < kG2; ++g)
     for (std::size_t pos = 0; pos < kIn2Plane; pos += 16) {  // 784 = 49 x 16
       __m512i v = _mm512_setzero_si512();
       for (int j = 0; j < 4; ++j) {
         const __m512 x = _mm512_mul_ps(_mm512_loadu_ps(p1 + (4 * g + j) * kIn2Plane + pos), vinv);
         __m512i q = _mm512_cvtps_epi32(x);  // round to nearest even, as lrint
-        q = _mm512_add_epi32(_mm512_min_epi32(_mm512_max_epi32(q, lo), hi), off);
+        q = _mm512_min_epi32(_mm512_max_epi32(_mm512_add_epi32(q, off), lo), hi);
         v = _mm512_or_si512(v, _mm512_slli_epi32(q, 8 * j));
       }
       _mm512_storeu_si512(q2 + (g * kQ2Plane + pos) * 4, v);
     }
 }
 
+// ip1 block: kI images x 4 vectors of 16 units, over all 1800 feature quads. The 64-unit weight
+// slab (1800 x 256 B = 450 KiB) stays in L2 while every image group of the chunk passes over it.
+template <int kI>
+TONGS_VNNI void Ip1Vnni(const LeNet::Packed& P, const uint8_t* qf, const ActQuant* sa, float* hid,
+                        std::size_t u0) {
+  constexpr int kU = 4;
+  __m512i acc[kI][kU];
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kU; ++v) acc[i][v] = _mm512_setzero_si512();
+  const int32_t* w = P.ip1q.data() + u0;
+  for (int kq = 0; kq < S::kFlat / 4; ++kq) {
+    __m512i wv[kU];
+    for (int v = 0; v < kU; ++v) wv[v] = _mm512_load_si512(w + static_cast<std::size_t>(kq) * kHidPad + 16 * v);
+    for (int i = 0; i < kI; ++i) {
+      int32_t f4;
+      std::memcpy(&f4, qf + static_cast<std::size_t>(i) * S::kFlat + 4 * kq, 4);
+      const __m512i fv = _mm512_set1_epi32(f4);
+      for (int v = 0; v < kU; ++v) acc[i][v] = _mm512_dpbusd_epi32(acc[i][v], fv, wv[v]);
+    }
+  }
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kU; ++v) {
+      const std::size_t u = u0 + 16 * v;
+      const __m512i a = _mm512_sub_epi32(acc[i][v], _mm512_mullo_epi32(_mm512_set1_epi32(sa[i].zero),
+                                                                        _mm512_load_si512(P.wsum_ip1.data() + u)));
+      const __m512 sc = _mm512_mul_ps(_mm512_set1_ps(sa[i].scale), _mm512_load_ps(P.sip1.data() + u));
+      const __m512 y = _mm512_add_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(a), sc), _mm512_load_ps(P.ip1_bias_pad.data() + u));
+      _mm512_store_ps(hid + static_cast<std::size_t>(i) * kHidPad + u, _mm512_max_ps(y, _mm512_setzero_ps()));
+    }
+}
+
+TONGS_VNNI void Ip1VnniAll(const LeNet::Packed& P, const uint8_t* qf, const ActQuant* sa, float* hid,
+                           std::size_t m) {
+  for (std::size_t u0 = 0; u0 < kHidPad; u0 += 64) {
+    std::size_t i = 0;
+    for (; i + 6 <= m; i += 6) Ip1Vnni<6>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
+    for (; i + 2 <= m; i += 2) Ip1Vnni<2>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
+    for (; i < m; ++i) Ip1Vnni<1>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
+  }
+}
 #endif  // TONGS_NN_X86
 
 }  // namespace
@@ -217,6 +283,43 @@ void ForcePortableInt8ForTest(bool portable) { g_force_portable.store(portable);
 void PackInt8(LeNet::Packed& P) {
   PackLayer(P.w.conv1_w, S::kC1, S::kInChannels, kG1, P.s1, nullptr, P.w1q);
   PackLayer(P.w.conv2_w, S::kC2, S::kC1, kG2, P.s2, P.wsum2, P.w2q);
+  // ip1: per-unit scale over its 7200 weights (GPD layout: weight(u, k) at k*500 + u).
+  P.ip1q.assign(static_cast<std::size_t>(S::kFlat / 4) * kHidPad, 0);
+  P.sip1.assign(kHidPad, 1.0f);
+  P.wsum_ip1.assign(kHidPad, 0);
+  const std::vector<float>& w = P.w.ip1_w;
+  for (int u = 0; u < S::kHidden; ++u) {
+    float m = 0.0f;
+    for (int k = 0; k < S::kFlat; ++k) m = std::max(m, std::fabs(w[static_cast<std::size_t>(k) * S::kHidden + u]));
+    P.sip1[u] = m > 0.0f ? m / 127.0f : 1.0f;
+    int32_t sum = 0;
+    for (int kq = 0; kq < S::kFlat / 4; ++kq) {
+      int8_t q[4];
+      for (int j = 0; j < 4; ++j) {
+        q[j] = QuantizeWeight(w[static_cast<std::size_t>(4 * kq + j) * S::kHidden + u], P.sip1[u]);
+        sum += q[j];
+      }
+      P.ip1q[static_cast<std::size_t>(kq) * kHidPad + u] = PackBytes(q[0], q[1], q[2], q[3]);
+    }
+    P.wsum_ip1[u] = sum;
+  }
+}
+
+void Ip1Int8(const LeNet::Packed& P, Slot& s, std::size_t m, bool vnni) {
+  ActQuant sa[kMaxGrain];
+  for (std::size_t j = 0; j < m; ++j) {
+    const float* f = s.feat.data() + j * S::kFlat;
+    sa[j] = ActRange(f, S::kFlat);
+    for (int k = 0; k < S::kFlat; ++k) s.qf[j * S::kFlat + k] = QuantizeAct(f[k], sa[j]);
+  }
+#if TONGS_NN_X86
+  if (vnni) {
+    Ip1VnniAll(P, s.qf.data(), sa, s.hid.data(), m);
+    return;
+  }
+#endif
+  for (std::size_t j = 0; j < m; ++j)
+    Ip1Int8Portable(P, s.qf.data() + j * S::kFlat, sa[j], s.hid.data() + j * kHidPad);
 }
 
 void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni, bool interleave) {
@@ -235,23 +338,22 @@ void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni,
 }
 
 void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
-  const float sa = ActScale(s.p1.data());
-  const float inv = 1.0f / sa;
+  const ActQuant sa = ActRange(s.p1.data(), S::kC1 * kIn2Plane);
   float scale[S::kC2];
   int32_t offset[S::kC2];
   for (int oc = 0; oc < S::kC2; ++oc) {
-    scale[oc] = sa * P.s2[oc];
-    offset[oc] = 128 * P.wsum2[oc];
+    scale[oc] = sa.scale * P.s2[oc];
+    offset[oc] = sa.zero * P.wsum2[oc];
   }
 #if TONGS_NN_X86
   if (vnni) {
-    QuantizeActVnni(s.p1.data(), inv, s.q2.data());
+    QuantizeActVnni(s.p1.data(), sa, s.q2.data());
     ConvInt8Vnni<3>(s.q2.data(), kQ2Plane, S::kP1Size, kG2, P.w2q.data(), S::kC2, kC2Pos, offset, scale,
                     P.w.conv2_b.data(), s.c2.data(), kC2Pos);
     return;
   }
 #endif
-  QuantizeActPortable(s.p1.data(), inv, s.q2.data());
+  QuantizeActPortable(s.p1.data(), sa, s.q2.data());
   ConvInt8Portable(s.q2.data(), kQ2Plane, S::kP1Size, kG2, P.w2q.data(), S::kC2, kC2Pos, offset, scale,
                    P.w.conv2_b.data(), s.c2.data(), kC2Pos);
 }

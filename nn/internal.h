@@ -60,7 +60,10 @@ struct LeNet::Packed {
   AlignedVec<int32_t> w1q;        // [20/5][4 groups][25 taps][5]: 4 s8 (channels 4g..4g+3)
   AlignedVec<int32_t> w2q;        // [50/5][5 groups][25 taps][5]
   float s1[S::kC1], s2[S::kC2];   // weight scales
-  int32_t wsum2[S::kC2];          // sum of conv2 s8 weights (for the +128 activation offset)
+  int32_t wsum2[S::kC2];          // sum of conv2 s8 weights (removes the activation zero point)
+  AlignedVec<int32_t> ip1q;       // [7200/4 quads][512 units]: 4 s8 weights (features 4kq..4kq+3)
+  AlignedVec<float> sip1;         // [512] per-unit weight scale
+  AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
 };
 }  // namespace tongs
 
@@ -76,6 +79,7 @@ struct Slot {
   AlignedVec<float> hid;    // kMaxGrain x 512
   AlignedVec<uint8_t> q1;   // 4 x kQ1Plane x 4
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
+  AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
   void Allocate();
 };
 
@@ -96,6 +100,8 @@ namespace tongs::nn_internal {
 // interleave: build s.q1 from `image` first (false: reuse s.q1, for the layer benchmark).
 void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, bool vnni, bool interleave);
 void Conv2Int8(const LeNet::Packed& p, Slot& s, bool vnni);
+// ip1 in int8 for m images: s.feat -> s.hid (bias and ReLU applied).
+void Ip1Int8(const LeNet::Packed& p, Slot& s, std::size_t m, bool vnni);
 void PackInt8(LeNet::Packed& p);
 bool CpuHasVnni();  // and not disabled by ForcePortableInt8ForTest
 void ForcePortableInt8ForTest(bool portable);

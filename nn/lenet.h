@@ -16,9 +16,9 @@
 //     weights packed once in the LeNet constructor. Every pixel/unit sums its products in the same
 //     order as the reference (bias first, then input channel, kernel row, kernel column), so on
 //     FMA targets (AVX2, AVX3) the SIMD result equals the reference bit for bit.
-//   * ForwardBatch(kInt8): conv1 and conv2 in int8 (AVX-512 VNNI when the CPU has it, otherwise a
-//     portable integer loop that gives the identical int32 sums), ip1/ip2 in fp32. See nn/README.md
-//     for its measured accuracy cost. fp32 is the default.
+//   * ForwardBatch(kInt8 / kInt8Full): conv1 and conv2 (and ip1 for kInt8Full) in int8 (AVX-512
+//     VNNI when the CPU has it, otherwise a portable integer loop that gives the identical int32
+//     sums). See nn/README.md for the measured accuracy cost. fp32 is the default.
 //
 // Determinism: the score of image i depends only on image i (not on batch size, batch
 // composition, chunking or thread count) for a given path and SIMD target.
@@ -88,9 +88,12 @@ void SaveWeightFile(const LeNetWeights& weights, const std::string& path);
 std::vector<uint8_t> SerializeWeights(const LeNetWeights& weights);
 LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name);
 
-enum class Precision { kFp32, kInt8 };
+/// kFp32: the reference precision and the default. kInt8: conv1 + conv2 in int8, ip1/ip2 fp32.
+/// kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
+enum class Precision { kFp32, kInt8, kInt8Full };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
-                                                           {"int8", Precision::kInt8}};
+                                                           {"int8", Precision::kInt8},
+                                                           {"int8_full", Precision::kInt8Full}};
 
 /// Weights packed once for the SIMD kernels (plus the originals for the reference path).
 class LeNet {

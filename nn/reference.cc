@@ -63,7 +63,8 @@ void ForwardReference(const LeNetWeights& w, const uint8_t* image, LeNetActivati
   for (int u = 0; u < S::kHidden; ++u) {
     float acc = 0.0f;
     for (int k = 0; k < S::kFlat; ++k) acc = std::fma(w.ip1_w[static_cast<std::size_t>(k) * S::kHidden + u], out.pool2[k], acc);
-    out.hidden[u] = std::max(acc + w.ip1_b[u], 0.0f);
+    const float h = acc + w.ip1_b[u];
+    out.hidden[u] = h > 0.0f ? h : 0.0f;  // ReLU as x86 max(h, 0) computes it (also for -0)
   }
   nn_internal::Ip2(w, out.hidden.data(), out.logits);
   out.score = out.logits[1] - out.logits[0];

@@ -160,7 +160,7 @@ struct BigBatch {
 
 TEST(LeNetDeterminism, IdenticalWithOneAndTwoThreadsAndIndependentOfBatch) {
   const Conformance& c = Conformance::Get();
-  for (Precision p : {Precision::kFp32, Precision::kInt8}) {
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full}) {
     SCOPED_TRACE(EnumName(kPrecisionNames, p));
     // Reference: each image scored alone.
     std::vector<float> alone(c.n);
@@ -187,15 +187,18 @@ TEST(LeNetInt8, VnniMatchesPortableIntegerPath) {
     GTEST_SKIP() << "no AVX-512 VNNI on this CPU";
   }
   const Conformance& c = Conformance::Get();
-  for (std::size_t i = 0; i < 2; ++i) {
-    LeNetActivations vnni, portable;
-    ForwardActivations(Net(), c.images.image(i), vnni, Precision::kInt8);
-    nn_internal::ForcePortableInt8ForTest(true);
-    ForwardActivations(Net(), c.images.image(i), portable, Precision::kInt8);
-    nn_internal::ForcePortableInt8ForTest(false);
-    EXPECT_EQ(0, std::memcmp(vnni.conv1.data(), portable.conv1.data(), vnni.conv1.size() * 4));
-    EXPECT_EQ(0, std::memcmp(vnni.conv2.data(), portable.conv2.data(), vnni.conv2.size() * 4));
-    EXPECT_EQ(vnni.score, portable.score);
+  for (Precision p : {Precision::kInt8, Precision::kInt8Full}) {
+    for (std::size_t i = 0; i < 2; ++i) {
+      LeNetActivations vnni, portable;
+      ForwardActivations(Net(), c.images.image(i), vnni, p);
+      nn_internal::ForcePortableInt8ForTest(true);
+      ForwardActivations(Net(), c.images.image(i), portable, p);
+      nn_internal::ForcePortableInt8ForTest(false);
+      EXPECT_EQ(0, std::memcmp(vnni.conv1.data(), portable.conv1.data(), vnni.conv1.size() * 4));
+      EXPECT_EQ(0, std::memcmp(vnni.conv2.data(), portable.conv2.data(), vnni.conv2.size() * 4));
+      EXPECT_EQ(0, std::memcmp(vnni.hidden.data(), portable.hidden.data(), vnni.hidden.size() * 4));
+      EXPECT_EQ(vnni.score, portable.score);
+    }
   }
 }
 
@@ -203,17 +206,9 @@ TEST(LeNetInt8, VnniMatchesPortableIntegerPath) {
 // are what nn/README.md states).
 TEST(LeNetInt8, AccuracyCostAgainstFp32) {
   const Conformance& c = Conformance::Get();
-  std::vector<float> f(c.n), q(c.n);
+  std::vector<float> f(c.n);
   LeNetWorkspace ws;
   ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, f.data(), nullptr, ws, SerialExecutor());
-  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, q.data(), nullptr, ws, SerialExecutor(),
-               Precision::kInt8);
-  float worst_rel = 0, sum_rel = 0;
-  for (std::size_t i = 0; i < c.n; ++i) {
-    const float rel = std::fabs(q[i] - f[i]) / std::max(std::fabs(f[i]), 1.0f);
-    worst_rel = std::max(worst_rel, rel);
-    sum_rel += rel;
-  }
   auto top = [&](const std::vector<float>& s, std::size_t k) {
     std::vector<std::size_t> idx(s.size());
     std::iota(idx.begin(), idx.end(), 0);
@@ -222,18 +217,29 @@ TEST(LeNetInt8, AccuracyCostAgainstFp32) {
     std::sort(idx.begin(), idx.end());
     return idx;
   };
-  std::printf("int8 vs fp32 on %zu images: max rel score error %.4g, mean %.4g\n", c.n, worst_rel,
-              sum_rel / c.n);
-  for (std::size_t k : {1, 5, 10}) {
-    const auto a = top(f, k), b = top(q, k);
-    std::vector<std::size_t> both;
-    std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(both));
-    std::printf("  top-%zu agreement: %zu/%zu\n", k, both.size(), k);
-    if (k == 5) {
-      EXPECT_GE(both.size(), 4u);
+  for (Precision p : {Precision::kInt8, Precision::kInt8Full}) {
+    std::vector<float> q(c.n);
+    ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, q.data(), nullptr, ws, SerialExecutor(), p);
+    float worst_rel = 0, sum_rel = 0;
+    for (std::size_t i = 0; i < c.n; ++i) {
+      const float rel = std::fabs(q[i] - f[i]) / std::max(std::fabs(f[i]), 1.0f);
+      worst_rel = std::max(worst_rel, rel);
+      sum_rel += rel;
     }
+    std::printf("%s vs fp32 on %zu images: max rel score error %.4g, mean %.4g;", std::string(EnumName(kPrecisionNames, p)).c_str(),
+                c.n, worst_rel, sum_rel / c.n);
+    for (std::size_t k : {1, 5, 10}) {
+      const auto a = top(f, k), b = top(q, k);
+      std::vector<std::size_t> both;
+      std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(both));
+      std::printf(" top-%zu %zu/%zu", k, both.size(), k);
+      if (k == 5) {
+        EXPECT_GE(both.size(), 4u) << EnumName(kPrecisionNames, p);
+      }
+    }
+    std::printf("\n");
+    EXPECT_LT(worst_rel, 0.05f) << EnumName(kPrecisionNames, p);
   }
-  EXPECT_LT(worst_rel, 0.05f);
 }
 
 }  // namespace
