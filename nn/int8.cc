@@ -120,17 +120,22 @@ struct ActQuant {
   float scale, inv;
   int32_t zero;
 };
-ActQuant ActRange(const float* x, std::size_t n) {
-  float lo = 0.0f, hi = 0.0f;  // the range always holds 0, so zero is in [0, 255]
-  for (std::size_t i = 0; i < n; ++i) {
-    lo = std::min(lo, x[i]);
-    hi = std::max(hi, x[i]);
-  }
+ActQuant MakeQuant(float lo, float hi) {
+  lo = std::min(lo, 0.0f);  // the range always holds 0, so zero is in [0, 255]
+  hi = std::max(hi, 0.0f);
   ActQuant a;
   a.scale = hi > lo ? (hi - lo) / 255.0f : 1.0f;
   a.inv = 1.0f / a.scale;
   a.zero = static_cast<int32_t>(std::clamp<long>(std::lrint(-lo * a.inv), 0, 255));
   return a;
+}
+ActQuant ActRange(const float* x, std::size_t n) {
+  float lo = 0.0f, hi = 0.0f;
+  for (std::size_t i = 0; i < n; ++i) {
+    lo = std::min(lo, x[i]);
+    hi = std::max(hi, x[i]);
+  }
+  return MakeQuant(lo, hi);
 }
 inline uint8_t QuantizeAct(float x, const ActQuant& a) {
   return static_cast<uint8_t>(std::clamp<long>(std::lrint(x * a.inv) + a.zero, 0, 255));
@@ -142,6 +147,12 @@ void QuantizeActPortable(const float* p1, const ActQuant& a, uint8_t* q2) {
       for (int j = 0; j < 4; ++j) q2[(g * kQ2Plane + pos) * 4 + j] = QuantizeAct(p1[(4 * g + j) * kIn2Plane + pos], a);
 }
 
+// ip1 int8 weights: [512/64 unit groups][1800 quads][64 units], so the kernel streams one
+// contiguous 450 KiB slab per unit group.
+inline std::size_t Ip1QIndex(int kq, std::size_t u) {
+  return ((u / 64) * (S::kFlat / 4) + static_cast<std::size_t>(kq)) * 64 + u % 64;
+}
+
 // The ip1 epilogue shared by both kernels: ReLU(float(acc - z * wsum) * (sa * sw) + b).
 inline float Ip1Epilogue(const LeNet::Packed& P, int32_t acc, std::size_t u, const ActQuant& a) {
   const float y = static_cast<float>(acc - a.zero * P.wsum_ip1[u]) * (a.scale * P.sip1[u]) + P.ip1_bias_pad[u];
@@ -151,7 +162,7 @@ inline float Ip1Epilogue(const LeNet::Packed& P, int32_t acc, std::size_t u, con
 void Ip1Int8Portable(const LeNet::Packed& P, const uint8_t* qf, const ActQuant& sa, float* hid) {
   for (std::size_t u = 0; u < kHidPad; ++u) {
     int32_t acc = 0;
-    for (int kq = 0; kq < S::kFlat / 4; ++kq) acc += Dot4(qf + 4 * kq, P.ip1q[kq * kHidPad + u]);
+    for (int kq = 0; kq < S::kFlat / 4; ++kq) acc += Dot4(qf + 4 * kq, P.ip1q[Ip1QIndex(kq, u)]);
     hid[u] = Ip1Epilogue(P, acc, u, sa);
   }
 }
@@ -207,6 +218,28 @@ TONGS_VNNI void InterleaveInputVnni(const uint8_t* img, uint8_t* q1) {
     }
 }
 
+// Same result as ActRange (min and max are exact in any order); n % 16 == 0.
+TONGS_VNNI ActQuant ActRangeVnni(const float* x, std::size_t n) {
+  __m512 lo = _mm512_setzero_ps(), hi = _mm512_setzero_ps();
+  for (std::size_t i = 0; i < n; i += 16) {
+    const __m512 v = _mm512_loadu_ps(x + i);
+    lo = _mm512_min_ps(lo, v);
+    hi = _mm512_max_ps(hi, v);
+  }
+  return MakeQuant(_mm512_reduce_min_ps(lo), _mm512_reduce_max_ps(hi));
+}
+
+// Same bytes as QuantizeAct per element (cvtps rounds to nearest even, as lrint); n % 16 == 0.
+TONGS_VNNI void QuantizeFlatVnni(const float* x, std::size_t n, const ActQuant& a, uint8_t* q) {
+  const __m512 vinv = _mm512_set1_ps(a.inv);
+  const __m512i lo = _mm512_setzero_si512(), hi = _mm512_set1_epi32(255), off = _mm512_set1_epi32(a.zero);
+  for (std::size_t i = 0; i < n; i += 16) {
+    __m512i v = _mm512_cvtps_epi32(_mm512_mul_ps(_mm512_loadu_ps(x + i), vinv));
+    v = _mm512_min_epi32(_mm512_max_epi32(_mm512_add_epi32(v, off), lo), hi);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(q + i), _mm512_cvtepi32_epi8(v));
+  }
+}
+
 TONGS_VNNI void QuantizeActVnni(const float* p1, const ActQuant& a, uint8_t* q2) {
   const __m512 vinv = _mm512_set1_ps(a.inv);
   const __m512i lo = _mm512_setzero_si512(), hi = _mm512_set1_epi32(255), off = _mm512_set1_epi32(a.zero);
@@ -232,10 +265,10 @@ TONGS_VNNI void Ip1Vnni(const LeNet::Packed& P, const uint8_t* qf, const ActQuan
   __m512i acc[kI][kU];
   for (int i = 0; i < kI; ++i)
     for (int v = 0; v < kU; ++v) acc[i][v] = _mm512_setzero_si512();
-  const int32_t* w = P.ip1q.data() + u0;
+  const int32_t* w = P.ip1q.data() + u0 * (S::kFlat / 4);  // this group's contiguous slab
   for (int kq = 0; kq < S::kFlat / 4; ++kq) {
     __m512i wv[kU];
-    for (int v = 0; v < kU; ++v) wv[v] = _mm512_load_si512(w + static_cast<std::size_t>(kq) * kHidPad + 16 * v);
+    for (int v = 0; v < kU; ++v) wv[v] = _mm512_load_si512(w + static_cast<std::size_t>(kq) * 64 + 16 * v);
     for (int i = 0; i < kI; ++i) {
       int32_t f4;
       std::memcpy(&f4, qf + static_cast<std::size_t>(i) * S::kFlat + 4 * kq, 4);
@@ -259,6 +292,7 @@ TONGS_VNNI void Ip1VnniAll(const LeNet::Packed& P, const uint8_t* qf, const ActQ
   for (std::size_t u0 = 0; u0 < kHidPad; u0 += 64) {
     std::size_t i = 0;
     for (; i + 6 <= m; i += 6) Ip1Vnni<6>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
+    for (; i + 4 <= m; i += 4) Ip1Vnni<4>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
     for (; i + 2 <= m; i += 2) Ip1Vnni<2>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
     for (; i < m; ++i) Ip1Vnni<1>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
   }
@@ -299,7 +333,7 @@ void PackInt8(LeNet::Packed& P) {
         q[j] = QuantizeWeight(w[static_cast<std::size_t>(4 * kq + j) * S::kHidden + u], P.sip1[u]);
         sum += q[j];
       }
-      P.ip1q[static_cast<std::size_t>(kq) * kHidPad + u] = PackBytes(q[0], q[1], q[2], q[3]);
+      P.ip1q[Ip1QIndex(kq, static_cast<std::size_t>(u))] = PackBytes(q[0], q[1], q[2], q[3]);
     }
     P.wsum_ip1[u] = sum;
   }
@@ -307,17 +341,21 @@ void PackInt8(LeNet::Packed& P) {
 
 void Ip1Int8(const LeNet::Packed& P, Slot& s, std::size_t m, bool vnni) {
   ActQuant sa[kMaxGrain];
+#if TONGS_NN_X86
+  if (vnni) {
+    for (std::size_t j = 0; j < m; ++j) {
+      sa[j] = ActRangeVnni(s.feat.data() + j * S::kFlat, S::kFlat);
+      QuantizeFlatVnni(s.feat.data() + j * S::kFlat, S::kFlat, sa[j], s.qf.data() + j * S::kFlat);
+    }
+    Ip1VnniAll(P, s.qf.data(), sa, s.hid.data(), m);
+    return;
+  }
+#endif
   for (std::size_t j = 0; j < m; ++j) {
     const float* f = s.feat.data() + j * S::kFlat;
     sa[j] = ActRange(f, S::kFlat);
     for (int k = 0; k < S::kFlat; ++k) s.qf[j * S::kFlat + k] = QuantizeAct(f[k], sa[j]);
   }
-#if TONGS_NN_X86
-  if (vnni) {
-    Ip1VnniAll(P, s.qf.data(), sa, s.hid.data(), m);
-    return;
-  }
-#endif
   for (std::size_t j = 0; j < m; ++j)
     Ip1Int8Portable(P, s.qf.data() + j * S::kFlat, sa[j], s.hid.data() + j * kHidPad);
 }
@@ -338,7 +376,11 @@ void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni,
 }
 
 void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
+#if TONGS_NN_X86
+  const ActQuant sa = vnni ? ActRangeVnni(s.p1.data(), S::kC1 * kIn2Plane) : ActRange(s.p1.data(), S::kC1 * kIn2Plane);
+#else
   const ActQuant sa = ActRange(s.p1.data(), S::kC1 * kIn2Plane);
+#endif
   float scale[S::kC2];
   int32_t offset[S::kC2];
   for (int oc = 0; oc < S::kC2; ++oc) {

@@ -61,7 +61,7 @@ struct LeNet::Packed {
   AlignedVec<int32_t> w2q;        // [50/5][5 groups][25 taps][5]
   float s1[S::kC1], s2[S::kC2];   // weight scales
   int32_t wsum2[S::kC2];          // sum of conv2 s8 weights (removes the activation zero point)
-  AlignedVec<int32_t> ip1q;       // [7200/4 quads][512 units]: 4 s8 weights (features 4kq..4kq+3)
+  AlignedVec<int32_t> ip1q;       // [512/64][7200/4 quads][64 units]: 4 s8 weights (features 4kq..4kq+3)
   AlignedVec<float> sip1;         // [512] per-unit weight scale
   AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
 };
