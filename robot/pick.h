@@ -6,6 +6,7 @@
 // simulators (tests/robot).
 #pragma once
 
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -121,6 +122,17 @@ struct PickOutcome {
 /// Converts a grasp found in the camera frame into the base frame with config.T_base_camera.
 GraspToExecute GraspFromCamera(const Isometry3& T_camera_grasp, double width_m,
                                double approach_depth_m, const PickConfig& config);
+
+struct PickAttempt {
+  int grasp_index = -1;  ///< index into the ranked list of the grasp tried (-1: none reachable)
+  PickOutcome outcome;
+};
+
+class PickExecutor;
+/// The entry point for `tongs detect`/`tongs pick` once the Planner is wired in: takes the
+/// Planner's ranked grasps (best first, base frame), skips those that fail the reachability
+/// filter (pre-grasp and grasp IK), and executes the first reachable one.
+PickAttempt PickBestReachable(PickExecutor& executor, std::span<const GraspToExecute> ranked);
 
 class PickExecutor {
  public:

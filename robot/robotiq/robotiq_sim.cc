@@ -26,6 +26,8 @@ struct RobotiqSim::Impl {
   bool motion_pending = false;
   uint8_t injected_fault = 0;
   int object_position = -1;
+  uint8_t fault_on_move = 0;
+  int moves_until_fault = 0;
 };
 
 RobotiqSim::RobotiqSim(const RobotiqSimConfig& config) : config_(config), impl_(new Impl) {
@@ -64,6 +66,11 @@ void RobotiqSim::SetObjectPosition(int p) {
 void RobotiqSim::InjectFault(uint8_t f) {
   std::lock_guard lock(mu_);
   impl_->injected_fault = f;
+}
+void RobotiqSim::InjectFaultOnMove(uint8_t f, int nth) {
+  std::lock_guard lock(mu_);
+  impl_->fault_on_move = f;
+  impl_->moves_until_fault = std::max(1, nth);
 }
 void RobotiqSim::SetStalled(bool s) { stalled_ = s; }
 void RobotiqSim::DropClient() {
@@ -182,6 +189,10 @@ void RobotiqSim::OnRequestLocked(const Request& prev, const Request& now) {
       s.st.fault = 0x06;  // action delayed: mode change must complete first
     }
     s.motion_pending = true;
+    if (s.fault_on_move && --s.moves_until_fault == 0) {
+      s.injected_fault = s.fault_on_move;
+      s.fault_on_move = 0;
+    }
   }
   s.st.gto = now.gto && s.st.imc == 3;
 }

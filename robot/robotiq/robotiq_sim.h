@@ -40,6 +40,8 @@ class RobotiqSim {
 
   void SetObjectPosition(int position);  ///< <0: nothing between the fingers
   void InjectFault(uint8_t fault);       ///< sets gFLT and freezes motion until reset
+  /// Raises `fault` when the n-th go-to request from now arrives (1 = the next one).
+  void InjectFaultOnMove(uint8_t fault, int nth);
   void SetStalled(bool stalled);         ///< stop answering requests (client times out)
   void DropClient();                     ///< close the current client connection
   Status status() const;                 ///< current emulated status
