@@ -60,32 +60,25 @@ HandPose HandPoseFromBatch(const CandidateBatch& batch, std::size_t i) {
 
 namespace encoder_detail {
 
-namespace {
-// Ziggurat tables (Marsaglia & Tsang 2000, constants for 128 layers; Doornik 2005 layout).
-struct ZigTables {
-  static constexpr int kN = 128;
-  static constexpr double kR = 3.442619855899;
-  static constexpr double kV = 9.91256303526217e-3;
-  double x[kN + 1];  // layer right edges, x[0] = V / f(R) (base strip), x[1] = R, x[kN] = 0
-  double ratio[kN];  // x[i+1] / x[i]: fast-accept threshold on |u|
-  ZigTables() {
-    const double f = std::exp(-0.5 * kR * kR);
-    x[0] = kV / f;
-    x[1] = kR;
-    for (int i = 2; i < kN; ++i) x[i] = std::sqrt(-2.0 * std::log(kV / x[i - 1] + std::exp(-0.5 * x[i - 1] * x[i - 1])));
-    x[kN] = 0.0;
-    for (int i = 0; i < kN; ++i) ratio[i] = x[i + 1] / x[i];
-  }
-};
-const ZigTables& Zig() {
+ZigTables::ZigTables() {
+  const double f = std::exp(-0.5 * kR * kR);
+  x[0] = kV / f;
+  x[1] = kR;
+  for (int i = 2; i < kN; ++i) x[i] = std::sqrt(-2.0 * std::log(kV / x[i - 1] + std::exp(-0.5 * x[i - 1] * x[i - 1])));
+  x[kN] = 0.0;
+  for (int i = 0; i < kN; ++i) ratio[i] = x[i + 1] / x[i];
+}
+const ZigTables& ZigTablesInstance() {
   static const ZigTables t;
   return t;
 }
+
+namespace {
 inline double Unit53(uint64_t bits) { return static_cast<double>(bits >> 11) * 0x1.0p-53; }
 }  // namespace
 
 double ZigguratNormal(const DrawStream& stream, uint64_t key, double clamp) {
-  const ZigTables& z = Zig();
+  const ZigTables& z = ZigTablesInstance();
   double result = 0.0;
   for (uint64_t attempt = 0; attempt < 8; ++attempt) {
     const uint64_t bits = stream.Bits(key * 8 + attempt);

@@ -20,6 +20,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 #include "geometry/error.h"
 #include "kernels/image_encoder.h"
@@ -62,9 +65,14 @@ struct Box {
   }
 };
 
+// GPD's cell floor(u / (1.0 / 60)), clamped to 59. u * 60 differs from u / RN(1/60) by a few
+// ulps, so their floors can only differ when u * 60 is within ~1e-13 of an integer: there the
+// exact division decides.
 inline int Cell(double u) {
-  const double cellsize = 1.0 / static_cast<double>(kSize);
-  const int c = static_cast<int>(std::floor(u / cellsize));
+  const double t = u * static_cast<double>(kSize);
+  const double f = std::floor(t);
+  int c = static_cast<int>(f);
+  if (!(t - f > 1e-9 && t - f < 1.0 - 1e-9)) c = static_cast<int>(std::floor(u / (1.0 / static_cast<double>(kSize))));
   return c < kSize - 1 ? c : kSize - 1;
 }
 
@@ -97,9 +105,12 @@ inline void AccumulateShadow(EncoderWorkspace::Impl::Slot& s, const double u[3])
     const int pix = v * kPlane + (kSize - 1 - vi[v]) * kSize + hi[v];
     float& cnt = s.scount[pix];
     float& avg = s.savg[pix];
+    if (cnt == 0) s.occ[(1 + v) * kSize + (kSize - 1 - vi[v])] |= uint64_t{1} << hi[v];
     cnt = static_cast<float>(static_cast<double>(cnt) + 1.0);
+    const int ic = static_cast<int>(cnt);
+    const double inv = ic < static_cast<int>(s.inv_count.size()) ? s.inv_count[ic] : 1.0 / static_cast<double>(cnt);
     const double a = avg;
-    avg = static_cast<float>(Fma(z[v] - a, 1.0 / static_cast<double>(cnt), a));
+    avg = static_cast<float>(Fma(z[v] - a, inv, a));
   }
 }
 
@@ -119,29 +130,77 @@ inline void ShadowPoint(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, doubl
   AccumulateShadow(s, u);
 }
 
-// 3x3 max with the outside ignored, separable (max is exact, so order does not matter).
-void Dilate(float* p, float* tmp) {
-  for (int r = 0; r < kSize; ++r) {
-    const float* a = p + r * kSize;
-    float* t = tmp + r * kSize;
-    t[0] = std::max(a[0], a[1]);
-    for (int c = 1; c < kSize - 1; ++c) t[c] = std::max(std::max(a[c - 1], a[c]), a[c + 1]);
-    t[kSize - 1] = std::max(a[kSize - 2], a[kSize - 1]);
+// Plane layout in the slot buffers: kGuard floats before and after each plane, so the flat
+// +-1 shifted loads of the dilation stay inside the allocation (guard values never matter:
+// they only reach the border columns, which are recomputed).
+constexpr int kGuard = 16;
+constexpr int kPitch = kPlane + kGuard;  // distance between consecutive planes [floats]
+inline float* PlaneAt(float* base, int k) { return base + kGuard + k * kPitch; }
+
+// 3x3 max with the outside ignored, separable (max is exact, so order does not matter):
+// dst = vmax(hmax(src)); src and dst may be the same plane; tmp is a guarded plane.
+void Dilate(const float* a, float* dst, float* t) {
+  int i = 0;
+#if defined(TONGS_ENC_X86)
+  for (; i + 8 <= kPlane; i += 8) {
+    const __m256 m = _mm256_max_ps(_mm256_max_ps(_mm256_loadu_ps(a + i - 1), _mm256_loadu_ps(a + i)),
+                                   _mm256_loadu_ps(a + i + 1));
+    _mm256_storeu_ps(t + i, m);
   }
-  for (int c = 0; c < kSize; ++c) p[c] = std::max(tmp[c], tmp[kSize + c]);
-  for (int r = 1; r < kSize - 1; ++r)
-    for (int c = 0; c < kSize; ++c)
-      p[r * kSize + c] = std::max(std::max(tmp[(r - 1) * kSize + c], tmp[r * kSize + c]), tmp[(r + 1) * kSize + c]);
-  for (int c = 0; c < kSize; ++c)
-    p[(kSize - 1) * kSize + c] = std::max(tmp[(kSize - 2) * kSize + c], tmp[(kSize - 1) * kSize + c]);
+#endif
+  for (; i < kPlane; ++i) t[i] = std::max(std::max(a[i - 1], a[i]), a[i + 1]);
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(a[o], a[o + 1]);
+    t[o + kSize - 1] = std::max(a[o + kSize - 2], a[o + kSize - 1]);
+  }
+  for (int c = 0; c < kSize; ++c) dst[c] = std::max(t[c], t[kSize + c]);
+  i = kSize;
+#if defined(TONGS_ENC_X86)
+  for (; i + 8 <= kPlane - kSize; i += 8) {
+    const __m256 m = _mm256_max_ps(_mm256_max_ps(_mm256_loadu_ps(t + i - kSize), _mm256_loadu_ps(t + i)),
+                                   _mm256_loadu_ps(t + i + kSize));
+    _mm256_storeu_ps(dst + i, m);
+  }
+#endif
+  for (; i < kPlane - kSize; ++i) dst[i] = std::max(std::max(t[i - kSize], t[i]), t[i + kSize]);
+  for (int c = kPlane - kSize; c < kPlane; ++c) dst[c] = std::max(t[c - kSize], t[c]);
 }
 
-// cv::normalize(NORM_MINMAX) + convertTo(CV_8U, 255), see NormalizeRef in image_encoder.cc.
-void Normalize(const float* planes, int nch, bool rtype_is_32f, uint8_t* out) {
-  float fmin = planes[0], fmax = planes[0];
-  for (int i = 0; i < nch * kPlane; ++i) {
-    fmin = std::min(fmin, planes[i]);
-    fmax = std::max(fmax, planes[i]);
+inline uint8_t ToByte(float v, float a, float b) {
+  constexpr float kMagic = 12582912.0f;  // 1.5 * 2^23: x + kMagic - kMagic rounds half to even
+  const float s = Fmaf(v, a, b) * 255.0f;
+  float r = (s + kMagic) - kMagic;
+  r = std::min(std::max(r, 0.0f), 255.0f);
+  return static_cast<uint8_t>(static_cast<int>(r));
+}
+
+// cv::normalize(NORM_MINMAX) + convertTo(CV_8U, 255) over `nch` guarded planes jointly, see
+// NormalizeRef in image_encoder.cc (OpenCV's SIMD convertTo: float fma, then cvRound = RNE).
+void Normalize(float* const* planes, int nch, bool rtype_is_32f, uint8_t* const* out) {
+  float fmin = planes[0][0], fmax = planes[0][0];
+  for (int c = 0; c < nch; ++c) {
+    const float* p = planes[c];
+    int i = 0;
+#if defined(TONGS_ENC_X86)
+    __m256 lo = _mm256_set1_ps(fmin), hi = _mm256_set1_ps(fmax);
+    for (; i + 8 <= kPlane; i += 8) {
+      const __m256 v = _mm256_loadu_ps(p + i);
+      lo = _mm256_min_ps(lo, v);
+      hi = _mm256_max_ps(hi, v);
+    }
+    alignas(32) float l[8], h[8];
+    _mm256_store_ps(l, lo);
+    _mm256_store_ps(h, hi);
+    for (int k = 0; k < 8; ++k) {
+      fmin = std::min(fmin, l[k]);
+      fmax = std::max(fmax, h[k]);
+    }
+#endif
+    for (; i < kPlane; ++i) {
+      fmin = std::min(fmin, p[i]);
+      fmax = std::max(fmax, p[i]);
+    }
   }
   const double smin = fmin, smax = fmax;
   double scale = 1.0 * (smax - smin > 2.220446049250313e-16 ? 1.0 / (smax - smin) : 0.0);
@@ -153,14 +212,101 @@ void Normalize(const float* planes, int nch, bool rtype_is_32f, uint8_t* out) {
     shift = 0.0 - smin * scale;
   }
   const float a = static_cast<float>(scale), b = static_cast<float>(shift);
-  constexpr float kMagic = 12582912.0f;  // 1.5 * 2^23: x + kMagic - kMagic rounds half to even
-  for (int i = 0; i < nch * kPlane; ++i) {
-    const float s = Fmaf(planes[i], a, b) * 255.0f;
-    float r = (s + kMagic) - kMagic;
-    r = std::min(std::max(r, 0.0f), 255.0f);
-    out[i] = static_cast<uint8_t>(static_cast<int>(r));
+  for (int c = 0; c < nch; ++c) {
+    const float* p = planes[c];
+    uint8_t* o = out[c];
+    int i = 0;
+#if defined(TONGS_ENC_X86)
+    const __m256 va = _mm256_set1_ps(a), vb = _mm256_set1_ps(b), k255 = _mm256_set1_ps(255.0f);
+    const __m256i perm = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    for (; i + 32 <= kPlane; i += 32) {
+      __m256i q[4];
+      for (int k = 0; k < 4; ++k)  // default MXCSR: cvtps rounds half to even, like cvRound
+        q[k] = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_fmadd_ps(_mm256_loadu_ps(p + i + 8 * k), va, vb), k255));
+      const __m256i w = _mm256_packus_epi16(_mm256_packs_epi32(q[0], q[1]), _mm256_packs_epi32(q[2], q[3]));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + i), _mm256_permutevar8x32_epi32(w, perm));
+    }
+#endif
+    for (; i < kPlane; ++i) o[i] = ToByte(p[i], a, b);
   }
 }
+
+// True when some pixel's 3x3 window holds no occupied cell (row masks, 60 bits per row): then
+// the dilated image has a pixel equal to 0.
+bool HasEmptyWindow(const uint64_t* occ) {
+  constexpr uint64_t kFull = (uint64_t{1} << kSize) - 1;
+  uint64_t h[kSize];
+  for (int r = 0; r < kSize; ++r) h[r] = (occ[r] | (occ[r] << 1) | (occ[r] >> 1)) & kFull;
+  for (int r = 0; r < kSize; ++r) {
+    const uint64_t d = h[r] | (r > 0 ? h[r - 1] : 0) | (r + 1 < kSize ? h[r + 1] : 0);
+    if (d != kFull) return true;
+  }
+  return false;
+}
+
+// 3x3 max of a byte plane in place (outside ignored); g, t: byte scratch with 64 guard bytes.
+void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
+  std::memcpy(g, p, kPlane);
+  for (int i = 0; i < kPlane; ++i) t[i] = std::max(std::max(g[i - 1], g[i]), g[i + 1]);
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(g[o], g[o + 1]);
+    t[o + kSize - 1] = std::max(g[o + kSize - 2], g[o + kSize - 1]);
+  }
+  for (int c = 0; c < kSize; ++c) p[c] = std::max(t[c], t[kSize + c]);
+  for (int i = kSize; i < kPlane - kSize; ++i) p[i] = std::max(std::max(t[i - kSize], t[i]), t[i + kSize]);
+  for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
+}
+
+// Finalisation without float dilation. The byte map x -> sat(rne(fma(x, a, b) * 255)) is
+// non-decreasing for a >= 0, so it commutes with the dilation's max: convert, then dilate
+// bytes. NORM_MINMAX needs the min and max of the DILATED floats: the max is the undilated
+// max, and the min is exactly 0 when every value is >= 0 and some 3x3 window is unoccupied
+// (unoccupied cells are 0). Otherwise returns false and the caller takes the float path.
+bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty_window,
+                    uint8_t* const* out, uint8_t* g, uint8_t* t) {
+  if (!empty_window) return false;
+  float fmin = 0.0f, fmax = 0.0f;
+  for (int c = 0; c < nch; ++c) {
+    const float* p = planes[c];
+    for (int i = 0; i < kPlane; ++i) {
+      fmin = std::min(fmin, p[i]);
+      fmax = std::max(fmax, p[i]);
+    }
+  }
+  if (fmin < 0.0f) return false;
+  const double smin = 0.0, smax = fmax;
+  double scale = 1.0 * (smax - smin > 2.220446049250313e-16 ? 1.0 / (smax - smin) : 0.0);
+  double shift;
+  if (rtype_is_32f) {
+    scale = static_cast<float>(scale);
+    shift = static_cast<double>(0.0f) - static_cast<double>(static_cast<float>(smin * scale));
+  } else {
+    shift = 0.0 - smin * scale;
+  }
+  const float a = static_cast<float>(scale), b = static_cast<float>(shift);
+  for (int c = 0; c < nch; ++c) {
+    const float* p = planes[c];
+    uint8_t* o = out[c];
+    int i = 0;
+#if defined(TONGS_ENC_X86)
+    const __m256 va = _mm256_set1_ps(a), vb = _mm256_set1_ps(b), k255 = _mm256_set1_ps(255.0f);
+    const __m256i perm = _mm256_setr_epi32(0, 4, 1, 5, 2, 6, 3, 7);
+    for (; i + 32 <= kPlane; i += 32) {
+      __m256i q[4];
+      for (int k = 0; k < 4; ++k)
+        q[k] = _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_fmadd_ps(_mm256_loadu_ps(p + i + 8 * k), va, vb), k255));
+      const __m256i w = _mm256_packus_epi16(_mm256_packs_epi32(q[0], q[1]), _mm256_packs_epi32(q[2], q[3]));
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(o + i), _mm256_permutevar8x32_epi32(w, perm));
+    }
+#endif
+    for (; i < kPlane; ++i) o[i] = ToByte(p[i], a, b);
+    DilateBytes(o, g, t);
+  }
+  return true;
+}
+
+bool g_force_float_finalise = false;
 
 void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
                 EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, const IBox* region,
@@ -223,13 +369,37 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     const int ny = region->hi[1] - region->lo[1] + 1;
     const int words = (region->hi[2] - region->lo[2] + 1 + 63) / 64;
     const double voxel = sc.voxel_m;
+    const ZigTables& zig = ZigTablesInstance();
     for (int ix = hand_box->lo[0]; ix <= hand_box->hi[0]; ++ix) {
       const double cx = static_cast<double>(ix) * voxel;
       for (int iy = hand_box->lo[1]; iy <= hand_box->hi[1]; ++iy) {
         const double cy = static_cast<double>(iy) * voxel;
         const uint64_t* row = s.bitmap.data() +
                               (static_cast<std::size_t>(ix - region->lo[0]) * ny + (iy - region->lo[1])) * words;
-        const int zb = hand_box->lo[2] - region->lo[2], ze = hand_box->hi[2] - region->lo[2];
+        // iz range whose corners can lie in the grown box: h(iz) = base + iz * g per hand axis.
+        int zlo_i = hand_box->lo[2], zhi_i = hand_box->hi[2];
+        {
+          const double dx = cx - s0, dy = cy - s1;
+          const double lo3[3] = {blo, ylo, zlo}, hi3[3] = {bhi, yhi, zhi};
+          double tlo = -1e300, thi = 1e300;
+          for (int a = 0; a < 3; ++a) {
+            const double base = h.R[0][a] * dx + h.R[1][a] * dy - h.R[2][a] * s2;
+            const double g = h.R[2][a] * voxel;
+            if (std::fabs(g) < 1e-15) {
+              if (!(base > lo3[a] - 1e-9 && base < hi3[a] + 1e-9)) tlo = 1e300;
+              continue;
+            }
+            double t0 = (lo3[a] - base) / g, t1 = (hi3[a] - base) / g;
+            if (t0 > t1) std::swap(t0, t1);
+            tlo = std::max(tlo, t0);
+            thi = std::min(thi, t1);
+          }
+          if (!(tlo <= thi)) continue;
+          zlo_i = std::max(zlo_i, static_cast<int>(std::max(std::floor(tlo), -1e9)) - 1);
+          zhi_i = std::min(zhi_i, static_cast<int>(std::min(std::ceil(thi), 1e9)) + 1);
+          if (zlo_i > zhi_i) continue;
+        }
+        const int zb = zlo_i - region->lo[2], ze = zhi_i - region->lo[2];
         for (int w = zb >> 6; w <= (ze >> 6); ++w) {
           uint64_t bits = row[w];
           if (w == (zb >> 6)) bits &= ~uint64_t{0} << (zb & 63);
@@ -246,7 +416,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
             if (!(y > ylo && y < yhi)) continue;
             const double z = h.R[0][2] * d0 + h.R[1][2] * d1 + h.R[2][2] * d2;
             if (!(z > zlo && z < zhi)) continue;
-            const double off = ZigguratNormal(*jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
+            const double off = ZigguratNormalFast(zig, *jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
             ShadowPoint(s, h, cx + off, cy + off, cz + off);
           }
         }
@@ -256,56 +426,137 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
 
   // 4. Per view: neighbour cell state, then dilation, normalisation, bytes.
   static constexpr int kPerm[3][3] = {{0, 1, 2}, {2, 1, 0}, {2, 0, 1}};
-  float* nst = s.nstate.data();
+  float* N0 = PlaneAt(s.nstate.data(), 0);
+  float* N1 = PlaneAt(s.nstate.data(), 1);
+  float* N2 = PlaneAt(s.nstate.data(), 2);
   float* dcnt = s.dcount.data();
   float* davg = s.davg.data();
+  const double* inv_count = s.inv_count.data();
+  const int n_inv = static_cast<int>(s.inv_count.size());
   for (int view = 0; view < 3; ++view) {
     const uint8_t* cr = s.cell[kPerm[view][0]].data();
     const uint8_t* cc = s.cell[kPerm[view][1]].data();
     const double* zz = s.u[kPerm[view][2]].data();
+    // GPD updates a cell's state point by point, in neighbour order; consecutive points often
+    // share a cell, which chains ~50 cycles of latency per point. Visiting the points by rank
+    // within their cell (all first points, then all second points, ...) keeps every cell's
+    // order and makes consecutive updates independent.
+    uint16_t* pixv = s.pix.data();
+    uint32_t* rank = s.rank.data();
+    uint32_t* order = s.order.data();
+    uint16_t* ccount = s.cell_count.data();
+    uint32_t* rstart = s.rank_start.data();
+    uint32_t max_rank = 0;
     for (std::size_t i = 0; i < n_in; ++i) {
       const int pix = (kSize - 1 - cr[i]) * kSize + cc[i];
-      float* v = nst + 3 * pix;
-      const float n0 = s.an[0][i], n1 = s.an[1][i], n2 = s.an[2][i];
-      if (v[0] == 0 && v[1] == 0 && v[2] == 0) {
-        v[0] = n0;
-        v[1] = n1;
-        v[2] = n2;
-      } else {
-        const float ss = Fmaf(v[2], v[2], Fmaf(v[1], v[1], v[0] * v[0]));
-        const double inv = 1.0 / static_cast<double>(__builtin_sqrtf(ss));
-        v[0] = v[0] + static_cast<float>(static_cast<double>(n0 - v[0]) * inv);
-        v[1] = v[1] + static_cast<float>(static_cast<double>(n1 - v[1]) * inv);
-        v[2] = v[2] + static_cast<float>(static_cast<double>(n2 - v[2]) * inv);
-      }
-      dcnt[pix] = static_cast<float>(static_cast<double>(dcnt[pix]) + 1.0);
-      const double a = davg[pix];
-      davg[pix] = static_cast<float>(Fma(zz[i] - a, 1.0 / static_cast<double>(dcnt[pix]), a));
+      pixv[i] = static_cast<uint16_t>(pix);
+      s.occ[kSize - 1 - cr[i]] |= uint64_t{1} << cc[i];
+      const uint32_t r = ccount[pix]++;
+      rank[i] = r;
+      max_rank = std::max(max_rank, r);
     }
-    // Planes from the state; the state is zeroed on the way for the next view / hand.
-    float* P = s.planes.data();
+    std::fill(rstart, rstart + max_rank + 2, 0u);
+    for (std::size_t i = 0; i < n_in; ++i) ++rstart[rank[i] + 1];
+    for (uint32_t r = 1; r <= max_rank + 1; ++r) rstart[r] += rstart[r - 1];
+    for (std::size_t i = 0; i < n_in; ++i) {
+      order[rstart[rank[i]]++] = static_cast<uint32_t>(i);
+      ccount[pixv[i]] = 0;
+    }
+    for (std::size_t k = 0; k < n_in; ++k) {
+      const uint32_t i = order[k];
+      const int pix = pixv[i];
+      const float n0 = s.an[0][i], n1 = s.an[1][i], n2 = s.an[2][i];
+      float v0 = N0[pix], v1 = N1[pix], v2 = N2[pix];
+      if (v0 == 0 && v1 == 0 && v2 == 0) {
+        v0 = n0;
+        v1 = n1;
+        v2 = n2;
+      } else {
+        const float ss = Fmaf(v2, v2, Fmaf(v1, v1, v0 * v0));
+        const double inv = 1.0 / static_cast<double>(__builtin_sqrtf(ss));
+        v0 = v0 + static_cast<float>(static_cast<double>(n0 - v0) * inv);
+        v1 = v1 + static_cast<float>(static_cast<double>(n1 - v1) * inv);
+        v2 = v2 + static_cast<float>(static_cast<double>(n2 - v2) * inv);
+      }
+      N0[pix] = v0;
+      N1[pix] = v1;
+      N2[pix] = v2;
+      const float cnt = static_cast<float>(static_cast<double>(dcnt[pix]) + 1.0);
+      dcnt[pix] = cnt;
+      const int ic = static_cast<int>(cnt);
+      const double a = davg[pix];
+      davg[pix] = static_cast<float>(Fma(zz[i] - a, ic < n_inv ? inv_count[ic] : 1.0 / static_cast<double>(cnt), a));
+    }
+    // Depth and shadow planes from the state; the state is zeroed on the way.
+    float* P3 = PlaneAt(s.planes.data(), 3);
+    float* P4 = PlaneAt(s.planes.data(), 4);
     float* scnt = s.scount.data() + view * kPlane;
     float* savg = s.savg.data() + view * kPlane;
     float mx = -INFINITY;
-    for (int i = 0; i < kPlane; ++i)
-      if (scnt[i] > 0) mx = std::max(mx, savg[i]);
-    for (int i = 0; i < kPlane; ++i) {
-      P[i] = nst[3 * i];
-      P[kPlane + i] = nst[3 * i + 1];
-      P[2 * kPlane + i] = nst[3 * i + 2];
-      P[3 * kPlane + i] = dcnt[i] > 0 ? static_cast<float>(1.0 - static_cast<double>(davg[i])) : 0.0f;
-      P[4 * kPlane + i] = scnt[i] > 0 ? mx - savg[i] : 0.0f;
+    int i = 0;
+#if defined(TONGS_ENC_X86)
+    {
+      const __m256 zero = _mm256_setzero_ps(), ninf = _mm256_set1_ps(-INFINITY), one = _mm256_set1_ps(1.0f);
+      __m256 vm = ninf;
+      for (; i + 8 <= kPlane; i += 8) {
+        const __m256 occ = _mm256_cmp_ps(_mm256_loadu_ps(scnt + i), zero, _CMP_GT_OQ);
+        vm = _mm256_max_ps(vm, _mm256_blendv_ps(ninf, _mm256_loadu_ps(savg + i), occ));
+      }
+      alignas(32) float m8[8];
+      _mm256_store_ps(m8, vm);
+      for (int k = 0; k < 8; ++k) mx = std::max(mx, m8[k]);
+      for (int k = i; k < kPlane; ++k)
+        if (scnt[k] > 0) mx = std::max(mx, savg[k]);
+      const __m256 vmx = _mm256_set1_ps(mx);
+      // float(1.0 - double(a)) == 1.0f - a: the double difference of two floats here is exact
+      // or far from a float midpoint, so the two roundings agree.
+      for (i = 0; i + 8 <= kPlane; i += 8) {
+        const __m256 dz = _mm256_cmp_ps(_mm256_loadu_ps(dcnt + i), zero, _CMP_GT_OQ);
+        _mm256_storeu_ps(P3 + i, _mm256_and_ps(dz, _mm256_sub_ps(one, _mm256_loadu_ps(davg + i))));
+        const __m256 sz = _mm256_cmp_ps(_mm256_loadu_ps(scnt + i), zero, _CMP_GT_OQ);
+        _mm256_storeu_ps(P4 + i, _mm256_and_ps(sz, _mm256_sub_ps(vmx, _mm256_loadu_ps(savg + i))));
+      }
     }
-    std::memset(nst, 0, sizeof(float) * 3 * kPlane);
+#else
+    for (int k = 0; k < kPlane; ++k)
+      if (scnt[k] > 0) mx = std::max(mx, savg[k]);
+    i = 0;
+#endif
+    for (; i < kPlane; ++i) {
+      P3[i] = dcnt[i] > 0 ? static_cast<float>(1.0 - static_cast<double>(davg[i])) : 0.0f;
+      P4[i] = scnt[i] > 0 ? mx - savg[i] : 0.0f;
+    }
     std::memset(dcnt, 0, sizeof(float) * kPlane);
     std::memset(davg, 0, sizeof(float) * kPlane);
     std::memset(scnt, 0, sizeof(float) * kPlane);
     std::memset(savg, 0, sizeof(float) * kPlane);
-    for (int c = 0; c < 5; ++c) Dilate(P + c * kPlane, s.tmp.data());
-    uint8_t* o = img + static_cast<std::size_t>(5 * view) * kPlane;
-    Normalize(P, 3, /*rtype_is_32f=*/false, o);
-    Normalize(P + 3 * kPlane, 1, true, o + 3 * kPlane);
-    Normalize(P + 4 * kPlane, 1, true, o + 4 * kPlane);
+    float* T = PlaneAt(s.tmp.data(), 0);
+    float* P[5] = {PlaneAt(s.planes.data(), 0), PlaneAt(s.planes.data(), 1), PlaneAt(s.planes.data(), 2), P3, P4};
+    uint8_t* o[5];
+    for (int c = 0; c < 5; ++c) o[c] = img + static_cast<std::size_t>(5 * view + c) * kPlane;
+    uint8_t* bg = s.bytes.data() + 64;
+    uint8_t* bt = s.bytes.data() + 64 + kPlane + 128;
+    const bool sparse_ok = !g_force_float_finalise;
+    const bool empty_nd = sparse_ok && HasEmptyWindow(s.occ.data());
+    const bool empty_s = sparse_ok && HasEmptyWindow(s.occ.data() + (1 + view) * kSize);
+    float* normals[3] = {N0, N1, N2};
+    if (!FinaliseSparse(normals, 3, /*rtype_is_32f=*/false, empty_nd, o, bg, bt)) {
+      Dilate(N0, P[0], T);
+      Dilate(N1, P[1], T);
+      Dilate(N2, P[2], T);
+      Normalize(P, 3, false, o);
+    }
+    if (!FinaliseSparse(P + 3, 1, true, empty_nd, o + 3, bg, bt)) {
+      Dilate(P3, P3, T);
+      Normalize(P + 3, 1, true, o + 3);
+    }
+    if (!FinaliseSparse(P + 4, 1, true, empty_s, o + 4, bg, bt)) {
+      Dilate(P4, P4, T);
+      Normalize(P + 4, 1, true, o + 4);
+    }
+    for (float* n : {N0, N1, N2}) std::memset(n, 0, sizeof(float) * kPlane);
+    std::memset(s.occ.data(), 0, sizeof(uint64_t) * kSize);
+    std::memset(s.occ.data() + (1 + view) * kSize, 0, sizeof(uint64_t) * kSize);
   }
 }
 
@@ -399,6 +650,8 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
 
 }  // namespace
 
+void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
+
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
   const double hx = g.depth_m / 2 + reach, hy = g.outer_diameter_m / 2 + reach, hz = g.half_height_m + reach;
@@ -471,6 +724,7 @@ namespace tongs {
 
 void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slots) {
   using encoder_detail::kPlane;
+  constexpr int kGuard = 16, kPitch = kPlane + kGuard, kInvCount = 1024;
   max_neighbours = config.max_neighbours;
   bitmap_axis = 2 * encoder_detail::HandRegionAxis(config.geometry, config.shadow);
   bitmap_words = (bitmap_axis + 63) / 64;
@@ -483,14 +737,24 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     for (auto* v : {&s.px, &s.py, &s.pz, &s.nx, &s.ny, &s.nz, &s.h0, &s.h1, &s.h2, &s.u[0], &s.u[1], &s.u[2]})
       v->assign(nn, 0.0);
     for (auto& c : s.cell) c.assign(nn, 0);
+    s.pix.assign(nn, 0);
+    s.rank.assign(nn, 0);
+    s.order.assign(nn, 0);
+    s.rank_start.assign(nn + 2, 0);
+    s.cell_count.assign(kPlane, 0);
+    s.occ.assign(4 * 60, 0);
+    s.bytes.assign(64 + kPlane + 128 + kPlane + 64, 0);
     for (auto& a : s.an) a.assign(nn, 0.0f);
-    s.nstate.assign(3 * kPlane, 0.0f);
+    s.nstate.assign(kGuard + 3 * kPitch, 0.0f);
     s.dcount.assign(kPlane, 0.0f);
     s.davg.assign(kPlane, 0.0f);
     s.scount.assign(3 * kPlane, 0.0f);
     s.savg.assign(3 * kPlane, 0.0f);
-    s.planes.assign(5 * kPlane, 0.0f);
-    s.tmp.assign(kPlane, 0.0f);
+    s.planes.assign(kGuard + 5 * kPitch, 0.0f);
+    s.tmp.assign(kGuard + kPitch, 0.0f);
+    s.inv_count.resize(kInvCount);
+    s.inv_count[0] = 0.0;
+    for (int k = 1; k < kInvCount; ++k) s.inv_count[k] = 1.0 / static_cast<double>(k);  // exact 1.0 / count
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
   }
   free_mask.store(n_slots == 64 ? ~uint64_t{0} : (uint64_t{1} << n_slots) - 1);

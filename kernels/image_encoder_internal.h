@@ -67,4 +67,27 @@ inline uint64_t VoxelKey(int ix, int iy, int iz) {
 /// which makes the box restriction of the fast path exact. Costs ~one table lookup (98.8%).
 double ZigguratNormal(const DrawStream& stream, uint64_t key, double clamp);
 
+/// Ziggurat layer table (x[0] = V / f(R), x[1] = R, ..., x[128] = 0; ratio[i] = x[i+1] / x[i]).
+struct ZigTables {
+  static constexpr int kN = 128;
+  static constexpr double kR = 3.442619855899;
+  static constexpr double kV = 9.91256303526217e-3;
+  double x[kN + 1];
+  double ratio[kN];
+  ZigTables();
+};
+const ZigTables& ZigTablesInstance();
+
+/// ZigguratNormal's first-attempt fast path inlined (98.8% of draws); identical results.
+inline double ZigguratNormalFast(const ZigTables& z, const DrawStream& stream, uint64_t key, double clamp) {
+  const uint64_t bits = stream.Bits(key * 8);
+  const int layer = static_cast<int>(bits & 127);
+  const double u = 2.0 * (static_cast<double>(bits >> 11) * 0x1.0p-53) - 1.0;
+  if (std::fabs(u) < z.ratio[layer]) {
+    const double xv = u * z.x[layer];
+    return xv < -clamp ? -clamp : (xv > clamp ? clamp : xv);
+  }
+  return ZigguratNormal(stream, key, clamp);
+}
+
 }  // namespace tongs::encoder_detail

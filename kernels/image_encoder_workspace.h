@@ -23,11 +23,19 @@ struct EncoderWorkspace::Impl {
     AlignedVec<uint8_t> cell[3];
     AlignedVec<float> an[3];
     std::size_t n_in = 0;
+    // Rank-ordered visit of the in-box points (see EncodeHand): pixel, rank within the pixel,
+    // visiting order, per-pixel counter (kept zero between views), rank histogram.
+    AlignedVec<uint16_t> pix;
+    AlignedVec<uint32_t> rank, order, rank_start;
+    AlignedVec<uint16_t> cell_count;
+    AlignedVec<uint64_t> occ;     // occupancy row masks: [0] neighbours of the current view, [1+v] shadow of view v
+    AlignedVec<uint8_t> bytes;    // guarded byte planes for the byte dilation
     // Per-view cell state (GPD's float32 images), zeroed as the view is finalised.
-    AlignedVec<float> nstate;        // 3 x kPlane, AoS (v0, v1, v2) per pixel
+    AlignedVec<float> nstate;        // 3 guarded planes (v0, v1, v2), see PlaneAt
+    AlignedVec<double> inv_count;    // 1.0 / k for small counts (exactly the division's value)
     AlignedVec<float> dcount, davg;  // kPlane each, indexed by pixel
     AlignedVec<float> scount, savg;  // 3 views x kPlane (shadow is accumulated for all views at once)
-    AlignedVec<float> planes, tmp;   // 5 x kPlane dilated planes, kPlane scratch
+    AlignedVec<float> planes, tmp;   // 5 guarded dilated planes, 1 guarded scratch plane
     // Shadow voxel bitmap over a region of the world voxel grid: rows of (ix, iy), words along iz.
     AlignedVec<uint64_t> bitmap;
   };
@@ -64,6 +72,8 @@ void EncodeFast(const EncoderInputs& in, std::span<const HandPose> poses,
                 ImageBatch& out);
 /// True when the CPU runs the fast path's AVX2+FMA code (always true off x86).
 bool CpuHasFma();
+/// Test hook: always take the float dilation path (the byte path must give the same bytes).
+void ForceFloatFinalise(bool on);
 /// Voxels per axis a single hand's shadow region can span (sizes the bitmap).
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s);
 }  // namespace encoder_detail

@@ -11,6 +11,7 @@
 #include "geometry/exec.h"
 #include "kernels/image_encoder.h"
 #include "kernels/image_encoder_internal.h"
+#include "kernels/image_encoder_workspace.h"
 
 namespace tongs {
 namespace {
@@ -70,6 +71,23 @@ TEST_P(EncoderModes, FastEqualsReferenceOnSyntheticScene) {
 
 INSTANTIATE_TEST_SUITE_P(Shadow, EncoderModes,
                          testing::Values(ShadowMode::kGenerate, ShadowMode::kGiven, ShadowMode::kNone));
+
+// The byte-domain dilation (convert, then dilate bytes) equals the float dilation path.
+TEST(Encoder, ByteDilationPathEqualsFloatPath) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  ImageEncoderConfig cfg;
+  cfg.shadow.mode = ShadowMode::kGiven;
+  const ImageBatch a = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
+  encoder_detail::ForceFloatFinalise(true);
+  const ImageBatch b = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
+  const auto& s = Scene();
+  ImageEncoderConfig gen;
+  const ImageBatch c = RunFast(s.inputs(), s.poses, gen, Backend::kSerial, 1);
+  encoder_detail::ForceFloatFinalise(false);
+  const ImageBatch e = RunFast(s.inputs(), s.poses, gen, Backend::kSerial, 1);
+  EXPECT_EQ(DifferingBytes(a, b, d.hands), 0u);
+  EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
+}
 
 // Hands of one sample spread so far apart that their union region exceeds the bitmap: the
 // per-hand fallback must give the same bytes.
