@@ -55,7 +55,8 @@ struct ExampleMeta {
   float rotation[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};  ///< columns approach, binormal, axis (column-major)
   float bottom_m = 0, top_m = 0, center_m = 0;      ///< closing box in the hand frame [m]
   float width_m = 0;         ///< grasp width [m]
-  uint32_t antipodal_left = 0, antipodal_right = 0;  ///< viable contacts in the overlap box per finger
+  uint32_t closing_points = 0;  ///< full-surface points in the closing region (label geometry)
+  uint32_t reserved = 0;        ///< 0
   float depth_m = 0;         ///< approach depth (CandidateBatch::depth_m) [m]
   uint32_t candidate_index = 0;  ///< index of the candidate in its scene's batch for this mode
   float score = 0;           ///< free slot (e.g. a model's score when re-scored); 0 from datagen
