@@ -56,10 +56,12 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
     float d2[kMaxK + 1];
     uint64_t heap[kMaxK + 1];
     const std::size_t kk = static_cast<std::size_t>(k);
+    float hint = 0.0f;  // previous point's k-th distance (+25 %): neighbours in index order are near
     for (std::size_t i = b; i < e; ++i) {
       const std::size_t got = ws.index.Knn(Vec3f(c.x[i], c.y[i], c.z[i]), std::span<uint32_t>(idx, kk),
-                                           std::span<float>(d2, kk), std::span<uint64_t>(heap, kk));
+                                           std::span<float>(d2, kk), std::span<uint64_t>(heap, kk), hint);
       ws.mean_dist[i] = MeanOfSqrt(d2, got);
+      hint = got == kk ? 1.25f * std::sqrt(d2[got - 1]) : 0.0f;
     }
   });
 }

@@ -172,7 +172,8 @@ void SpatialIndex::Knn(const Vec3f& q, int k, std::vector<uint32_t>& out, std::v
   out_d2.resize(got);
 }
 
-std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap) const {
+std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap,
+                              float hint_radius_m) const {
   const std::size_t k = idx.size();
   TONGS_DASSERT(d2.size() >= k && heap.size() >= k);
   if (k == 0 || n_ == 0 || !q.allFinite()) return 0;
@@ -209,6 +210,33 @@ std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span
     const float g = v < lo ? lo - v : (v > hi ? v - hi : 0.0f);
     return std::max(0.0f, g - slack_);
   };
+  auto finish = [&]() {
+    std::sort_heap(h, h + size);
+    for (std::size_t j = 0; j < size; ++j) {
+      idx[j] = static_cast<uint32_t>(h[j]);
+      d2[j] = KeyDist(h[j]);
+    }
+    return size;
+  };
+  if (hint_radius_m > 0.0f && std::isfinite(hint_radius_m)) {
+    // The k smallest among the points within the hint radius are the k nearest overall as soon
+    // as there are at least k of them.
+    std::size_t found = 0;
+    const float* px = sx_.data();
+    const float* py = sy_.data();
+    const float* pz = sz_.data();
+    const float r2 = hint_radius_m * hint_radius_m;
+    VisitRuns(q, hint_radius_m, [&](std::size_t b, std::size_t e) {
+      for (std::size_t j = b; j < e; ++j) {
+        if (SquaredDistance(px[j], py[j], pz[j], qx, qy, qz) <= r2) {
+          ++found;
+          offer(static_cast<uint32_t>(j));
+        }
+      }
+    });
+    if (found >= want) return finish();
+    size = 0;
+  }
   const int cy = clamp_cell(qy, min_y_, ny_), cz = clamp_cell(qz, min_z_, nz_);
   const int cxq = clamp_cell(qx, min_x_, nx_);
   const int max_ring = std::max({cy, ny_ - 1 - cy, cz, nz_ - 1 - cz});
@@ -250,12 +278,7 @@ std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span
       }
     }
   }
-  std::sort_heap(h, h + size);
-  for (std::size_t j = 0; j < size; ++j) {
-    idx[j] = static_cast<uint32_t>(h[j]);
-    d2[j] = KeyDist(h[j]);
-  }
-  return size;
+  return finish();
 }
 
 void RadiusSearchBruteForce(const CloudView& c, const Vec3f& q, float r, std::vector<uint32_t>& out) {

@@ -73,8 +73,11 @@ class SpatialIndex {
            std::vector<uint64_t>& scratch) const;
   /// Allocation-free kNN for kernels: k = idx.size(); writes the min(k, size()) nearest into
   /// idx/d2 (same order as above) and returns that count. `heap` needs >= k entries. Best-first
-  /// over rows, so isolated query points (outliers) cost no more than dense ones.
-  std::size_t Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap) const;
+  /// over rows, so isolated query points (outliers) cost no more than dense ones. hint_radius_m
+  /// > 0 first tries a plain radius pass (cheaper when it holds >= k points, e.g. the previous
+  /// query's k-th distance for a neighbouring point); the result never depends on the hint.
+  std::size_t Knn(const Vec3f& q, std::span<uint32_t> idx, std::span<float> d2, std::span<uint64_t> heap,
+                  float hint_radius_m = 0.0f) const;
 
   std::size_t size() const noexcept { return n_; }        ///< indexed (finite) points
   std::size_t source_size() const noexcept { return source_n_; }  ///< points given to Build

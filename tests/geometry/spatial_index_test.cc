@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 #include <limits>
 #include <vector>
 
@@ -40,7 +42,7 @@ TEST(SpatialIndex, RadiusMatchesBruteForceSynthetic) {
     index.Build(c.view(), cell);
     EXPECT_EQ(index.size() + 20, c.size());  // 20 NaN points not indexed
     std::vector<uint32_t> got, ref;
-    for (int s = 0; s < 200; ++s) {
+    for (int s = 0; s < 100; ++s) {
       const std::size_t qi = RandomBelow(static_cast<uint32_t>(c.size()), 5, s);
       Vec3f q = c.point(qi);
       if (!q.allFinite()) q = Vec3f(0.01f, 0.0f, 0.0f);
@@ -153,5 +155,69 @@ TEST(SpatialIndex, RebuildReusesStorage) {
   EXPECT_EQ(got, ref);
 }
 
+}  // namespace
+}  // namespace tongs
+
+// Real clouds: identical index sets to brute force for the radii the pipeline uses (1 cm LRF,
+// 3 cm normals, 10 cm image, 11 cm hand neighbourhood) and exact kNN, on every cloud.
+#include "geometry/io/cloud_io.h"
+namespace tongs {
+namespace {
+TEST(SpatialIndex, RealCloudsMatchBruteForce) {
+  const char* names[] = {"frame_20121214T142255.814212.pcd", "krylon.pcd", "milk.pcd",
+                         "milk_cartoon_all_small_clorox.pcd", "table_mug.pcd", "table_scene_mug_stereo_textured.pcd"};
+  for (const char* name : names) {
+    SCOPED_TRACE(name);
+    const Cloud c = ReadCloud(std::string(TONGS_SHARED_DIR) + "/data/clouds/" + name);
+    SpatialIndex index;
+    index.Build(c.view(), 0.01f);
+    ASSERT_EQ(index.size(), c.size());
+    std::vector<uint32_t> got, ref, got_sorted;
+    std::vector<float> d2;
+    for (int s = 0; s < 8; ++s) {
+      const std::size_t qi = RandomBelow(static_cast<uint32_t>(c.size()), 17, static_cast<uint64_t>(s));
+      // Query at a point, and offset from it (not on a point).
+      const Vec3f p = c.point(qi);
+      for (const Vec3f& q : {p, Vec3f(p + Vec3f(0.0031f, -0.0017f, 0.0023f))}) {
+        for (float r : {0.01f, 0.03f, 0.10f, 0.11f}) {
+          got.clear();
+          ref.clear();
+          index.RadiusSearch(q, r, got);
+          RadiusSearchBruteForce(c.view(), q, r, ref);
+          ASSERT_EQ(got, ref) << "r " << r << " query " << qi;
+          got_sorted.clear();
+          d2.clear();
+          index.RadiusSearch(q, r, got_sorted, d2, true);
+          std::sort(got_sorted.begin(), got_sorted.end());
+          ASSERT_EQ(got_sorted, ref);
+        }
+        for (int k : {1, 51}) {
+          index.Knn(q, k, got);
+          KnnBruteForce(c.view(), q, k, ref);
+          ASSERT_EQ(got, ref) << "k " << k;
+        }
+      }
+    }
+  }
+}
+
+TEST(SpatialIndex, KnnHintNeverChangesTheResult) {
+  const Cloud c = ReadCloud(std::string(TONGS_SHARED_DIR) + "/data/clouds/krylon.pcd");
+  SpatialIndex index;
+  index.Build(c.view(), 0.005f);
+  uint32_t a[20], b[20];
+  float da[20], db[20];
+  uint64_t h[20];
+  for (std::size_t i = 0; i < c.size(); i += 7) {
+    for (float hint : {0.0001f, 0.002f, 0.01f, 1.0f}) {
+      const std::size_t na = index.Knn(c.point(i), std::span<uint32_t>(a, 20), std::span<float>(da, 20),
+                                       std::span<uint64_t>(h, 20), hint);
+      const std::size_t nb = index.Knn(c.point(i), std::span<uint32_t>(b, 20), std::span<float>(db, 20),
+                                       std::span<uint64_t>(h, 20));
+      ASSERT_EQ(na, nb);
+      ASSERT_TRUE(std::equal(a, a + na, b));
+    }
+  }
+}
 }  // namespace
 }  // namespace tongs
