@@ -71,8 +71,10 @@ struct DepthNoiseConfig {
   double angle_sigma_m = 0.0001;    ///< incidence-angle term scale [m] (grows toward grazing)
   double lateral_sigma_px = 0.3;    ///< std of the sub-pixel ray offset [px]: lateral noise and edge flicker
   double quantisation_m = 0.001;    ///< depth step [m] (Kinect v2 reports mm); 0: off
-  // kDex (GIGA `--add-noise dex`, after Dex-Net): z *= Gamma(k, theta), then with probability
-  // dex_field_prob add a Gaussian field of std dex_field_sigma_m drawn on a 1/dex_field_downsample grid.
+  // kDex (GIGA `--add-noise dex`, apply_dex_noise after Dex-Net): the whole image is scaled by one
+  // factor ~ Gamma(k, theta) (mean 1, std 3.2%), then with probability dex_field_prob a Gaussian
+  // field of std dex_field_sigma_m, drawn on a grid 1/dex_field_downsample of the image and
+  // bilinearly upsampled, is added to the valid pixels.
   double dex_gamma_shape = 1000.0;  ///< Gamma shape k (mean k*theta = 1)
   double dex_gamma_scale = 0.001;   ///< Gamma scale theta
   double dex_field_prob = 0.5;      ///< probability of adding the correlated field per image

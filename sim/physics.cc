@@ -82,11 +82,15 @@ PhysicsWorld::PhysicsWorld(const std::vector<SceneObject>& objects, const Physic
     : impl_(std::make_unique<Impl>()) {
   config.Validate("physics.");
   impl_->cfg = config;
+  // Contacts: condim 6 (sliding, torsional and rolling friction) with elliptic cones and
+  // impratio 10. Measured on VGN piles of the shared meshes: with MuJoCo's pyramidal cones and
+  // condim 3-4, settled piles kept creeping 2-5 mm/s and balls rolled on for seconds, so
+  // "settled" scenes drifted 3 cm in the next 0.5 s; with these settings the drift is < 1 mm.
   std::ostringstream x;
   x.precision(17);
   x << "<mujoco model=\"tongs\">\n<compiler autolimits=\"true\" angle=\"radian\"/>\n"
-    << "<option timestep=\"" << config.timestep_s << "\" gravity=\"0 0 -9.81\"/>\n"
-    << "<default><geom condim=\"4\" friction=\"" << config.friction << " " << config.torsional_friction << " "
+    << "<option timestep=\"" << config.timestep_s << "\" gravity=\"0 0 -9.81\" cone=\"elliptic\" impratio=\"10\"/>\n"
+    << "<default><geom condim=\"6\" friction=\"" << config.friction << " " << config.torsional_friction << " "
     << config.rolling_friction << "\"/></default>\n<asset>\n";
   for (std::size_t i = 0; i < objects.size(); ++i) x << "<mesh name=\"m" << i << "\" file=\"m" << i << ".stl\"/>\n";
   x << "</asset>\n<worldbody>\n<geom name=\"table\" type=\"plane\" size=\"2 2 0.1\"/>\n";

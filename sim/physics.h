@@ -23,7 +23,7 @@ struct PhysicsConfig {
   double timestep_s = 0.002;        ///< integrator step [s] (MuJoCo default; stable for 3-20 cm objects)
   double friction = 0.8;            ///< sliding friction coefficient (household objects on wood/plastic)
   double torsional_friction = 0.005;///< torsional friction [m] (MuJoCo default)
-  double rolling_friction = 0.0001; ///< rolling friction [m] (MuJoCo default: spheres roll to rest)
+  double rolling_friction = 0.001;  ///< rolling friction [m] (fruit and balls stop within ~1 s, not roll on)
   double density_kg_m3 = 1000.0;    ///< object density [kg/m^3] (masses from hull volume)
   double rest_speed_m_s = 0.005;    ///< an object is at rest below this linear speed [m/s]
   double rest_angular_rad_s = 0.05; ///< ... and below this angular speed [rad/s]

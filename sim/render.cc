@@ -92,6 +92,9 @@ RenderResult Render(const RayScene& rs, const Camera& cam, uint64_t seed, const 
   const int gw = W / ds + 2, gh = H / ds + 2;
   const bool dex_field = dex && nc.dex_field_sigma_m > 0 &&
                          RandomUniform(seed, npix, 0) < static_cast<float>(nc.dex_field_prob);
+  // GIGA's apply_dex_noise draws ONE Gamma factor per image (a random depth scale, Dex-Net style).
+  const double dex_scale =
+      dex ? GammaSample(nc.dex_gamma_shape, nc.dex_gamma_scale, RandomNormal(seed, npix, 1)) : 1.0;
   std::vector<float> field;
   if (dex_field) {
     field.resize(static_cast<std::size_t>(gw) * gh);
@@ -135,7 +138,7 @@ RenderResult Render(const RayScene& rs, const Camera& cam, uint64_t seed, const 
           const double sigma = nc.axial_sigma0_m + nc.axial_sigma_z2 * z * z + nc.angle_sigma_m * g * g;
           z += sigma * RandomNormal(seed, pix, kNormAxial);
         } else if (dex) {
-          z *= GammaSample(nc.dex_gamma_shape, nc.dex_gamma_scale, RandomNormal(seed, pix, kNormAxial));
+          z *= dex_scale;
           if (dex_field) {
             const double gu = static_cast<double>(u) / ds, gv = static_cast<double>(v) / ds;
             const int iu = static_cast<int>(gu), iv = static_cast<int>(gv);

@@ -206,6 +206,57 @@ TEST(Render, AgreesWithAnalyticPlaneAndSphere) {
   EXPECT_GT(plane_px, 10000);
 }
 
+// GIGA's dex noise: one Gamma(1000, 0.001) depth scale per image (std 1/sqrt(1000) = 3.2%), and
+// with probability 0.5 a smooth additive field.
+TEST(Render, DexNoiseScalesTheWholeImageByOneGammaFactor) {
+  Scene s;  // table only
+  CameraConfig cc = VgnCameraConfig(true);
+  cc.intrinsics.width = 64;
+  cc.intrinsics.height = 48;
+  cc.intrinsics.fx = cc.intrinsics.fy = 54.0;
+  cc.intrinsics.cx = 32.0;
+  cc.intrinsics.cy = 24.0;
+  cc.noise.max_depth_m = 5.0;
+  Camera exact_cam = MakeCamera(cc);
+  exact_cam.noise = DepthNoiseConfig::Exact();
+  exact_cam.noise.max_depth_m = 5.0;
+  const RenderResult exact = Render(s, exact_cam, 0);
+  Camera cam = MakeCamera(cc);
+  cam.noise.dex_field_prob = 0.0;
+  std::vector<double> factors;
+  for (uint64_t seed = 0; seed < 200; ++seed) {
+    const RenderResult r = Render(s, cam, seed);
+    double f = -1;
+    for (std::size_t p = 0; p < r.depth.depth_m.size(); ++p) {
+      if (exact.depth.depth_m[p] == 0) continue;
+      const double ratio = r.depth.depth_m[p] / exact.depth.depth_m[p];
+      if (f < 0) f = ratio;
+      ASSERT_NEAR(ratio, f, 1e-6) << "seed " << seed;  // one factor for the whole image
+    }
+    factors.push_back(f);
+  }
+  double mean = 0, var = 0;
+  for (double f : factors) mean += f / factors.size();
+  for (double f : factors) var += (f - mean) * (f - mean) / (factors.size() - 1);
+  EXPECT_NEAR(mean, 1.0, 0.01);
+  EXPECT_NEAR(std::sqrt(var), 0.0316, 0.006);
+  // With the field on, depth differs from the pure scale by a smooth field of ~5 mm.
+  cam.noise.dex_field_prob = 1.0;
+  const RenderResult f = Render(s, cam, 1);
+  cam.noise.dex_field_prob = 0.0;
+  const RenderResult g = Render(s, cam, 1);
+  double sq = 0;
+  int n = 0;
+  for (std::size_t p = 0; p < f.depth.depth_m.size(); ++p) {
+    if (g.depth.depth_m[p] == 0 || f.depth.depth_m[p] == 0) continue;
+    sq += std::pow(f.depth.depth_m[p] - g.depth.depth_m[p], 2);
+    ++n;
+  }
+  ASSERT_GT(n, 1000);
+  EXPECT_GT(std::sqrt(sq / n), 0.002);
+  EXPECT_LT(std::sqrt(sq / n), 0.009);
+}
+
 TEST(Render, DepthToCloudBackProjectsPixelCentres) {
   DepthImage d;
   d.width = 4;
