@@ -1,0 +1,120 @@
+// tongs pick: executes the best reachable grasp of a grasps.json on a UR5 + Robotiq gripper
+// (or on `tongs sim-robot`). The grasp source is --grasp-json for now; once the Planner runs
+// here, the same path is robot::PickBestReachable(executor, ranked planner grasps).
+#include <cstdio>
+#include <fstream>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "cli.h"
+#include "geometry/error.h"
+#include "robot/pick.h"
+#include "robot/robot_url.h"
+#include "robot/robotiq/robotiq_gripper.h"
+#include "robot/ur/ur5_arm.h"
+
+namespace tongs::cli {
+namespace {
+
+struct PickFlags {
+  std::string arm_url;
+  std::string gripper_url;
+  std::string grasp_json;
+  std::string frame = "base";
+  double approach_m = 0.10;
+  double lift_m = 0.15;
+  double connect_timeout_s = 30;
+};
+
+Vec3 ReadVec3(const nlohmann::json& j, const char* key) {
+  if (!j.contains(key) || !j[key].is_array() || j[key].size() != 3) throw InvalidInput("grasp field '", key, "' must be [x, y, z]");
+  return Vec3(j[key][0].get<double>(), j[key][1].get<double>(), j[key][2].get<double>());
+}
+
+/// grasps.json (schema tongs.grasps/1): each grasp by "T_base_grasp" (4x4 row-major) or by
+/// "position_m" + "approach" / "binormal" / "axis"; "width_m" optional. Ranked best first.
+std::vector<robot::GraspToExecute> ReadGrasps(const std::string& path, const PickFlags& p, const robot::PickConfig& cfg) {
+  std::ifstream in(path);
+  if (!in) throw IoError("cannot read ", path);
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const std::exception& e) {
+    throw InvalidInput(path, ": not JSON: ", e.what());
+  }
+  const nlohmann::json& list = j.is_array() ? j : j.value("grasps", nlohmann::json::array());
+  std::vector<robot::GraspToExecute> out;
+  for (const auto& g : list) {
+    Isometry3 T = Isometry3::Identity();
+    if (g.contains("T_base_grasp")) {
+      const auto& m = g["T_base_grasp"];
+      if (!m.is_array() || m.size() != 4) throw InvalidInput(path, ": T_base_grasp must be 4x4");
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r][c].get<double>();
+    } else {
+      T.linear().col(0) = ReadVec3(g, "approach");
+      T.linear().col(1) = ReadVec3(g, "binormal");
+      T.linear().col(2) = ReadVec3(g, "axis");
+      T.translation() = ReadVec3(g, "position_m");
+    }
+    if (!T.matrix().allFinite() || !(T.linear().transpose() * T.linear()).isIdentity(1e-6))
+      throw InvalidInput(path, ": grasp ", out.size() + 1, " is not a rigid transform");
+    const double width = g.value("width_m", 0.0);
+    robot::GraspToExecute e = p.frame == "camera" ? robot::GraspFromCamera(T, width, 0.0, cfg) : robot::GraspToExecute{T, width, 0.0, 0.0};
+    e.score = g.value("score", 0.0);
+    out.push_back(e);
+  }
+  if (out.empty()) throw InvalidInput(path, ": no grasps");
+  return out;
+}
+
+Command RegisterPick(CLI::App& root, CommonFlags& f) {
+  static PickFlags p;
+  CLI::App* sub = root.add_subcommand("pick", "Pick the best reachable grasp with a UR5 and a Robotiq gripper");
+  sub->add_option("--arm", p.arm_url, "ur5://HOST[:BASE] (BASE: 30000 layout, e.g. sim-robot's --ur-base-port)")->required();
+  sub->add_option("--gripper", p.gripper_url, "robotiq3f://HOST[:PORT] or robotiq2f://HOST[:PORT] (Modbus TCP, default 502)")->required();
+  sub->add_option("--grasp-json", p.grasp_json, "grasps.json from `tongs detect` (ranked, best first)")->required()->check(CLI::ExistingFile);
+  sub->add_option("--frame", p.frame, "Frame of the grasps in the file")->check(CLI::IsMember({"base", "camera"}))->capture_default_str();
+  sub->add_option("--approach-m", p.approach_m, "Straight approach length along the approach axis [m]")->capture_default_str();
+  sub->add_option("--lift-m", p.lift_m, "Lift after closing [m]")->capture_default_str();
+  sub->add_option("--connect-timeout-s", p.connect_timeout_s, "Connection budget per device [s]")->capture_default_str();
+  AddCommonFlags(*sub, f, kJson);
+  return {sub, [&f] {
+            robot::PickConfig cfg;
+            cfg.approach_distance_m = p.approach_m;
+            cfg.lift_m = p.lift_m;
+            cfg.Validate("pick.");
+            const std::vector<robot::GraspToExecute> grasps = ReadGrasps(p.grasp_json, p, cfg);
+            robot::ur::Ur5Config ac;
+            if (auto st = robot::ParseArmUrl(p.arm_url, ac); !st) throw InvalidInput("--arm: ", st.error().message);
+            robot::robotiq::RobotiqConfig gc;
+            if (auto st = robot::ParseGripperUrl(p.gripper_url, gc); !st) throw InvalidInput("--gripper: ", st.error().message);
+            robot::ur::Ur5Arm arm(ac);
+            robot::robotiq::RobotiqGripper gripper(gc);
+            const robot::Millis t(static_cast<int64_t>(p.connect_timeout_s * 1000));
+            if (auto st = arm.Connect(t); !st) throw st.error().ToError();
+            if (auto st = gripper.Connect(t); !st) throw st.error().ToError();
+            robot::PickExecutor executor(arm, gripper, cfg);
+            const robot::PickAttempt a = robot::PickBestReachable(executor, grasps);
+            if (f.json) {
+              nlohmann::json j = {{"success", a.outcome.success},
+                                  {"grasp_rank", a.grasp_index + 1},
+                                  {"stage", std::string(EnumName(robot::kPickStageNames, a.outcome.stage))},
+                                  {"error", a.outcome.success ? "" : a.outcome.error.ToString()},
+                                  {"safe_state", a.outcome.safe_state},
+                                  {"object_held", a.outcome.object_held}};
+              std::printf("%s\n", j.dump().c_str());
+            } else {
+              std::printf("grasp %d of %zu: %s\n", a.grasp_index + 1, grasps.size(), a.outcome.Summary().c_str());
+            }
+            arm.Disconnect();
+            gripper.Disconnect();
+            return a.outcome.success ? 0 : 1;
+          }};
+}
+
+const Register kRegister(RegisterPick);
+
+}  // namespace
+}  // namespace tongs::cli
