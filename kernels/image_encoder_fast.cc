@@ -582,6 +582,36 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
     for (int t0 = 0; t0 < sc.steps; t0 += 4) {
       const uint64_t word = draws.Bits(k * static_cast<uint64_t>(wpp) + t0 / 4);
       const int tn = std::min(4, sc.steps - t0);
+#if defined(TONGS_ENC_X86)
+      // The 4 draws of a word in AVX2 lanes: the same IEEE operations as VoxelOf (r * v
+      // rounded, + p rounded, * inv rounded, truncated), then an unsigned range test.
+      const __m128i q = _mm_and_si128(_mm_setr_epi32(static_cast<int>(word), static_cast<int>(word >> 16),
+                                                     static_cast<int>(word >> 32), static_cast<int>(word >> 48)),
+                                      _mm_set1_epi32(0x7FFF));
+      const __m256d r = _mm256_mul_pd(_mm256_cvtepi32_pd(q), _mm256_set1_pd(kRandScale));
+      __m128i rel[3];
+      __m128i ok = _mm_set1_epi32(-1);
+      const int dims[3] = {nx, ny, nzv};
+      for (int a = 0; a < 3; ++a) {
+        const __m256d t = _mm256_add_pd(_mm256_set1_pd(p[a]), _mm256_mul_pd(r, _mm256_set1_pd(v[a])));
+        rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, _mm256_set1_pd(inv_voxel))),
+                               _mm_set1_epi32(region.lo[a]));
+        const __m128i lim = _mm_set1_epi32(dims[a] - 1);
+        ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim), rel[a]));
+      }
+      int mask = _mm_movemask_ps(_mm_castsi128_ps(ok)) & ((1 << tn) - 1);
+      if (!mask) continue;
+      alignas(16) int32_t rx[4], ry[4], rz[4];
+      _mm_store_si128(reinterpret_cast<__m128i*>(rx), rel[0]);
+      _mm_store_si128(reinterpret_cast<__m128i*>(ry), rel[1]);
+      _mm_store_si128(reinterpret_cast<__m128i*>(rz), rel[2]);
+      while (mask) {
+        const int m = __builtin_ctz(static_cast<unsigned>(mask));
+        mask &= mask - 1;
+        const int iz = rz[m];
+        s.bitmap[(static_cast<std::size_t>(rx[m]) * ny + ry[m]) * words + (iz >> 6)] |= uint64_t{1} << (iz & 63);
+      }
+#else
       for (int m = 0; m < tn; ++m) {
         const double r = static_cast<double>((word >> (16 * m)) & 0x7FFF) * kRandScale;
         const int ix = VoxelOf(p[0], r, v[0], inv_voxel) - region.lo[0];
@@ -593,6 +623,7 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
           continue;
         s.bitmap[(static_cast<std::size_t>(ix) * ny + iy) * words + (iz >> 6)] |= uint64_t{1} << (iz & 63);
       }
+#endif
     }
   }
 }
