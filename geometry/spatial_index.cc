@@ -220,22 +220,35 @@ std::size_t SpatialIndex::Knn(const Vec3f& q, std::span<uint32_t> idx, std::span
   };
   if (hint_radius_m > 0.0f && std::isfinite(hint_radius_m)) {
     // The k smallest among the points within the hint radius are the k nearest overall as soon
-    // as there are at least k of them.
+    // as there are at least k of them. Collected into a stack buffer and selected with
+    // nth_element (linear) instead of heap updates; a buffer overflow means a poor hint and
+    // falls through to the best-first search.
+    constexpr std::size_t kBuf = 1024;
+    uint64_t buf[kBuf];
     std::size_t found = 0;
     const float* px = sx_.data();
     const float* py = sy_.data();
     const float* pz = sz_.data();
+    const uint32_t* ids = sidx_.data();
     const float r2 = hint_radius_m * hint_radius_m;
     VisitRuns(q, hint_radius_m, [&](std::size_t b, std::size_t e) {
       for (std::size_t j = b; j < e; ++j) {
-        if (SquaredDistance(px[j], py[j], pz[j], qx, qy, qz) <= r2) {
+        const float dd = SquaredDistance(px[j], py[j], pz[j], qx, qy, qz);
+        if (dd <= r2) {
+          if (found < kBuf) buf[found] = DistKey(dd, ids[j]);
           ++found;
-          offer(static_cast<uint32_t>(j));
         }
       }
     });
-    if (found >= want) return finish();
-    size = 0;
+    if (found >= want && found <= kBuf) {
+      std::nth_element(buf, buf + (want - 1), buf + found);
+      std::sort(buf, buf + want);
+      for (std::size_t j = 0; j < want; ++j) {
+        idx[j] = static_cast<uint32_t>(buf[j]);
+        d2[j] = KeyDist(buf[j]);
+      }
+      return want;
+    }
   }
   const int cy = clamp_cell(qy, min_y_, ny_), cz = clamp_cell(qz, min_z_, nz_);
   const int cxq = clamp_cell(qx, min_x_, nx_);
