@@ -49,21 +49,23 @@ CandidateConfig CandidateConfigFor(CandidateMode mode, GripperModel gripper) {
 namespace {
 
 struct Worker {
-  std::vector<uint32_t> idx, lrf, cidx;
+  std::vector<uint32_t> idx, lrf, cidx, slab_idx, pslab_idx;
   std::vector<float> d2;
-  AlignedVec<float> col[6];    // neighbourhood d = p - s, normals
-  AlignedVec<float> slab[6];   // hand slab of the current hand axis
-  AlignedVec<float> pslab[6];  // slab of a projected frame
-  AlignedVec<float> x, y, cx, label[6];
+  AlignedVec<float> col[3];    // neighbourhood d = p - s
+  AlignedVec<float> slab[3];   // hand slab of the current hand axis
+  AlignedVec<float> pslab[3];  // slab of a projected frame
+  AlignedVec<float> z, x, y, cx, label[6];
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
+    n = PadToBlock(std::max<std::size_t>(n, 1));
     if (n <= cap) return;
     cap = n;
-    idx.reserve(n); lrf.reserve(n); cidx.resize(n); d2.reserve(n);
-    for (int k = 0; k < 6; ++k) {
-      col[k].resize(n); slab[k].resize(n); pslab[k].resize(n); label[k].resize(n);
+    idx.reserve(n); lrf.reserve(n); cidx.resize(n); d2.reserve(n); slab_idx.resize(n); pslab_idx.resize(n);
+    for (int k = 0; k < 3; ++k) {
+      col[k].resize(n); slab[k].resize(n); pslab[k].resize(n);
     }
-    x.resize(n); y.resize(n); cx.resize(n);
+    for (int k = 0; k < 6; ++k) label[k].resize(n);
+    z.resize(n); x.resize(n); y.resize(n); cx.resize(n);
   }
 };
 
@@ -193,6 +195,7 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
   const float reach = hp.reach_m;
 
   // Neighbourhood within reach (exact predicate, any backend gives the same set).
+  float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
   w.idx.clear();
   w.d2.clear();
   auto push = [&](uint32_t i, float d2) {
@@ -217,8 +220,6 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
   }
   const std::size_t n = w.idx.size();
   ws.sample_nb[si] = static_cast<uint32_t>(n);
-  float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
-  float *nx = w.col[3].data(), *ny = w.col[4].data(), *nz = w.col[5].data();
   const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
   w.lrf.clear();
   for (std::size_t q = 0; q < n; ++q) {
@@ -226,9 +227,6 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
     dx[q] = cloud.x[i] - s.x();
     dy[q] = cloud.y[i] - s.y();
     dz[q] = cloud.z[i] - s.z();
-    nx[q] = cloud.nx[i];
-    ny[q] = cloud.ny[i];
-    nz[q] = cloud.nz[i];
     if (w.d2[q] <= nn_r2) w.lrf.push_back(i);
   }
   // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
@@ -240,7 +238,7 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
     for (int c = 0; c < cells; ++c) WriteEmpty(slots, base + static_cast<std::size_t>(c), static_cast<uint32_t>(si), 0);
     return;
   }
-  const Neighbourhood nb{dx, dy, dz, nx, ny, nz, n};
+  const Neighbourhood nb{dx, dy, dz, w.idx.data(), n};
   HandScratch sc{w.x.data(), w.y.data(), w.cx.data(), w.cidx.data(),
                  {w.label[0].data(), w.label[1].data(), w.label[2].data(), w.label[3].data(), w.label[4].data(),
                   w.label[5].data()}};
@@ -260,24 +258,22 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
       const HandAxes ax = ToHandAxes(R);
       Neighbourhood slab;
       if (projected) {
-        const std::size_t m = CropToSlab(hp, ax.c, nb, w.pslab[0].data(), w.pslab[1].data(), w.pslab[2].data(),
-                                         w.pslab[3].data(), w.pslab[4].data(), w.pslab[5].data());
-        slab = {w.pslab[0].data(), w.pslab[1].data(), w.pslab[2].data(),
-                w.pslab[3].data(), w.pslab[4].data(), w.pslab[5].data(), m};
+        const std::size_t m = CropToSlab(hp, ax.c, nb, w.z.data(), w.pslab[0].data(), w.pslab[1].data(),
+                                         w.pslab[2].data(), w.pslab_idx.data());
+        slab = {w.pslab[0].data(), w.pslab[1].data(), w.pslab[2].data(), w.pslab_idx.data(), m};
       } else {
         // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
         // differs in any bit, so the result never depends on the sharing.
         if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
-          slab_n = CropToSlab(hp, ax.c, nb, w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab[3].data(),
-                              w.slab[4].data(), w.slab[5].data());
+          slab_n = CropToSlab(hp, ax.c, nb, w.z.data(), w.slab[0].data(), w.slab[1].data(), w.slab[2].data(),
+                              w.slab_idx.data());
           slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
           slab_valid = true;
         }
-        slab = {w.slab[0].data(), w.slab[1].data(), w.slab[2].data(),
-                w.slab[3].data(), w.slab[4].data(), w.slab[5].data(), slab_n};
+        slab = {w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_idx.data(), slab_n};
       }
       const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
-      const HandResult r = EvaluateHand(hp, ax, slab, pl, sc);
+      const HandResult r = EvaluateHand(hp, ax, slab, cloud.nx, cloud.ny, cloud.nz, pl, sc);
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);
     }

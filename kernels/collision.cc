@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -67,6 +68,51 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
     const double left = (o - h.outer_diameter_m + h.finger_width_m) + h.finger_width_m;
     p.center[j] = 0.5 * (left + o);
   }
+
+  // Finger-interval lookup (see HandSearchParams): valid when the placements of one side never
+  // overlap (spacing > finger width), so that a narrow bin holds at most one interval end per side.
+  p.lut_ok = false;
+  const double spacing = p.num_fingers > 1 ? h.placement_span_m() / (p.num_fingers - 1) : 0.0;
+  const int nb = HandSearchParams::kLutBins;
+  if (p.num_fingers > 1 && spacing > h.finger_width_m * 1.01) {
+    const double y0 = static_cast<double>(p.left_lo[0]) - 1e-3;
+    const double y1 = static_cast<double>(p.right_hi[p.num_fingers - 1]) + 1e-3;
+    const double w = (y1 - y0) / nb;
+    const double eps = 1e-6;  // >> rounding of the float bin index, << any gap
+    bool ok = w + 2 * eps < 0.5 * (spacing - h.finger_width_m);
+    for (int side = 0; side < 2 && ok; ++side) {
+      const float* lo = side == 0 ? p.left_lo : p.right_lo;
+      const float* hi = side == 0 ? p.left_hi : p.right_hi;
+      auto member = [&](double yv) {  // exact strict membership (float bounds), none = num_fingers
+        for (int j = 0; j < p.num_fingers; ++j)
+          if (yv > lo[j] && yv < hi[j]) return static_cast<int8_t>(j);
+        return static_cast<int8_t>(p.num_fingers);
+      };
+      for (int kb = 0; kb < nb && ok; ++kb) {
+        const double b0 = y0 + kb * w - eps, b1 = y0 + (kb + 1) * w + eps;
+        int ends = 0;
+        double e = 0;
+        for (int j = 0; j < p.num_fingers; ++j)
+          for (double v : {static_cast<double>(lo[j]), static_cast<double>(hi[j])})
+            if (v >= b0 && v <= b1) { ++ends; e = v; }
+        ok = ends <= 1;
+        if (ends == 0) {
+          p.lut_e[side][kb] = std::numeric_limits<float>::infinity();
+          p.lut_a[side][kb] = p.lut_b[side][kb] = member(0.5 * (b0 + b1));
+        } else {
+          p.lut_e[side][kb] = static_cast<float>(e);  // e is a float bound: exact
+          p.lut_a[side][kb] = member(0.5 * (b0 + e));
+          p.lut_b[side][kb] = member(0.5 * (e + b1));
+        }
+      }
+      p.lut_e[side][nb] = std::numeric_limits<float>::infinity();
+      p.lut_a[side][nb] = p.lut_b[side][nb] = static_cast<int8_t>(p.num_fingers);
+    }
+    p.lut_ok = ok;
+    p.lut_y0 = static_cast<float>(y0);
+    p.lut_inv_w = static_cast<float>(1.0 / w);
+    p.lut_n = nb;
+  }
   return p;
 }
 
@@ -127,39 +173,87 @@ inline uint8_t AntipodalFlags(AntipodalLabel l) {
 
 }  // namespace
 
-std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx, float* sdy,
-                       float* sdz, float* snx, float* sny, float* snz) {
+// Vector loops (GCC vector extensions: SSE2 pairs on the baseline target, AVX2 in the avx2 clone).
+// They evaluate exactly the scalar expressions lane by lane (no FMA: the clones do not enable it),
+// so results are bit-identical to the scalar reference on every target.
+// The helpers below take/return 32-byte vectors by value; they are always inlined, so the ABI
+// note GCC gives for non-AVX callers (-Wpsabi) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+namespace {
+typedef float V8 __attribute__((vector_size(32)));
+[[gnu::always_inline]] inline V8 Load8(const float* p) {
+  V8 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+[[gnu::always_inline]] inline void Store8(float* p, const V8& v) { std::memcpy(p, &v, sizeof(v)); }
+[[gnu::always_inline]] inline V8 Splat(float f) { return V8{f, f, f, f, f, f, f, f}; }
+
+// z[i] = c . d_i for all i.
+__attribute__((target_clones("avx2", "default"))) void AxisCoords(const float* __restrict c, const float* __restrict dx,
+                                                                  const float* __restrict dy,
+                                                                  const float* __restrict dz, std::size_t n,
+                                                                  float* __restrict z) {
+  const V8 c0 = Splat(c[0]), c1 = Splat(c[1]), c2 = Splat(c[2]);
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) Store8(z + i, c0 * Load8(dx + i) + c1 * Load8(dy + i) + c2 * Load8(dz + i));
+  for (; i < n; ++i) z[i] = Dot(c, dx[i], dy[i], dz[i]);
+}
+
+// x = a . d, y = b . d for all slab points; returns min x.
+__attribute__((target_clones("avx2", "default"))) float HandCoords(const float* __restrict a, const float* __restrict b,
+                                                                   const float* __restrict dx,
+                                                                   const float* __restrict dy,
+                                                                   const float* __restrict dz, std::size_t n,
+                                                                   float* __restrict x, float* __restrict y) {
+  const V8 a0 = Splat(a[0]), a1 = Splat(a[1]), a2 = Splat(a[2]);
+  const V8 b0 = Splat(b[0]), b1 = Splat(b[1]), b2 = Splat(b[2]);
+  V8 mn = Splat(std::numeric_limits<float>::infinity());
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const V8 vx = Load8(dx + i), vy = Load8(dy + i), vz = Load8(dz + i);
+    const V8 xi = a0 * vx + a1 * vy + a2 * vz;
+    Store8(x + i, xi);
+    Store8(y + i, b0 * vx + b1 * vy + b2 * vz);
+    mn = xi < mn ? xi : mn;
+  }
+  float m = std::numeric_limits<float>::infinity();
+  for (int k = 0; k < 8; ++k) m = mn[k] < m ? mn[k] : m;
+  for (; i < n; ++i) {
+    const float xi = Dot(a, dx[i], dy[i], dz[i]);
+    x[i] = xi;
+    y[i] = Dot(b, dx[i], dy[i], dz[i]);
+    m = xi < m ? xi : m;
+  }
+  return m;
+}
+}  // namespace
+// (No pop: GCC reports -Wpsabi for the clones at the end of the translation unit.)
+
+std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* z, float* sdx,
+                       float* sdy, float* sdz, uint32_t* sidx) {
   const float h = p.half_height_m, nh = -p.half_height_m;
+  AxisCoords(c, nb.dx, nb.dy, nb.dz, nb.n, z);
   std::size_t m = 0;
   for (std::size_t i = 0; i < nb.n; ++i) {
-    const float dx = nb.dx[i], dy = nb.dy[i], dz = nb.dz[i];
-    const float z = Dot(c, dx, dy, dz);
-    sdx[m] = dx;
-    sdy[m] = dy;
-    sdz[m] = dz;
-    snx[m] = nb.nx[i];
-    sny[m] = nb.ny[i];
-    snz[m] = nb.nz[i];
-    m += (z > nh && z < h) ? 1 : 0;  // branch-free compaction
+    sdx[m] = nb.dx[i];
+    sdy[m] = nb.dy[i];
+    sdz[m] = nb.dz[i];
+    sidx[m] = nb.idx[i];
+    m += (z[i] > nh && z[i] < h) ? 1 : 0;  // branch-free compaction
   }
   return m;
 }
 
-HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
-                        const HandPlane& plane, const HandScratch& sc) {
+HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab, const float* cnx,
+                        const float* cny, const float* cnz, const HandPlane& plane, const HandScratch& sc) {
   HandResult res;
   const std::size_t n = slab.n;
   if (n == 0) return res;
   float* __restrict x = sc.x;
   float* __restrict y = sc.y;
   // Pass 1: hand-frame approach / binormal coordinates and the lowest approach coordinate.
-  float min_x = std::numeric_limits<float>::infinity();
-  for (std::size_t i = 0; i < n; ++i) {
-    const float xi = Dot(R.a, slab.dx[i], slab.dy[i], slab.dz[i]);
-    x[i] = xi;
-    y[i] = Dot(R.b, slab.dx[i], slab.dy[i], slab.dz[i]);
-    min_x = xi < min_x ? xi : min_x;
-  }
+  const float min_x = HandCoords(R.a, R.b, slab.dx, slab.dy, slab.dz, n, x, y);
   const float t0 = p.top[0];
   if (min_x < p.bottom[0]) {  // palm collides at the initial bite: the whole orientation fails
     res.flags = cand::kCollides;
@@ -167,29 +261,37 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
   }
   if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
 
-  // Pass 2: per placement, the lowest approach coordinate of a point inside either finger. A
-  // point lies in at most one left and one right interval (placement spacing > finger width);
-  // the candidate index comes from a floor and is confirmed by the exact strict test.
+  // Pass 2: per placement, the lowest approach coordinate of a point inside either finger, through
+  // the interval lookup (exact strict test only in bins that straddle an interval's end).
   const int nf = p.num_fingers;
   float fmin[HandSearchParams::kMaxFingers];
   for (int j = 0; j < nf; ++j) fmin[j] = std::numeric_limits<float>::infinity();
   const float x_cut = p.top[p.num_steps - 1];
-  const double span = p.hand.placement_span_m();
-  const float inv_step = nf > 1 ? static_cast<float>((nf - 1) / span) : 0.0f;
-  const float fspan = static_cast<float>(span);
-  const bool spaced = nf > 1 && span / (nf - 1) > p.hand.finger_width_m * 1.0001;
-  for (std::size_t i = 0; i < n; ++i) {
-    const float xi = x[i];
-    if (!(xi < x_cut)) continue;
-    const float yi = y[i];
-    if (spaced) {
-      const int cr = static_cast<int>(std::floor(yi * inv_step));
-      const int cl = static_cast<int>(std::floor((yi + fspan) * inv_step));
-      for (int j = cr; j <= cr + 1; ++j)
-        if (j >= 0 && j < nf && yi > p.right_lo[j] && yi < p.right_hi[j] && xi < fmin[j]) fmin[j] = xi;
-      for (int j = cl; j <= cl + 1; ++j)
-        if (j >= 0 && j < nf && yi > p.left_lo[j] && yi < p.left_hi[j] && xi < fmin[j]) fmin[j] = xi;
-    } else {
+  if (p.lut_ok) {
+    // Branch-free: every point updates one slot per side (slot nf = none), left and right in
+    // separate arrays so the two store-to-load chains are independent.
+    float fl[HandSearchParams::kMaxFingers + 1], fr[HandSearchParams::kMaxFingers + 1];
+    for (int j = 0; j <= nf; ++j) fl[j] = fr[j] = std::numeric_limits<float>::infinity();
+    const float y0 = p.lut_y0, inv_w = p.lut_inv_w, nbins = static_cast<float>(p.lut_n);
+    const int dump = p.lut_n;
+    const float* le = p.lut_e[0];
+    const float* re = p.lut_e[1];
+    const int8_t *la = p.lut_a[0], *lb = p.lut_b[0], *ra = p.lut_a[1], *rb = p.lut_b[1];
+    for (std::size_t i = 0; i < n; ++i) {
+      const float xi = x[i], yi = y[i];
+      const float u = (yi - y0) * inv_w;
+      const bool in = (xi < x_cut) & (u >= 0.0f) & (u < nbins);
+      const int k = in ? static_cast<int>(u) : dump;
+      const int jl = yi > le[k] ? lb[k] : (yi < le[k] ? la[k] : nf);
+      const int jr = yi > re[k] ? rb[k] : (yi < re[k] ? ra[k] : nf);
+      fl[jl] = xi < fl[jl] ? xi : fl[jl];
+      fr[jr] = xi < fr[jr] ? xi : fr[jr];
+    }
+    for (int j = 0; j < nf; ++j) fmin[j] = fl[j] < fr[j] ? fl[j] : fr[j];
+  } else {
+    for (std::size_t i = 0; i < n; ++i) {
+      const float xi = x[i], yi = y[i];
+      if (!(xi < x_cut)) continue;
       for (int j = 0; j < nf; ++j)
         if (((yi > p.right_lo[j] && yi < p.right_hi[j]) || (yi > p.left_lo[j] && yi < p.left_hi[j])) && xi < fmin[j])
           fmin[j] = xi;
@@ -210,13 +312,11 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
   float* __restrict cx = sc.cx;
   uint32_t* __restrict cidx = sc.cidx;
   std::size_t m = 0;
-  for (std::size_t i = 0; i < n; ++i) {
+  for (std::size_t i = 0; i < n; ++i) {  // branch-free compaction
     const float yi = y[i];
-    if (yi > cl_lo && yi < cl_hi && x[i] < x_cut) {
-      cx[m] = x[i];
-      cidx[m] = static_cast<uint32_t>(i);
-      ++m;
-    }
+    cx[m] = x[i];
+    cidx[m] = static_cast<uint32_t>(i);
+    m += (yi > cl_lo) & (yi < cl_hi) & (x[i] < x_cut);
   }
   auto closing_count = [&](int k) {
     const float b = p.bottom[k], t = p.top[k];
@@ -271,9 +371,10 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
     lx[q] = x[i];
     ly[q] = y[i];
     lz[q] = Dot(R.c, slab.dx[i], slab.dy[i], slab.dz[i]);
-    lnx[q] = Dot(R.a, slab.nx[i], slab.ny[i], slab.nz[i]);
-    lny[q] = Dot(R.b, slab.nx[i], slab.ny[i], slab.nz[i]);
-    lnz[q] = Dot(R.c, slab.nx[i], slab.ny[i], slab.nz[i]);
+    const uint32_t ci = slab.idx[i];
+    lnx[q] = Dot(R.a, cnx[ci], cny[ci], cnz[ci]);
+    lny[q] = Dot(R.b, cnx[ci], cny[ci], cnz[ci]);
+    lnz[q] = Dot(R.c, cnx[ci], cny[ci], cnz[ci]);
   }
   res.flags |= AntipodalFlags(AntipodalGrasp(p.antipodal, lx, ly, lz, lnx, lny, lnz, c));
   return res;

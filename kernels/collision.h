@@ -94,6 +94,16 @@ struct HandSearchParams {
   double center[kMaxFingers];  ///< (close_lo + close_hi) / 2 in double (GPD)
   double top_d[kMaxSteps];     ///< double accumulation as GPD
   float top[kMaxSteps], bottom[kMaxSteps];
+  // Lookup of the finger intervals along y (fast path), one table per side. Bin k covers
+  // [lut_y0 + k w, lut_y0 + (k+1) w) and holds at most one interval end e of that side: a point
+  // of the bin lies in placement (y < e ? a : y > e ? b : none) of that side; no end: e = +inf.
+  // Index num_fingers = none. Bin lut_n is the dump bin (out of range, beyond the fingertips).
+  static constexpr int kLutBins = 512;
+  bool lut_ok = false;         ///< false: intervals of one side overlap (e.g. 3F pinch): slow path
+  float lut_y0 = 0, lut_inv_w = 0;
+  int lut_n = 0;
+  float lut_e[2][kLutBins + 1];
+  int8_t lut_a[2][kLutBins + 1], lut_b[2][kLutBins + 1];
 };
 
 /// Validates nothing (configs are validated by CandidateConfig::Validate).
@@ -123,13 +133,16 @@ struct HandAxes {
 };
 HandAxes ToHandAxes(const Mat3& R);
 
-/// The neighbourhood of one sample, relative to it (d = p - s), SoA, with normals.
+/// The neighbourhood of one sample, relative to it (d = p - s), SoA, with the cloud index of each
+/// point (normals are read from the cloud only for closing-region points). Columns padded to a
+/// multiple of 8 floats (vector loops read, never use, the tail).
 struct Neighbourhood {
-  const float *dx, *dy, *dz, *nx, *ny, *nz;
+  const float *dx, *dy, *dz;
+  const uint32_t* idx;
   std::size_t n;
 };
 
-/// Scratch for EvaluateHand: each column has room for the slab's points.
+/// Scratch for EvaluateHand: each column has room for PadToBlock(slab points).
 struct HandScratch {
   float *x, *y;     ///< hand-frame coordinates of the slab points
   float* cx;        ///< approach coordinates of the closing-interval points
@@ -137,14 +150,15 @@ struct HandScratch {
   float* label[6];  ///< closing-region points and normals (hand frame) for the antipodal label
 };
 
-/// Crops `nb` to the slab |c . d| < half_height into `slab` (SoA with capacity nb.n); returns the
-/// count. Shared by all orientations with the same hand axis.
-std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx,
-                       float* sdy, float* sdz, float* snx, float* sny, float* snz);
+/// Crops `nb` to the slab |c . d| < half_height into (sdx, sdy, sdz, sidx) (capacity nb.n, padded);
+/// returns the count. Shared by all orientations with the same hand axis. `z` is scratch (nb.n).
+std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* z, float* sdx,
+                       float* sdy, float* sdz, uint32_t* sidx);
 
 /// Fast path: decides one orientation from the slab points (already cropped with R's axis).
-HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
-                        const HandPlane& plane, const HandScratch& scratch);
+/// (nx, ny, nz): the cloud's normal columns, indexed by slab.idx.
+HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab, const float* nx,
+                        const float* ny, const float* nz, const HandPlane& plane, const HandScratch& scratch);
 
 /// Brute-force reference: every cloud point against every box of gripper.h's HandVolumes (and
 /// the support plane), at every placement and depth step. s = sample [m]; normals from the cloud.

@@ -40,18 +40,18 @@ inline Cloud LoadConformanceCloud() {
   return c;
 }
 
-/// A real cloud voxelised (centroids, cell voxel_m) with PCA normals (radius normal_r) toward the
-/// camera at the origin, cropped to max_range from the camera. Deterministic.
-inline Cloud LoadRealCloud(const std::string& file, float voxel_m = 0.004f, float normal_r = 0.015f,
-                           float max_range = 1.6f) {
-  const Cloud raw = ReadCloud(SharedPath("data/clouds/" + file));
-  struct Acc { double x = 0, y = 0, z = 0; int n = 0; std::size_t order = 0; };
+/// Test-only preprocessing of a raw cloud: points farther than max_range from `viewpoint` dropped,
+/// voxel grid (centroids, cell voxel_m, cells in key order), PCA normals over radius normal_r
+/// oriented toward `viewpoint`. Deterministic.
+inline Cloud Preprocess(const Cloud& raw, const Vec3f& viewpoint, float voxel_m, float normal_r = 0.015f,
+                        float max_range = 1.6f) {
+  struct Acc { double x = 0, y = 0, z = 0; int n = 0; };
   std::unordered_map<uint64_t, Acc> cells;
   std::vector<uint64_t> keys;
   for (std::size_t i = 0; i < raw.size(); ++i) {
     const float x = raw.x[i], y = raw.y[i], z = raw.z[i];
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) continue;
-    if (x * x + y * y + z * z > max_range * max_range) continue;
+    if ((Vec3f(x, y, z) - viewpoint).squaredNorm() > max_range * max_range) continue;
     const auto ix = static_cast<int64_t>(std::floor(x / voxel_m)) + (1 << 20);
     const auto iy = static_cast<int64_t>(std::floor(y / voxel_m)) + (1 << 20);
     const auto iz = static_cast<int64_t>(std::floor(z / voxel_m)) + (1 << 20);
@@ -82,12 +82,19 @@ inline Cloud LoadRealCloud(const std::string& file, float voxel_m = 0.004f, floa
     }
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
     Eigen::Vector3d n = es.eigenvectors().col(0);
-    if (nb.size() < 3 || !n.allFinite()) n = Eigen::Vector3d(0, 0, -1);
-    if (n.dot(-c.point(i).cast<double>()) < 0) n = -n;  // toward the camera at the origin
+    if (nb.size() < 3 || !n.allFinite()) n = (viewpoint - c.point(i)).cast<double>();
+    if (n.dot((viewpoint - c.point(i)).cast<double>()) < 0) n = -n;
     c.set_normal(i, n.cast<float>().normalized());
   }
+  c.viewpoints = {viewpoint};
   c.set_has_normals(true);
   return c;
+}
+
+/// A real cloud from ../shared/data/clouds (camera frame, camera at the origin), preprocessed.
+inline Cloud LoadRealCloud(const std::string& file, float voxel_m = 0.004f, float normal_r = 0.015f,
+                           float max_range = 1.6f) {
+  return Preprocess(ReadCloud(SharedPath("data/clouds/" + file)), Vec3f::Zero(), voxel_m, normal_r, max_range);
 }
 
 /// A scene for the plane-dependent tests: a real cloud (camera frame) whose dominant plane is
@@ -97,8 +104,7 @@ struct Scene {
   Cloud cloud;
   SupportPlane plane;
 };
-inline Scene LoadRealScene(const std::string& file, float voxel_m = 0.004f) {
-  Cloud c = LoadRealCloud(file, voxel_m);
+inline Scene FindAndRemovePlane(Cloud c) {
   const std::size_t n = c.size();
   std::size_t best = 0;
   Eigen::Vector3f bn(0, 0, 1);
@@ -115,8 +121,9 @@ inline Scene LoadRealScene(const std::string& file, float voxel_m = 0.004f) {
     for (std::size_t i = 0; i < n; ++i) in += std::abs(nn.dot(c.point(i)) - off) < 0.008f;
     if (in > best) { best = in; bn = nn; bd = off; }
   }
-  // Orient toward the camera (origin): the camera is above the table.
-  if (-bd < 0) { bn = -bn; bd = -bd; }
+  // Orient toward the camera (viewpoint 0): the camera is above the table.
+  const Vec3f cam = c.viewpoints.empty() ? Vec3f::Zero() : c.viewpoints[0];
+  if (bn.dot(cam) - bd < 0) { bn = -bn; bd = -bd; }
   std::vector<uint8_t> keep(n);
   for (std::size_t i = 0; i < n; ++i) keep[i] = bn.dot(c.point(i)) - bd > 0.01f;
   c.Compact(keep);
@@ -126,6 +133,10 @@ inline Scene LoadRealScene(const std::string& file, float voxel_m = 0.004f) {
   s.plane.offset_m = bd;
   s.plane.valid = true;
   return s;
+}
+
+inline Scene LoadRealScene(const std::string& file, float voxel_m = 0.004f) {
+  return FindAndRemovePlane(LoadRealCloud(file, voxel_m));
 }
 
 }  // namespace tongs::test
