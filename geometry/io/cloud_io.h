@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "geometry/cloud.h"
+#include "geometry/error.h"
 #include "geometry/types.h"
 
 namespace tongs {
