@@ -290,13 +290,14 @@ RobotStatus Ur5Arm::StartStreaming(StreamMode mode, Millis timeout) {
   stream_stop_ = false;
   stream_failed_ = false;
   streaming_ = true;
-  stream_thread_ = std::thread([this] { StreamLoop(); });
+  // The period is fixed here: a later RTDE reconnect must not change it under the thread.
+  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(step_s));
+  stream_thread_ = std::thread([this, period] { StreamLoop(period); });
   return {};
 }
 
-void Ur5Arm::StreamLoop() {
+void Ur5Arm::StreamLoop(std::chrono::steady_clock::duration period) {
   // One message per control cycle on a steady clock (§15: dedicated thread, steady pacing).
-  const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rtde_->frequency_hz()));
   auto next = Clock::now();
   const Millis budget(config_.keepalive_timeout_ms);
   while (!stream_stop_) {

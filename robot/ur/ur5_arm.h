@@ -11,6 +11,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -95,7 +96,7 @@ class Ur5Arm final : public Arm {
   RobotStatus EnsureChannels(Millis timeout);
   RobotResult<ArmState> Decode(const RtdeSample& s) const;
   RobotStatus RunMotion(const std::string& program, uint32_t id, const char* what, Millis timeout);
-  void StreamLoop();
+  void StreamLoop(std::chrono::steady_clock::duration period);
 
   Ur5Config config_;
   DashboardClient dashboard_;

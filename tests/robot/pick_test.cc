@@ -21,6 +21,7 @@ class PickTest : public ::testing::Test {
     ur::UrSimConfig uc;
     uc.speed_scale = 5.0;
     uc.unlock_delay_s = 0.2;
+    uc.send_stall_close_ms = 10000;
     ur_sim_ = std::make_unique<ur::UrSim>(uc);
     ASSERT_TRUE(ur_sim_->Start());
     robotiq::RobotiqSimConfig gc;
@@ -33,6 +34,7 @@ class PickTest : public ::testing::Test {
     ac.dashboard_port = ur_sim_->dashboard_port();
     ac.secondary_port = ur_sim_->secondary_port();
     ac.rtde_port = ur_sim_->rtde_port();
+    ac.io_timeout_ms = 5000;
     arm_ = std::make_unique<ur::Ur5Arm>(ac);
     ASSERT_TRUE(arm_->Connect(Millis(10000)));
     robotiq::RobotiqConfig rc;

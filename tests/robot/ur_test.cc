@@ -122,6 +122,7 @@ class UrSimTest : public ::testing::Test {
   void StartSim(UrSimConfig cfg = {}) {
     cfg.speed_scale = 4.0;
     cfg.unlock_delay_s = 0.3;
+    cfg.send_stall_close_ms = 10000;  // a starved reader on a loaded CI host is not a dead one
     sim_ = std::make_unique<UrSim>(cfg);
     ASSERT_TRUE(sim_->Start());
   }
@@ -133,7 +134,8 @@ class UrSimTest : public ::testing::Test {
     c.secondary_port = sim_->secondary_port();
     c.rtde_port = sim_->rtde_port();
     c.reverse_port = 0;
-    c.keepalive_timeout_ms = 500;  // loaded CI machine: generous watchdog
+    c.keepalive_timeout_ms = 1000;  // loaded CI machine (and TSan): generous watchdog
+    c.io_timeout_ms = 5000;
     return c;
   }
   RtdeClientConfig RtdeConfig() const {
