@@ -203,7 +203,16 @@ RobotResult<GripperStatus> RobotiqGripper::Move(const GripCommand& cmd, Millis t
     clear.gto = false;
     clear.position = last_.position;
     if (auto st = WriteLocked(clear); !st) return st.error();
-    std::this_thread::sleep_for(poll);
+    // Wait until the status shows gGTO = 0: otherwise a stale "at target" from the previous
+    // move to the same position could be taken as this move's result.
+    for (;;) {
+      std::this_thread::sleep_for(poll);
+      auto s = ReadLocked();
+      if (!s) return s.error();
+      if (!s->gto) break;
+      if (Clock::now() >= deadline)
+        return MakeRobotError(RobotErrorCode::kTimeout, ModelName(config_.model), " did not acknowledge rGTO = 0");
+    }
   }
   r.gto = true;
   if (auto st = WriteLocked(r); !st) return st.error();

@@ -11,6 +11,7 @@
 #include "robot/robotiq/robotiq_gripper.h"
 #include "robot/robotiq/robotiq_protocol.h"
 #include "robot/robotiq/robotiq_sim.h"
+#include "test_util.h"
 
 namespace tongs::robot::robotiq {
 namespace {
@@ -293,9 +294,15 @@ TEST_P(RobotiqSimTest, RuleFaultsExceptionsAndMalformedRequests) {
   const std::string partial = ModbusReadInputAdu(4, 2, 0, 8).substr(0, 9);
   ASSERT_TRUE(net::SendAll(c->fd(), partial, Millis(5000)));
   c->Close();
-  auto fresh = gripper_->Status(Millis(2000));
-  for (int i = 0; i < 3 && !fresh; ++i) fresh = gripper_->Status(Millis(2000));
-  EXPECT_TRUE(fresh);
+  // The driver's connection is still served (raw status: the 0x07 fault is still latched).
+  // Input registers refresh at the gripper's 100 Hz, so poll (bounded) for the latched fault.
+  EXPECT_TRUE(testing_util::Eventually([&] {
+    auto fresh = gripper_->RawStatus();
+    return fresh && fresh->fault == 0x07;
+  }));
+  auto mapped = gripper_->Status(Millis(2000));
+  ASSERT_FALSE(mapped);
+  EXPECT_EQ(mapped.error().code, RobotErrorCode::kGripperFault);
 }
 
 INSTANTIATE_TEST_SUITE_P(Models, RobotiqSimTest, ::testing::Values(Model::k3Finger, Model::k2F85),
