@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <string>
+#include <type_traits>
 
 #include "geometry/embree_scene.h"
 #include "geometry/error.h"
@@ -84,6 +86,10 @@ struct CandidateWorkspace::Impl {
   std::vector<uint32_t> samples;
   std::size_t num_drawn = 0;
   SamplerWorkspace sampler;
+  // The last config that passed Validate (a trivially copyable struct): re-validating an
+  // unchanged config every frame would allocate (message prefixes are std::strings).
+  CandidateConfig validated;
+  bool has_validated = false;
 
   void EnsureWorkers(int threads, std::size_t points) {
     const std::size_t want = static_cast<std::size_t>(std::max(threads, 1)) + 1;
@@ -280,9 +286,17 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
   }
 }
 
+static_assert(std::is_trivially_copyable_v<CandidateConfig>);
+
 void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
-                 const CandidateBatch& out) {
-  config.Validate("candidates.");
+                 const CandidateBatch& out, CandidateWorkspace::Impl* ws = nullptr) {
+  if (!ws || !ws->has_validated || std::memcmp(&ws->validated, &config, sizeof(config)) != 0) {
+    config.Validate("candidates.");
+    if (ws) {
+      ws->validated = config;
+      ws->has_validated = true;
+    }
+  }
   TONGS_CHECK(cloud.n == 0 || (cloud.x && cloud.y && cloud.z), "candidates: cloud has no positions (n = ", cloud.n,
               ")");
   TONGS_CHECK(cloud.n == 0 || (cloud.nx && cloud.ny && cloud.nz), "candidates: cloud has no normals (n = ", cloud.n,
@@ -300,7 +314,7 @@ void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const Su
 void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                           std::span<const uint32_t> samples, const Executor& exec, CandidateWorkspace& workspace,
                           CandidateBatch& out, CandidateStats* stats) {
-  CheckInputs(config, cloud, plane, out);
+  CheckInputs(config, cloud, plane, out, &workspace.impl());
   for (uint32_t i : samples) TONGS_CHECK(i < cloud.n, "candidates: sample index ", i, " >= cloud size ", cloud.n);
   CandidateWorkspace::Impl& ws = workspace.impl();
   // Grows only when the config or the cloud outgrow the reservation (first frames).
@@ -349,7 +363,7 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
 void GenerateCandidates(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                         uint64_t seed, const Executor& exec, CandidateWorkspace& workspace, CandidateBatch& out,
                         CandidateStats* stats) {
-  CheckInputs(config, cloud, plane, out);
+  CheckInputs(config, cloud, plane, out, &workspace.impl());
   CandidateWorkspace::Impl& ws = workspace.impl();
   if (ws.samples.size() < static_cast<std::size_t>(config.sampler.num_samples) || ws.max_points < cloud.n)
     workspace.Reserve(config, std::max(ws.max_points, cloud.n), std::max(exec.threads(), 1));
