@@ -76,16 +76,18 @@ inline int Cell(double u) {
   return c < kSize - 1 ? c : kSize - 1;
 }
 
-// Integer voxel AABB [lo, hi] (inclusive) of a hand's image box grown by `reach` [m].
+// Integer voxel AABB [lo, hi] (inclusive) of the corners whose jittered point can enter a hand's
+// image box: the jitter moves a corner by g * sigma along (1, 1, 1) in the world frame, so each
+// world coordinate moves by at most `world_reach` = clamp * sigma.
 struct IBox {
   int lo[3], hi[3];
 };
-IBox HandVoxelBox(const HandPose& p, const ImageGeometry& g, double reach, double voxel) {
+IBox HandVoxelBox(const HandPose& p, const ImageGeometry& g, double world_reach, double voxel) {
   const double hc[3] = {p.bottom_m + g.depth_m / 2.0, p.center_m, 0.0};
-  const double he[3] = {g.depth_m / 2.0 + reach, g.outer_diameter_m / 2.0 + reach, g.half_height_m + reach};
+  const double he[3] = {g.depth_m / 2.0, g.outer_diameter_m / 2.0, g.half_height_m};
   IBox b;
   for (int w = 0; w < 3; ++w) {
-    double c = p.sample[w], e = 1e-9;
+    double c = p.sample[w], e = world_reach + 1e-9;
     for (int i = 0; i < 3; ++i) {
       c += p.R(w, i) * hc[i];
       e += std::fabs(p.R(w, i)) * he[i];
@@ -269,7 +271,23 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
   float fmin = 0.0f, fmax = 0.0f;
   for (int c = 0; c < nch; ++c) {
     const float* p = planes[c];
-    for (int i = 0; i < kPlane; ++i) {
+    int i = 0;
+#if defined(TONGS_ENC_X86)
+    __m256 lo = _mm256_setzero_ps(), hi = _mm256_setzero_ps();
+    for (; i + 8 <= kPlane; i += 8) {
+      const __m256 v = _mm256_loadu_ps(p + i);
+      lo = _mm256_min_ps(lo, v);
+      hi = _mm256_max_ps(hi, v);
+    }
+    alignas(32) float l[8], h[8];
+    _mm256_store_ps(l, lo);
+    _mm256_store_ps(h, hi);
+    for (int k = 0; k < 8; ++k) {
+      fmin = std::min(fmin, l[k]);
+      fmax = std::max(fmax, h[k]);
+    }
+#endif
+    for (; i < kPlane; ++i) {
       fmin = std::min(fmin, p[i]);
       fmax = std::max(fmax, p[i]);
     }
@@ -362,10 +380,14 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     for (uint32_t k = sp.offsets[j]; k < sp.offsets[j + 1]; ++k)
       ShadowPoint(s, h, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
   } else if (sc.mode == ShadowMode::kGenerate && region != nullptr) {
-    const double reach = cfg.shadow.jitter_clamp * sc.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
-    const double blo = h.box.bottom - reach, bhi = h.box.top + reach;
-    const double ylo = h.box.ylo - reach, yhi = h.box.yhi + reach;
-    const double zlo = h.box.zlo - reach, zhi = h.box.zhi + reach;
+    // In the hand frame the jitter moves a corner by g * sigma * R^T (1, 1, 1): per hand axis i
+    // by at most clamp * sigma * |sum_w R(w, i)| (<= sqrt 3).
+    double reach[3];
+    for (int i = 0; i < 3; ++i)
+      reach[i] = sc.jitter_clamp * sc.jitter_sigma_m * std::fabs(h.R[0][i] + h.R[1][i] + h.R[2][i]) * (1 + 1e-6) + 1e-9;
+    const double blo = h.box.bottom - reach[0], bhi = h.box.top + reach[0];
+    const double ylo = h.box.ylo - reach[1], yhi = h.box.yhi + reach[1];
+    const double zlo = h.box.zlo - reach[2], zhi = h.box.zhi + reach[2];
     const int ny = region->hi[1] - region->lo[1] + 1;
     const int words = (region->hi[2] - region->lo[2] + 1 + 63) / 64;
     const double voxel = sc.voxel_m;
@@ -761,7 +783,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
   bitmap_words = (bitmap_axis + 63) / 64;
   voxel_m = config.shadow.voxel_m;
   geometry = config.geometry;
-  jitter_reach_m = config.shadow.jitter_clamp * config.shadow.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
+  jitter_reach_m = config.shadow.jitter_clamp * config.shadow.jitter_sigma_m * (1 + 1e-6) + 1e-9;  // per world axis
   slots.resize(static_cast<std::size_t>(n_slots));
   const std::size_t nn = PadToBlock(static_cast<std::size_t>(max_neighbours));
   for (Slot& s : slots) {
