@@ -125,7 +125,7 @@ TEST(EncoderConformance, FloatPosesStayClose) {
 }
 
 // Deterministic shadow vs GPD's random one: the same process with other random numbers, so byte
-// identity is not the target (two GPD runs differ in 501,268 of 648,000 shadow bytes, meta.json).
+// identity is not the target (two GPD runs differ in 501,268 of 691,200 shadow bytes, meta.json).
 // The yardstick is our own seed-to-seed variation: GPD's images must sit as close to ours as two
 // of our seeds sit to each other. Measures identical / within-1 bytes, mean |diff|, and the IoU
 // of occupied (non-zero) pixels.
