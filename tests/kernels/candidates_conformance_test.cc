@@ -86,6 +86,15 @@ TEST(GpdConformance, ValidityBeforeFilterMatches) {
   std::printf("[conformance] validity: %d/%zu identical (gpd valid %d, ours %d)\n", same, out.size, gpd_valid,
               ours_valid);
   EXPECT_EQ(same, static_cast<int>(out.size));
+  // GPD's filter before imaging (SPEC (b), grasp_detector.cpp): 0 <= width <= 0.085 m (the
+  // workspace part is a no-op with the default +-1 m). The filter belongs to the engine; checked
+  // here on our widths to show they reproduce GPD's filtered set too.
+  const auto filtered = ReadNpy(ConformancePath("handset_valid.npy")).as<int>();
+  int same_filtered = 0;
+  for (std::size_t i = 0; i < out.size; ++i)
+    same_filtered += (out.valid(i) && out.width_m[i] <= 0.085f) == (filtered[i] != 0);
+  std::printf("[conformance] validity after GPD's aperture filter: %d/%zu identical\n", same_filtered, out.size);
+  EXPECT_EQ(same_filtered, static_cast<int>(out.size));
 }
 
 TEST(GpdConformance, DumpedHandsMatch) {
