@@ -101,6 +101,14 @@ Isometry3 LookAt(const Vec3& eye, const Vec3& target, const Vec3& up) {
   return T;
 }
 
+CameraConfig KinectCameraConfig(const Vec3& target) {
+  CameraConfig c;
+  c.pose.target_x_m = target.x();
+  c.pose.target_y_m = target.y();
+  c.pose.target_z_m = target.z();
+  return c;
+}
+
 CameraConfig VgnCameraConfig(bool side_view) {
   CameraConfig c;
   c.intrinsics.width = 640;

@@ -133,6 +133,10 @@ Camera MakeCamera(const CameraConfig& config);
 /// T_base_camera of a camera at eye looking at target, image up along up_base (OpenCV axes).
 Isometry3 LookAt(const Vec3& eye_base, const Vec3& target_base, const Vec3& up_base = Vec3::UnitZ());
 
+/// The default Kinect-v2-like camera (CameraConfig{}) aimed at `target_base`, e.g. the centre of
+/// a mesh scene's workspace a few cm above the table.
+CameraConfig KinectCameraConfig(const Vec3& target_base);
+
 /// The VGN/GIGA camera (eval-protocols.md §1.1): 640x480, fx = fy = 540, cx = 320, cy = 240,
 /// depth 0.1-2.0 m. Workspace: the 0.3 m cube with x, y in [0, 0.3] and the table at z = 0.
 /// side_view (GIGA `--sideview`): r = 0.6 m, polar angle pi/3, azimuth -pi/2, looking at

@@ -311,6 +311,20 @@ TEST(CameraConfig, ValidationNamesTheField) {
   EXPECT_THROW(MakeDemoScene(d), Error);
 }
 
+TEST(CameraConfig, KinectCameraLooksAtItsTargetFromAbove) {
+  const Vec3 target(0.15, 0.15, 0.05);
+  const Camera cam = MakeCamera(KinectCameraConfig(target));
+  const Vec3 eye = cam.origin_base();
+  EXPECT_NEAR((eye - target).norm(), 0.65, 1e-9);
+  EXPECT_GT(eye.z(), 0.5);  // looking down at the table from above
+  EXPECT_NEAR(cam.T_base_camera.linear().col(2).dot((target - eye).normalized()), 1.0, 1e-9);
+  // Image x axis is horizontal (no roll), y points down the table.
+  EXPECT_NEAR(cam.T_base_camera.linear().col(0).z(), 0.0, 1e-12);
+  EXPECT_LT(cam.T_base_camera.linear().col(1).z(), 0.0);
+  EXPECT_EQ(cam.intrinsics.width, 512);
+  EXPECT_EQ(cam.intrinsics.height, 424);
+}
+
 TEST(CameraConfig, VgnCameraLooksAtTheWorkspace) {
   for (bool side : {true, false}) {
     const Camera cam = MakeCamera(VgnCameraConfig(side));
