@@ -10,6 +10,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <charconv>
 #include <cstdint>
 #include <limits>
 #include <set>
@@ -137,7 +138,10 @@ class YamlWriter {
       else
         out_ << YAML::Value << field;
     } else if constexpr (std::is_floating_point_v<T>) {
-      out_ << YAML::Value << YAML::Precision(std::numeric_limits<T>::max_digits10) << field;
+      // Shortest text that reads back to the same value (0.003f prints as 0.003, not 0.00300000003).
+      char buf[64];
+      const auto res = std::to_chars(buf, buf + sizeof buf, field);
+      out_ << YAML::Value << std::string(buf, res.ptr);
     } else {
       out_ << YAML::Value << YAML::BeginMap;
       const_cast<T&>(field).VisitFields(*this);

@@ -1,0 +1,470 @@
+#include "engine/planner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "engine/config_yaml.h"
+#include "geometry/error.h"
+#include "geometry/spatial_index.h"
+#include "kernels/collision.h"
+#include "kernels/projection.h"
+#include "kernels/sampler.h"
+
+namespace tongs {
+
+// ----------------------------------------------------------------------------------------------
+// Config
+
+void ModelConfig::Validate(std::string_view p) const {
+  TONGS_CHECK(path.empty() || gpd_params_dir.empty(), p, "path and ", p,
+              "gpd_params_dir are exclusive, got both '", path, "' and '", gpd_params_dir, "'");
+}
+
+void CapacityConfig::Validate(std::string_view p) const {
+  TONGS_CHECK(max_points >= 1 && max_points <= 50'000'000, p, "max_points must be in [1, 50000000], got ",
+              max_points);
+  TONGS_CHECK(max_scored >= 1 && max_scored <= 1'000'000, p, "max_scored must be in [1, 1000000], got ", max_scored);
+}
+
+PlannerConfig PlannerConfig::ForMode(Mode mode) {
+  PlannerConfig c;
+  c.mode = mode;
+  c.preprocess = PreprocessConfigFor(mode == Mode::kGpd ? PreprocessMode::kGpd : PreprocessMode::kImproved);
+  c.candidates = CandidateConfigFor(mode == Mode::kGpd ? CandidateMode::kGpd : CandidateMode::kImproved);
+  if (mode == Mode::kGpd) {
+    // GPD's cfg/eigen_params.cfg: 30 samples, top 5 grasps, clustering off (SPEC (e)).
+    c.candidates.sampler.num_samples = 30;
+    c.selection.strategy = SelectionStrategy::kGpd;
+    c.selection.num_output = 5;
+  } else {
+    c.candidates.sampler.num_samples = 30;
+    c.selection.strategy = SelectionStrategy::kNeighbour;
+  }
+  return c;
+}
+
+void PlannerConfig::Validate() const {
+  TONGS_CHECK(threads >= 0 && threads <= 1024, "threads must be in [0, 1024], got ", threads);
+  TONGS_CHECK(image_neighbourhood_m > 0 && image_neighbourhood_m <= 1.0,
+              "image_neighbourhood_m must be in (0, 1], got ", image_neighbourhood_m);
+  capacity.Validate("capacity.");
+  preprocess.Validate("preprocess.");
+  candidates.Validate("candidates.");
+  encoder.Validate("encoder.");
+  model.Validate("model.");
+  selection.Validate("selection.");
+}
+
+namespace {
+struct ModeOnly {
+  Mode mode = Mode::kImproved;
+  template <class V>
+  void VisitFields(V& v) {
+    v.Enum("mode", mode, kModeNames);
+  }
+};
+}  // namespace
+
+PlannerConfig ParseConfig(const std::string& text, const std::string& source, const Mode* force_mode) {
+  // Pass 1: the mode alone selects the defaults; pass 2 applies every key on top of them.
+  ModeOnly probe;
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw InvalidInput(source, ": YAML parse error at line ", e.mark.line + 1, ": ", e.msg);
+  }
+  {
+    config::YamlReader r(root, "");
+    probe.VisitFields(r);
+  }
+  const Mode mode = force_mode ? *force_mode : probe.mode;
+  PlannerConfig cfg = PlannerConfig::ForMode(mode);
+  try {
+    config::ReadYaml(text, cfg, source);
+  } catch (const Error& e) {
+    throw InvalidInput(source == "config" || source == "defaults" ? "" : source + ": ", e.what());
+  }
+  cfg.mode = mode;
+  cfg.Validate();
+  return cfg;
+}
+
+PlannerConfig LoadConfigFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("cannot read config ", path);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ParseConfig(ss.str(), path);
+}
+
+std::string DumpConfig(const PlannerConfig& cfg) { return config::WriteYaml(cfg); }
+
+// ----------------------------------------------------------------------------------------------
+// Workspace: every buffer plan() touches, allocated in the constructor (or grown once by the
+// first frames that exceed a first guess, e.g. neighbour lists), then reused.
+
+namespace {
+
+/// Per-row neighbour lists in CSR form (GPD's image neighbourhood, nearest first).
+struct Csr {
+  std::vector<uint32_t> offsets, indices;
+  void Clear() {
+    offsets.clear();
+    offsets.push_back(0);
+    indices.clear();
+  }
+  void Close() { offsets.push_back(static_cast<uint32_t>(indices.size())); }
+  NeighbourLists view() const { return {offsets, indices}; }
+};
+
+LeNet LoadModel(const ModelConfig& m) {
+  if (!m.path.empty()) return LeNet::FromFile(m.path);
+  if (!m.gpd_params_dir.empty()) return LeNet::FromGpdParams(m.gpd_params_dir);
+  const std::span<const uint8_t> embedded = EmbeddedDefaultModel();
+  if (embedded.empty())
+    throw InvalidInput("model.path is empty and this build embeds no default model (models/default.tnn)");
+  return LeNet(ParseWeights(embedded, "embedded default model"));
+}
+
+constexpr std::size_t kChunkSamples = 64;   ///< samples per candidate chunk under a deadline
+constexpr std::size_t kChunkImages = 256;   ///< images per encode+score chunk
+
+}  // namespace
+
+struct Planner::Workspace final : NeighbourScorer {
+  explicit Workspace(const PlannerConfig& c);
+
+  void LoadInput(const Observation& obs);
+  void Candidates(const Deadline& deadline, Result& r);
+  void BuildNeighbourLists(const CandidateBatch& b, std::size_t begin, std::size_t end, bool per_candidate, Csr& out);
+  void EncodeAndScore(CandidateBatch& b, std::size_t begin, std::size_t end, const Csr& lists, bool per_candidate);
+  // HCR'18 §3.3 steps 3-4: candidates generated around clusters are collision-checked with the
+  // grid search's kernel (their finger placement and approach depth are decided anew for the
+  // perturbed frame), then encoded and scored like the originals.
+  void CheckAndScore(CandidateBatch& x) override;
+  bool Recheck(CandidateBatch& x, std::size_t i);
+
+  PlannerConfig cfg;
+  Executor exec;
+  LeNet net;
+  Cloud cloud;
+  PreprocessWorkspace pre;
+  SamplerWorkspace sampler;
+  std::vector<uint32_t> samples;
+  CandidateWorkspace cand_ws;
+  CandidateBatch cands, chunk;
+  EncoderWorkspace enc_ws;
+  std::vector<HandPose> poses;
+  ImageBatch images;
+  std::vector<float> scores;
+  LeNetWorkspace nn_ws;
+  SelectionWorkspace sel_ws;
+  Csr nbr, extra_nbr;
+  // Re-check scratch (one candidate at a time, serial: the extras are few).
+  std::vector<uint32_t> hand_idx;
+  std::vector<float> col[6], slab[6], sx, sy, scx, label[6];
+  std::vector<uint32_t> scidx, slab_idx;
+  HandSearchParams hand_params;
+  SupportPlane plane;
+  Vec3f viewpoint = Vec3f::Zero();
+  Deadline deadline = Deadline::Never();
+  Result result;
+};
+
+Planner::Workspace::Workspace(const PlannerConfig& c)
+    : cfg(c), exec(c.threads == 1 ? Backend::kSerial : Backend::kTbb, c.threads), net(LoadModel(c.model)) {
+  const auto max_points = static_cast<std::size_t>(cfg.capacity.max_points);
+  const auto max_samples = static_cast<std::size_t>(cfg.candidates.sampler.num_samples);
+  const std::size_t max_cands = cfg.candidates.max_candidates();
+  const std::size_t max_scored = std::min(max_cands, static_cast<std::size_t>(cfg.capacity.max_scored));
+  const std::size_t max_extra = cfg.selection.MaxExtraCandidates();
+  const std::size_t max_images = std::max(std::min(max_scored, kChunkImages), std::min(max_extra, kChunkImages));
+  cloud.Reserve(max_points);
+  cloud.viewpoints.reserve(1);
+  pre.Reserve(cfg.preprocess, max_points, exec.threads());
+  sampler.Reserve(max_points);
+  samples.resize(max_samples);
+  cand_ws.Reserve(cfg.candidates, max_points, exec.threads());
+  cands.Reserve(max_cands);
+  chunk.Reserve(std::min(max_samples, kChunkSamples) * static_cast<std::size_t>(cfg.candidates.grid.num_cells()));
+  enc_ws.Reserve(cfg.encoder, std::max(1, exec.threads()));
+  enc_ws.ReserveCandidates(max_images, std::max(max_samples, max_extra));
+  poses.reserve(max_images);
+  images.Reserve(max_images);
+  scores.resize(max_images);
+  nn_ws.Reserve(max_images, exec.threads());
+  sel_ws.Reserve(cfg.selection, max_cands);
+  // Neighbour lists: a first guess (a tabletop image neighbourhood holds a few thousand points);
+  // they grow during the first frames if needed and are then reused.
+  nbr.offsets.reserve(max_samples + 1);
+  nbr.indices.reserve(max_samples * 4096);
+  extra_nbr.offsets.reserve(max_extra + 1);
+  extra_nbr.indices.reserve(max_extra * 4096);
+  hand_params = MakeHandSearchParams(cfg.candidates.gripper, cfg.candidates.grid, cfg.candidates.collision,
+                                     cfg.candidates.antipodal);
+  result.grasps.reserve(static_cast<std::size_t>(cfg.selection.num_output));
+}
+
+void Planner::Workspace::LoadInput(const Observation& obs) {
+  // API boundary (DESIGN.md "Errors"): bad input is an error result naming the field.
+  const CloudView& v = obs.cloud;
+  TONGS_CHECK(v.n > 0, "observation.cloud is empty");
+  TONGS_CHECK(v.x && v.y && v.z, "observation.cloud has no point arrays");
+  TONGS_CHECK(v.n <= static_cast<std::size_t>(cfg.capacity.max_points), "observation.cloud has ", v.n,
+              " points, more than capacity.max_points = ", cfg.capacity.max_points);
+  TONGS_CHECK(obs.viewpoint.allFinite(), "observation.viewpoint must be finite, got (", obs.viewpoint.x(), ", ",
+              obs.viewpoint.y(), ", ", obs.viewpoint.z(), ")");
+  cloud.Resize(v.n);
+  std::memcpy(cloud.x.data(), v.x, v.n * sizeof(float));
+  std::memcpy(cloud.y.data(), v.y, v.n * sizeof(float));
+  std::memcpy(cloud.z.data(), v.z, v.n * sizeof(float));
+  std::fill(cloud.view_index.begin(), cloud.view_index.begin() + static_cast<std::ptrdiff_t>(v.n), uint16_t{0});
+  cloud.set_has_normals(false);
+  cloud.viewpoints.assign(1, obs.viewpoint);
+  viewpoint = obs.viewpoint;
+  std::size_t finite = 0;
+  for (std::size_t i = 0; i < v.n; ++i)
+    finite += std::isfinite(v.x[i]) && std::isfinite(v.y[i]) && std::isfinite(v.z[i]);
+  TONGS_CHECK(finite > 0, "observation.cloud has no finite point (", v.n, " points, all NaN or Inf)");
+}
+
+void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
+  // HCR'18 §3.2.1: uniform (GPD) or attentional sampling.
+  std::size_t ns = 0;
+  {
+    ScopedStage t(r.times, Stage::kSample);
+    ns = SampleIndices(cfg.candidates.sampler, cloud.view(), plane, cfg.seed, sampler,
+                       std::span<uint32_t>(samples.data(), samples.size()));
+    r.stats.samples = ns;
+  }
+  // HCR'18 §3.2.2-3.2.4: frames, 2D/3D grid search, collision, approach depth, projection.
+  // Without a deadline one call covers every sample; with one, chunks of samples keep the
+  // clock checks frequent, and the candidates of finished chunks are kept.
+  ScopedStage t(r.times, Stage::kGridSearch);
+  const std::span<const uint32_t> all(samples.data(), ns);
+  CandidateStats st;
+  if (dl.never()) {
+    GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all, exec, cand_ws, cands, &st);
+    r.stats.projected = st.projected;
+  } else {
+    cands.Resize(0);
+    for (std::size_t b = 0; b < ns; b += kChunkSamples) {
+      if (dl.Expired()) {
+        r.partial = true;
+        break;
+      }
+      const std::size_t e = std::min(ns, b + kChunkSamples);
+      GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all.subspan(b, e - b), exec, cand_ws, chunk, &st);
+      r.stats.projected += st.projected;
+      const std::size_t at = cands.size;
+      cands.Resize(at + chunk.size);
+      for (std::size_t i = 0; i < chunk.size; ++i) {
+        cands.CopyFrom(at + i, chunk, i);
+        cands.sample_index[at + i] += static_cast<uint32_t>(b);
+      }
+    }
+  }
+  // Keep every valid candidate up to the scoring capacity (ordered by sample, then grid cell).
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < cands.size && k < static_cast<std::size_t>(cfg.capacity.max_scored); ++i)
+    if (cands.flags[i] & cand::kValid) {
+      if (k != i) cands.CopyFrom(k, cands, i);
+      ++k;
+    }
+  cands.Resize(k);
+  r.stats.candidates = k;
+}
+
+void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_t begin, std::size_t end,
+                                             bool per_candidate, Csr& out) {
+  // Row j: the image neighbourhood (GPD SPEC (c): 0.10 m, nearest first) of sample j, or of
+  // candidate j for generated candidates, whose sample points moved. Only rows of candidates in
+  // [begin, end) are filled; the others stay empty.
+  const float radius = static_cast<float>(cfg.image_neighbourhood_m);
+  const std::size_t rows = per_candidate ? b.size : samples.size();
+  out.Clear();
+  std::size_t next = begin;
+  for (std::size_t row = 0; row < rows; ++row) {
+    bool used = false;
+    Vec3f s;
+    if (per_candidate) {
+      used = row >= begin && row < end;
+      if (used) s = {b.sx[row], b.sy[row], b.sz[row]};
+    } else {
+      while (next < end && b.sample_index[next] < row) ++next;
+      used = next < end && b.sample_index[next] == row;
+      if (used) s = {b.sx[next], b.sy[next], b.sz[next]};
+    }
+    if (used) pre.index.RadiusSearch(s, radius, out.indices, /*sort_by_distance=*/true);
+    out.Close();
+  }
+}
+
+void Planner::Workspace::EncodeAndScore(CandidateBatch& b, std::size_t begin, std::size_t end, const Csr& lists,
+                                        bool per_candidate) {
+  const std::size_t n = end - begin;
+  if (n == 0) return;
+  poses.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    poses[i] = HandPoseFromBatch(b, begin + i);
+    if (per_candidate) poses[i].sample_index = static_cast<uint32_t>(begin + i);
+  }
+  EncoderInputs in;
+  in.cloud = cloud.view();
+  in.neighbours = lists.view();
+  in.viewpoint = viewpoint.cast<double>();
+  EncodeImages(in, std::span<const HandPose>(poses.data(), n), cfg.encoder, enc_ws, exec, images);
+  // HCR'18 §3.3: S_cnn from GPD's LeNet.
+  ForwardBatch(net, images.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, nn_ws, exec,
+               cfg.model.precision);
+  std::memcpy(b.score.data() + begin, scores.data(), n * sizeof(float));
+}
+
+bool Planner::Workspace::Recheck(CandidateBatch& x, std::size_t i) {
+  const HandSearchParams& hp = hand_params;
+  const Vec3f s(x.sx[i], x.sy[i], x.sz[i]);
+  Mat3 R = x.rotation(i);
+  // §3.2.3 holds for generated candidates too: none may approach from below.
+  if (cfg.candidates.projection.enabled && plane.valid && ApproachesFromBelow(R, plane.normal_up.cast<double>()))
+    return false;
+  hand_idx.clear();
+  pre.index.RadiusSearch(s, hp.reach_m, hand_idx);
+  const std::size_t n = hand_idx.size(), cap = PadToBlock(n) + kSimdPad;
+  for (auto* v : {&col[0], &col[1], &col[2], &col[3], &slab[0], &slab[1], &slab[2], &sx, &sy, &scx, &label[0],
+                  &label[1], &label[2], &label[3], &label[4], &label[5]})
+    if (v->size() < cap) v->resize(cap);
+  if (scidx.size() < cap) scidx.resize(cap), slab_idx.resize(cap);
+  for (std::size_t q = 0; q < n; ++q) {
+    const uint32_t j = hand_idx[q];
+    col[0][q] = cloud.x[j] - s.x();
+    col[1][q] = cloud.y[j] - s.y();
+    col[2][q] = cloud.z[j] - s.z();
+  }
+  const Neighbourhood nb{col[0].data(), col[1].data(), col[2].data(), hand_idx.data(), n};
+  const HandAxes ax = ToHandAxes(R);
+  const std::size_t m =
+      CropToSlab(hp, ax.c, nb, col[3].data(), slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data());
+  const Neighbourhood sl{slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data(), m};
+  HandScratch sc{sx.data(), sy.data(), scx.data(), scidx.data(),
+                 {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(), label[5].data()}};
+  const HandResult hr = EvaluateHand(hp, ax, sl, cloud.nx.data(), cloud.ny.data(), cloud.nz.data(),
+                                     MakeHandPlane(hp, plane, ax, s), sc);
+  if (!(hr.flags & cand::kValid)) return false;
+  x.bottom_m[i] = hr.bottom_m;
+  x.top_m[i] = hr.top_m;
+  x.center_m[i] = static_cast<float>(hr.center_m);
+  x.width_m[i] = hr.width_m;
+  x.depth_m[i] = static_cast<float>(hp.top_d[hr.step] - hp.hand.init_bite_m);
+  const Vec3 palm = s.cast<double>() + R * Vec3(hr.bottom_m, hr.center_m, 0.0);
+  x.px[i] = static_cast<float>(palm.x());
+  x.py[i] = static_cast<float>(palm.y());
+  x.pz[i] = static_cast<float>(palm.z());
+  x.flags[i] = static_cast<uint8_t>((x.flags[i] & (cand::kNeighbour | cand::kClusterMean)) | hr.flags);
+  return true;
+}
+
+void Planner::Workspace::CheckAndScore(CandidateBatch& x) {
+  // Collision-check every generated candidate, compact the valid ones to the front (keeping the
+  // selection's cluster map in step), then encode and score them in chunks.
+  for (std::size_t i = 0; i < x.size; ++i)
+    if (!Recheck(x, i)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
+  for (std::size_t b = 0; b < x.size; b += kChunkImages) {
+    const std::size_t e = std::min(x.size, b + kChunkImages);
+    BuildNeighbourLists(x, b, e, /*per_candidate=*/true, extra_nbr);
+    EncodeAndScore(x, b, e, extra_nbr, /*per_candidate=*/true);
+  }
+  for (std::size_t i = 0; i < x.size; ++i) result.stats.extra_scored += (x.flags[i] & cand::kValid) ? 1 : 0;
+}
+
+// ----------------------------------------------------------------------------------------------
+// Planner
+
+Planner::Planner(const PlannerConfig& config) {
+  config.Validate();
+  ws_ = std::make_unique<Workspace>(config);
+}
+Planner::~Planner() = default;
+Planner::Planner(Planner&&) noexcept = default;
+Planner& Planner::operator=(Planner&&) noexcept = default;
+
+const PlannerConfig& Planner::config() const noexcept { return ws_->cfg; }
+const Cloud& Planner::processed_cloud() const noexcept { return ws_->cloud; }
+const CandidateBatch& Planner::candidates() const noexcept { return ws_->cands; }
+
+const Result& Planner::plan(const Observation& obs, Deadline deadline) {
+  Workspace& w = *ws_;
+  Result& r = w.result;
+  r.times.Reset();
+  r.times.call_start = Clock::now();
+  r.stats = {};
+  r.partial = false;
+  r.grasps.clear();
+  r.plane = {};
+  w.cands.Resize(0);
+  auto finish = [&]() -> const Result& {
+    r.times.total_ms = std::chrono::duration<double, std::milli>(Clock::now() - r.times.call_start).count();
+    return r;
+  };
+  {
+    ScopedStage t(r.times, Stage::kInput);
+    w.LoadInput(obs);
+    r.stats.points_in = obs.cloud.n;
+  }
+  PreprocessCounts counts;
+  {
+    // HCR'18 §3.1: crop, voxel grid, outliers, support plane found and removed, normals.
+    ScopedStage t(r.times, Stage::kPreprocess);
+    const PreprocessResult pr = Preprocess(w.cloud, w.cfg.preprocess, w.exec, w.pre);
+    counts = pr.counts;
+    w.plane.valid = pr.plane.found;
+    w.plane.normal_up = pr.plane.normal;
+    w.plane.offset_m = pr.plane.offset_m;
+    r.plane = w.plane;
+    r.stats.plane_found = pr.plane.found;
+    r.stats.points_kept = w.cloud.size();
+    r.stats.plane_removed = pr.plane.found && w.cfg.preprocess.plane.remove;
+  }
+  const WorkspaceConfig& box = w.cfg.preprocess.workspace;
+  TONGS_CHECK(counts.cropped > 0, "observation.cloud: no point inside preprocess.workspace (", r.stats.points_in,
+              " points; box x (", box.min_x, ", ", box.max_x, "), y (", box.min_y, ", ", box.max_y, "), z (", box.min_z,
+              ", ", box.max_z, "))");
+  if (w.cloud.empty()) return finish();  // e.g. only the support plane was in view: nothing to grasp
+  if (deadline.Expired()) {
+    r.partial = true;
+    return finish();
+  }
+  w.Candidates(deadline, r);
+
+  // GPD's 15-channel images and LeNet scores, in chunks so that a deadline can stop between them.
+  std::size_t scored = 0;
+  for (std::size_t b = 0; b < w.cands.size; b += kChunkImages) {
+    if (deadline.Expired()) {
+      r.partial = true;
+      break;
+    }
+    const std::size_t e = std::min(w.cands.size, b + kChunkImages);
+    {
+      ScopedStage t(r.times, Stage::kEncode);
+      w.BuildNeighbourLists(w.cands, b, e, /*per_candidate=*/false, w.nbr);
+    }
+    ScopedStage t(r.times, Stage::kScore);
+    w.EncodeAndScore(w.cands, b, e, w.nbr, /*per_candidate=*/false);
+    scored = e;
+  }
+  w.cands.Resize(scored);
+  r.stats.scored = scored;
+  {
+    // HCR'18 §3.3 (or GPD's selection); no generated candidates once the deadline has passed.
+    ScopedStage t(r.times, Stage::kSelect);
+    const bool late = deadline.Expired();
+    r.partial |= late;
+    SelectGrasps(w.cands, w.cfg.selection, late ? nullptr : &w, w.sel_ws, r.grasps);
+  }
+  return finish();
+}
+
+}  // namespace tongs

@@ -1,0 +1,96 @@
+// tongs bench: N plan() calls on one input; p50/p90/p99/max per stage and end to end.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "common.h"
+
+namespace tongs::cli {
+namespace {
+
+struct BenchFlags {
+  DepthFlags depth;
+  int runs = 50;
+  int warmup = 2;
+};
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  // Nearest-rank percentile: the smallest value with at least p% of samples at or below it.
+  const auto rank = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(v.size())));
+  return v[std::clamp<std::size_t>(rank, 1, v.size()) - 1];
+}
+
+int RunBench(const CommonFlags& f, const BenchFlags& b) {
+  const PlannerConfig cfg = ConfigFromFlags(f);
+  const Input in = LoadInput(f, b.depth);
+  Planner planner(cfg);
+  const Observation obs = ObservationOf(in);
+  for (int i = 0; i < b.warmup; ++i) planner.plan(obs);
+
+  constexpr std::size_t kS = StageTimes::kStages;
+  std::vector<std::vector<double>> stage(kS);
+  std::vector<double> total;
+  std::size_t partial = 0, empty = 0;
+  Progress progress("bench", static_cast<std::size_t>(b.runs));
+  for (int i = 0; i < b.runs; ++i) {
+    const Deadline deadline = f.deadline_ms ? Deadline::In(*f.deadline_ms) : Deadline::Never();
+    const Result& r = planner.plan(obs, deadline);
+    for (std::size_t s = 0; s < kS; ++s) stage[s].push_back(r.times.ms[s]);
+    total.push_back(r.times.total_ms);
+    partial += r.partial;
+    empty += r.grasps.empty();
+    progress.Update(static_cast<std::size_t>(i + 1));
+  }
+  progress.Finish();
+
+  const char* mode = EnumName(kModeNames, cfg.mode).data();
+  const int threads = cfg.threads;
+  if (f.json) {
+    nlohmann::json j;
+    j["input"] = in.name;
+    j["mode"] = mode;
+    j["threads"] = threads;
+    j["samples"] = cfg.candidates.sampler.num_samples;
+    j["runs"] = b.runs;
+    j["partial_runs"] = partial;
+    j["empty_runs"] = empty;
+    auto row = [](const std::vector<double>& v) {
+      return nlohmann::json{{"p50", Percentile(v, 50)}, {"p90", Percentile(v, 90)}, {"p99", Percentile(v, 99)},
+                            {"max", *std::max_element(v.begin(), v.end())}};
+    };
+    for (std::size_t s = 0; s < kS; ++s) j["stages_ms"][kStageNames[s]] = row(stage[s]);
+    j["total_ms"] = row(total);
+    std::printf("%s\n", j.dump().c_str());
+    return 0;
+  }
+  std::printf("tongs bench: %s, mode %s, %d samples, threads %d, %d runs (+%d warm-up)\n", in.name.c_str(), mode,
+              cfg.candidates.sampler.num_samples, threads, b.runs, b.warmup);
+  std::printf("  %-16s %9s %9s %9s %9s\n", "stage [ms]", "p50", "p90", "p99", "max");
+  for (std::size_t s = 0; s < kS; ++s)
+    std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", kStageNames[s], Percentile(stage[s], 50),
+                Percentile(stage[s], 90), Percentile(stage[s], 99), *std::max_element(stage[s].begin(), stage[s].end()));
+  std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", "total", Percentile(total, 50), Percentile(total, 90),
+              Percentile(total, 99), *std::max_element(total.begin(), total.end()));
+  if (partial) std::printf("  %zu of %d runs hit the deadline (partial results)\n", partial, b.runs);
+  if (empty) std::printf("  %zu of %d runs found no grasp\n", empty, b.runs);
+  return 0;
+}
+
+Command RegisterBench(CLI::App& root, CommonFlags& f) {
+  static BenchFlags b;
+  CLI::App* sub = root.add_subcommand("bench", "Latency of plan(): percentiles per stage over N runs");
+  AddCommonFlags(*sub, f, kAll);
+  AddDepthFlags(*sub, b.depth);
+  sub->add_option("--runs", b.runs, "Timed plan() calls")->capture_default_str()->check(CLI::Range(1, 1000000));
+  sub->add_option("--warmup", b.warmup, "Untimed calls first (the workspace warms up)")->capture_default_str();
+  return {sub, [&f] { return RunBench(f, b); }};
+}
+
+const Register kRegister(RegisterBench);
+
+}  // namespace
+}  // namespace tongs::cli

@@ -1,0 +1,150 @@
+#include "draw.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "geometry/error.h"
+
+namespace tongs::cli {
+
+namespace {
+
+struct Projector {
+  explicit Projector(const ViewCamera& c) : cam(c), T_camera_base(c.T_base_camera.inverse()) {}
+  // Returns false behind the camera.
+  bool operator()(const Vec3& p_base, cv::Point2d& px, double* depth = nullptr) const {
+    const Vec3 p = T_camera_base * p_base;
+    if (p.z() <= 1e-6) return false;
+    px = {cam.fx * p.x() / p.z() + cam.cx, cam.fy * p.y() / p.z() + cam.cy};
+    if (depth) *depth = p.z();
+    return true;
+  }
+  const ViewCamera& cam;
+  Isometry3 T_camera_base;
+};
+
+cv::Scalar ScoreColour(double t) {  // t in [0, 1]: red -> yellow -> green (BGR)
+  t = std::clamp(t, 0.0, 1.0);
+  return t < 0.5 ? cv::Scalar(0, 510 * t, 255) : cv::Scalar(0, 255, 255 - 510 * (t - 0.5));
+}
+
+}  // namespace
+
+ViewCamera FitCamera(const Cloud& cloud, int width, int height) {
+  ViewCamera cam;
+  cam.width = width;
+  cam.height = height;
+  cam.cx = (width - 1) * 0.5;
+  cam.cy = (height - 1) * 0.5;
+  if (cloud.empty()) return cam;
+  Vec3 centroid = Vec3::Zero();
+  for (std::size_t i = 0; i < cloud.size(); ++i) centroid += cloud.point(i).cast<double>();
+  centroid /= static_cast<double>(cloud.size());
+  const Vec3 eye = cloud.viewpoints.empty() ? Vec3(Vec3::Zero()) : Vec3(cloud.viewpoints[0].cast<double>());
+  Vec3 forward = centroid - eye;
+  if (forward.norm() < 1e-6) forward = Vec3::UnitZ();
+  forward.normalize();
+  // Image "down" is the base frame's -z projected off the view direction (z up in base frames
+  // from sim; camera-frame clouds have y down, which this also handles).
+  Vec3 down = std::abs(forward.z()) < 0.95 ? Vec3(-Vec3::UnitZ()) : Vec3(Vec3::UnitY());
+  if (eye.isZero() && std::abs(forward.z()) > 0.5) down = Vec3::UnitY();  // camera-frame cloud
+  down = (down - down.dot(forward) * forward).normalized();
+  const Vec3 right = down.cross(forward);
+  cam.T_base_camera.linear().col(0) = right;
+  cam.T_base_camera.linear().col(1) = down;
+  cam.T_base_camera.linear().col(2) = forward;
+  cam.T_base_camera.translation() = eye;
+  // Focal length that fits every point with a 5% margin.
+  const Isometry3 T_camera_base = cam.T_base_camera.inverse();
+  double need = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const Vec3 p = T_camera_base * cloud.point(i).cast<double>();
+    if (p.z() <= 1e-3) continue;
+    need = std::max({need, std::abs(p.x() / p.z()) / (0.5 * width), std::abs(p.y() / p.z()) / (0.5 * height)});
+  }
+  cam.fx = cam.fy = need > 0 ? 0.95 / need : 525.0;
+  return cam;
+}
+
+void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera& cam,
+               const std::vector<Grasp>& grasps, const DrawOptions& opt) {
+  cv::Mat img(cam.height, cam.width, CV_8UC3, cv::Scalar(40, 40, 40));
+  cv::Mat zbuf(cam.height, cam.width, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
+  const Projector project(cam);
+  double zmin = std::numeric_limits<double>::infinity(), zmax = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    cv::Point2d px;
+    double z;
+    if (project(cloud.point(i).cast<double>(), px, &z)) zmin = std::min(zmin, z), zmax = std::max(zmax, z);
+  }
+  const Vec3 view_dir = cam.T_base_camera.linear().col(2);
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    cv::Point2d px;
+    double z;
+    if (!project(cloud.point(i).cast<double>(), px, &z)) continue;
+    const int u = static_cast<int>(std::lround(px.x)), v = static_cast<int>(std::lround(px.y));
+    const double t = zmax > zmin ? (z - zmin) / (zmax - zmin) : 0.5;
+    double shade = 1.0;
+    if (cloud.has_normals()) shade = 0.35 + 0.65 * std::abs(cloud.normal(i).cast<double>().dot(view_dir));
+    // Near = warm, far = cool; splat 2x2 with a z-buffer.
+    const cv::Vec3b colour(static_cast<uchar>(shade * (80 + 175 * t)), static_cast<uchar>(shade * (120 + 60 * (1 - t))),
+                           static_cast<uchar>(shade * (230 - 150 * t)));
+    for (int dv = 0; dv < 2; ++dv)
+      for (int du = 0; du < 2; ++du) {
+        const int uu = u + du, vv = v + dv;
+        if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
+        if (z < zbuf.at<float>(vv, uu)) {
+          zbuf.at<float>(vv, uu) = static_cast<float>(z);
+          img.at<cv::Vec3b>(vv, uu) = colour;
+        }
+      }
+  }
+  const int n = std::min<int>(static_cast<int>(grasps.size()), opt.max_grasps);
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  for (int k = 0; k < n; ++k) lo = std::min(lo, grasps[k].score), hi = std::max(hi, grasps[k].score);
+  for (int k = n - 1; k >= 0; --k) {  // best drawn last, on top
+    const Grasp& g = grasps[k];
+    const Mat3 R = g.T_base_grasp.linear();
+    const Vec3 o = g.T_base_grasp.translation();
+    const Vec3 a = R.col(0), b = R.col(1);
+    const double L = g.finger_length_m > 0 ? g.finger_length_m : 0.06, h = opt.half_opening_m;
+    const Vec3 pts[6] = {o - 0.04 * a, o, o - h * b, o + h * b, o - h * b + L * a, o + h * b + L * a};
+    cv::Point2d px[6];
+    bool ok = true;
+    for (int j = 0; j < 6; ++j) ok = ok && project(pts[j], px[j]);
+    if (!ok) continue;
+    const double t = hi > lo ? (g.score - lo) / (hi - lo) : 1.0;
+    const cv::Scalar colour = ScoreColour(t);
+    const int thick = k == 0 ? 3 : 1;
+    auto line = [&](int i, int j) { cv::line(img, px[i], px[j], cv::Scalar(0, 0, 0), thick + 2, cv::LINE_AA);
+                                    cv::line(img, px[i], px[j], colour, thick, cv::LINE_AA); };
+    line(0, 1);
+    line(2, 3);
+    line(2, 4);
+    line(3, 5);
+    if (k < 3) cv::putText(img, std::to_string(k + 1), px[0] + cv::Point2d(4, -4), cv::FONT_HERSHEY_SIMPLEX, 0.5,
+                           cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+  }
+  if (!opt.title.empty())
+    cv::putText(img, opt.title, {8, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(230, 230, 230), 1, cv::LINE_AA);
+  if (n > 0) {
+    char legend[96];
+    std::snprintf(legend, sizeof legend, "%d grasps, score %.1f (red) .. %.1f (green)", n, lo, hi);
+    cv::putText(img, legend, {8, cam.height - 10}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(230, 230, 230), 1,
+                cv::LINE_AA);
+  }
+  bool written = false;
+  try {
+    written = cv::imwrite(png_path, img);
+  } catch (const cv::Exception& e) {
+    throw IoError("cannot write ", png_path, ": ", e.what());
+  }
+  if (!written) throw IoError("cannot write ", png_path);
+}
+
+}  // namespace tongs::cli

@@ -1,0 +1,36 @@
+// Pictures for people: the cloud seen from the camera, with grasps drawn as gripper outlines
+// coloured by score. OpenCV lives here, at the edge, and nowhere in the core.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "engine/types.h"
+#include "geometry/cloud.h"
+
+namespace tongs::cli {
+
+/// A pinhole view to draw through (a sim camera, or one fitted to the cloud).
+struct ViewCamera {
+  int width = 640, height = 480;
+  double fx = 525, fy = 525, cx = 319.5, cy = 239.5;
+  Isometry3 T_base_camera = Isometry3::Identity();  ///< camera looks along its +z
+};
+
+/// A camera at the cloud's first viewpoint looking at its centroid, focal length fitted so
+/// every point is in view.
+ViewCamera FitCamera(const Cloud& cloud, int width = 640, int height = 480);
+
+struct DrawOptions {
+  double half_opening_m = 0.055;  ///< finger centre-line offset from the palm centre [m]
+  int max_grasps = 10;            ///< grasps drawn (best last, on top)
+  std::string title;              ///< printed in the top-left corner
+};
+
+/// Writes a PNG: points coloured by depth (shaded by normal when present), grasps as outlines
+/// (palm, two fingers, approach stem) from red (lowest shown score) to green (best), best one
+/// thicker and labelled 1. Throws tongs::Error(kIo) if the file cannot be written.
+void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera& cam,
+               const std::vector<Grasp>& grasps, const DrawOptions& opt);
+
+}  // namespace tongs::cli
