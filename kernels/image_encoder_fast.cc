@@ -122,14 +122,76 @@ struct HandCtx {
   double R[3][3];  // R[r][i] = R(r, i)
 };
 
-inline void ShadowPoint(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, double x, double y, double z) {
-  const double d0 = x - h.pose->sample[0], d1 = y - h.pose->sample[1], d2 = z - h.pose->sample[2];
-  double hp[3];
-  for (int i = 0; i < 3; ++i) hp[i] = Fma(h.R[2][i], d2, Fma(h.R[1][i], d1, h.R[0][i] * d0));
-  if (!h.box.Inside(hp[0], hp[1], hp[2])) return;
-  const double u[3] = {(hp[0] - h.box.bottom) / h.box.depth, (hp[1] - h.box.ylo) / h.box.outer,
-                       (hp[2] + h.box.height) / h.box.double_height};
-  AccumulateShadow(s, u);
+// Shadow points, batched: up to kBatch points in order: transform, strict box test and unit
+// coordinates in AVX2 lanes (the same IEEE operations: fma chain, division), then the running
+// means in point order.
+constexpr int kBatch = 64;
+struct ShadowBuffer {
+  alignas(32) double x[kBatch], y[kBatch], z[kBatch];
+  int n = 0;
+};
+
+void FlushShadow(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, ShadowBuffer& b) {
+  const int n = b.n;
+  b.n = 0;
+  alignas(32) double U0[kBatch], U1[kBatch], U2[kBatch];
+  uint64_t inside = 0;
+  int i = 0;
+#if defined(TONGS_ENC_X86)
+  {
+    const __m256d s0 = _mm256_set1_pd(h.pose->sample[0]), s1 = _mm256_set1_pd(h.pose->sample[1]),
+                  s2 = _mm256_set1_pd(h.pose->sample[2]);
+    __m256d R[3][3];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) R[r][c] = _mm256_set1_pd(h.R[r][c]);
+    const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+    const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+    const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+    const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+    const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+    for (; i + 4 <= n; i += 4) {
+      const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(b.x + i), s0);
+      const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(b.y + i), s1);
+      const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(b.z + i), s2);
+      __m256d hp[3];
+      for (int c = 0; c < 3; ++c)
+        hp[c] = _mm256_fmadd_pd(R[2][c], d2, _mm256_fmadd_pd(R[1][c], d1, _mm256_mul_pd(R[0][c], d0)));
+      __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+      const int m = _mm256_movemask_pd(in);
+      if (!m) continue;
+      inside |= static_cast<uint64_t>(m) << i;
+      _mm256_store_pd(U0 + i, _mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep));
+      _mm256_store_pd(U1 + i, _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out));
+      _mm256_store_pd(U2 + i, _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh));
+    }
+  }
+#endif
+  for (; i < n; ++i) {
+    const double d0 = b.x[i] - h.pose->sample[0], d1 = b.y[i] - h.pose->sample[1], d2 = b.z[i] - h.pose->sample[2];
+    double hp[3];
+    for (int c = 0; c < 3; ++c) hp[c] = Fma(h.R[2][c], d2, Fma(h.R[1][c], d1, h.R[0][c] * d0));
+    if (!h.box.Inside(hp[0], hp[1], hp[2])) continue;
+    inside |= uint64_t{1} << i;
+    U0[i] = (hp[0] - h.box.bottom) / h.box.depth;
+    U1[i] = (hp[1] - h.box.ylo) / h.box.outer;
+    U2[i] = (hp[2] + h.box.height) / h.box.double_height;
+  }
+  while (inside) {
+    const int j = __builtin_ctzll(inside);
+    inside &= inside - 1;
+    const double u[3] = {U0[j], U1[j], U2[j]};
+    AccumulateShadow(s, u);
+  }
+}
+
+inline void PushShadow(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, ShadowBuffer& b, double x, double y,
+                       double z) {
+  b.x[b.n] = x;
+  b.y[b.n] = y;
+  b.z[b.n] = z;
+  if (++b.n == kBatch) FlushShadow(s, h, b);
 }
 
 // Plane layout in the slot buffers: kGuard floats before and after each plane, so the flat
@@ -354,7 +416,53 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
   }
   // 2. Box crop in neighbour order: unit coordinates, cells, |normal|.
   std::size_t n_in = 0;
-  for (std::size_t k = 0; k < n_nn; ++k) {
+  std::size_t kk = 0;
+#if defined(TONGS_ENC_X86)
+  {
+    // Four neighbours per step: box mask, |R^T n|, unit coordinates in lanes (same IEEE ops as
+    // the scalar tail), survivors appended in order.
+    __m256d R[3][3];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) R[r][c] = _mm256_set1_pd(h.R[r][c]);
+    const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+    const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+    const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+    const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+    const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+    const __m256d sign = _mm256_set1_pd(-0.0);
+    for (; kk + 4 <= n_nn; kk += 4) {
+      const __m256d x = _mm256_loadu_pd(s.h0.data() + kk), y = _mm256_loadu_pd(s.h1.data() + kk),
+                    z = _mm256_loadu_pd(s.h2.data() + kk);
+      __m256d ok = _mm256_and_pd(_mm256_cmp_pd(x, bot, _CMP_GT_OQ), _mm256_cmp_pd(x, top, _CMP_LT_OQ));
+      ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(y, ylo, _CMP_GT_OQ), _mm256_cmp_pd(y, yhi, _CMP_LT_OQ)));
+      ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(z, zlo, _CMP_GT_OQ), _mm256_cmp_pd(z, zhi, _CMP_LT_OQ)));
+      int m = _mm256_movemask_pd(ok);
+      if (!m) continue;
+      const __m256d nx = _mm256_loadu_pd(s.nx.data() + kk), ny = _mm256_loadu_pd(s.ny.data() + kk),
+                    nz = _mm256_loadu_pd(s.nz.data() + kk);
+      alignas(32) float an[3][4];
+      for (int c = 0; c < 3; ++c) {
+        const __m256d v = _mm256_fmadd_pd(R[2][c], nz, _mm256_fmadd_pd(R[1][c], ny, _mm256_mul_pd(R[0][c], nx)));
+        _mm_store_ps(an[c], _mm256_cvtpd_ps(_mm256_andnot_pd(sign, v)));
+      }
+      alignas(32) double u[3][4];
+      _mm256_store_pd(u[0], _mm256_div_pd(_mm256_sub_pd(x, bot), dep));
+      _mm256_store_pd(u[1], _mm256_div_pd(_mm256_sub_pd(y, ylo), out));
+      _mm256_store_pd(u[2], _mm256_div_pd(_mm256_add_pd(z, hgt), dh));
+      while (m) {
+        const int l = __builtin_ctz(static_cast<unsigned>(m));
+        m &= m - 1;
+        for (int c = 0; c < 3; ++c) {
+          s.an[c][n_in] = an[c][l];
+          s.u[c][n_in] = u[c][l];
+          s.cell[c][n_in] = static_cast<uint8_t>(Cell(u[c][l]));
+        }
+        ++n_in;
+      }
+    }
+  }
+#endif
+  for (std::size_t k = kk; k < n_nn; ++k) {
     const double x = s.h0[k], y = s.h1[k], z = s.h2[k];
     if (!h.box.Inside(x, y, z)) continue;
     const double nx = s.nx[k], ny = s.ny[k], nz = s.nz[k];
@@ -377,8 +485,10 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
   if (sc.mode == ShadowMode::kGiven) {
     const auto& sp = in.shadow_points;
     const uint32_t j = pose.sample_index;
+    ShadowBuffer buf;
     for (uint32_t k = sp.offsets[j]; k < sp.offsets[j + 1]; ++k)
-      ShadowPoint(s, h, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
+      PushShadow(s, h, buf, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
+    FlushShadow(s, h, buf);
   } else if (sc.mode == ShadowMode::kGenerate && region != nullptr) {
     // In the hand frame the jitter moves a corner by g * sigma * R^T (1, 1, 1): per hand axis i
     // by at most clamp * sigma * |sum_w R(w, i)| (<= sqrt 3).
@@ -392,6 +502,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     const int words = (region->hi[2] - region->lo[2] + 1 + 63) / 64;
     const double voxel = sc.voxel_m;
     const ZigTables& zig = ZigTablesInstance();
+    ShadowBuffer sbuf;
     for (int ix = hand_box->lo[0]; ix <= hand_box->hi[0]; ++ix) {
       const double cx = static_cast<double>(ix) * voxel;
       for (int iy = hand_box->lo[1]; iy <= hand_box->hi[1]; ++iy) {
@@ -439,11 +550,12 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
             const double z = h.R[0][2] * d0 + h.R[1][2] * d1 + h.R[2][2] * d2;
             if (!(z > zlo && z < zhi)) continue;
             const double off = ZigguratNormalFast(zig, *jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
-            ShadowPoint(s, h, cx + off, cy + off, cz + off);
+            PushShadow(s, h, sbuf, cx + off, cy + off, cz + off);
           }
         }
       }
     }
+    FlushShadow(s, h, sbuf);
   }
 
   // 4. Per view: neighbour cell state, then dilation, normalisation, bytes.
