@@ -18,9 +18,10 @@
 
 namespace tongs::robot {
 
-/// A grasp to execute, in the hand convention of GPD (DESIGN.md "Contracts"): the rotation
-/// columns of T_base_grasp are approach, binormal (closing direction), axis; its origin is
-/// where the TCP must be when the fingers close.
+/// A grasp to execute, in the hand convention of GPD (DESIGN.md "Contracts", grasps.json): the
+/// rotation columns of T_base_grasp are approach, binormal (closing direction), axis; its origin
+/// is the palm centre, where the TCP must be when the fingers close. From a Planner Grasp g:
+/// GraspToExecute{g.T_base_grasp, g.width_m, 0.0 /* config approach */, g.score}.
 struct GraspToExecute {
   Isometry3 T_base_grasp = Isometry3::Identity();  ///< TCP target at closing, base frame
   double width_m = 0.0;           ///< object width between the fingers [m] (0: unknown)
@@ -61,9 +62,9 @@ struct PickConfig {
   /// Camera extrinsics: maps camera coordinates into the base frame (grasps given in the
   /// camera frame are converted with it, GraspFromCamera).
   PoseConfig T_base_camera;
-  /// Tool: the TCP (grasp frame: x approach, y closing, z axis, origin between the fingertips)
-  /// in the flange frame. Default: a Robotiq 3F in pinch mode, TCP 0.20 m out along the flange
-  /// z axis with approach = flange z (rotation vector (0, pi/2, 0) maps x onto z).
+  /// Tool: the TCP (GPD hand frame: x approach, y closing, z axis, origin at the palm centre)
+  /// in the flange frame. Default: palm 0.20 m out along the flange z axis with approach =
+  /// flange z (rotation vector (0, pi/2, 0) maps x onto z); measure it for the mounted gripper.
   PoseConfig T_flange_tcp{0, 0, 0.20, 0, M_PI / 2, 0};
   JointsConfig home_q{0, -M_PI / 2, M_PI / 2, -M_PI / 2, -M_PI / 2, 0};  ///< start/end [rad]
   JointsConfig place_q{M_PI / 2, -M_PI / 2, M_PI / 2, -M_PI / 2, -M_PI / 2, 0};  ///< drop [rad]
