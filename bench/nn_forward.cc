@@ -125,10 +125,18 @@ void BM_Forward(benchmark::State& state) {
   const Executor exec(Backend::kTbb, threads);
   LeNetWorkspace ws(n, threads);
   std::vector<float> scores(n);
+  ForwardBatch(Net(), img.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, ws, exec, p);  // warm
+  // Process CPU time (all threads) next to wall time: on a shared machine, images per CPU-second
+  // shows what the kernels do when they hold a core, wall images/s what this run got.
+  timespec c0, c1;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
   for (auto _ : state) {
     ForwardBatch(Net(), img.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, ws, exec, p);
     benchmark::DoNotOptimize(scores.data());
   }
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
+  const double cpu_s = (c1.tv_sec - c0.tv_sec) + 1e-9 * (c1.tv_nsec - c0.tv_nsec);
+  state.counters["img/cpu_s"] = static_cast<double>(state.iterations() * n) / cpu_s;
   const double macs = LeNetShape::kMacsConv1 + LeNetShape::kMacsConv2 + LeNetShape::kMacsIp1 + LeNetShape::kMacsIp2;
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * n));
   state.counters["images/s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);

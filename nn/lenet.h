@@ -117,8 +117,9 @@ class LeNet {
 /// integer loop with identical results, much slower).
 bool Int8HasVnni();
 
-/// Preallocated scratch for ForwardBatch: per-thread activation buffers. Reserve once for the
-/// largest batch and thread count; ForwardBatch then performs no heap allocation.
+/// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.4 MB per thread,
+/// at most 64). Reserve once for the largest batch and thread count; ForwardBatch then performs
+/// no heap allocation. One workspace serves one ForwardBatch call at a time.
 class LeNetWorkspace {
  public:
   LeNetWorkspace();

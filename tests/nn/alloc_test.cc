@@ -9,6 +9,13 @@
 #include "conformance_data.h"
 #include "nn/lenet.h"
 
+// The replacement deletes free() what the replacement news malloc()'d; GCC cannot see the pair.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
+// ASan owns operator new/delete itself (and checks new/free pairing), so the counting
+// replacement is compiled only without it.
+#if !defined(__SANITIZE_ADDRESS__)
+#define TONGS_COUNT_ALLOCS 1
 namespace {
 std::atomic<long> g_allocs{0};
 std::atomic<bool> g_counting{false};
@@ -35,11 +42,15 @@ void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+#endif
 
 namespace tongs {
 namespace {
 
 TEST(LeNetWorkspaceAlloc, ForwardBatchDoesNotAllocateOnceSized) {
+#if !TONGS_COUNT_ALLOCS
+  GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+#else
   const auto& c = test::Conformance::Get();
   const LeNet net(c.weights);
   LeNetWorkspace ws(c.n, 1);
@@ -54,6 +65,7 @@ TEST(LeNetWorkspaceAlloc, ForwardBatchDoesNotAllocateOnceSized) {
     g_counting = false;
     EXPECT_EQ(g_allocs.load(), 0) << EnumName(kPrecisionNames, p);
   }
+#endif
 }
 
 }  // namespace

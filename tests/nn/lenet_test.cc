@@ -137,6 +137,7 @@ TEST(LeNetTargets, EveryTargetAgreesWithReference) {
       }
       EXPECT_EQ(scores[i], a.score) << "batch and single-image paths differ, image " << i;
     }
+    std::printf("target %s: %s\n", hwy::TargetName(target), fma ? "bit-exact vs reference" : "within tolerance");
     ++tested;
   }
   hwy::SetSupportedTargetsForTest(0);
