@@ -38,6 +38,10 @@ void ExpectClose(const float* a, const float* b, std::size_t n, float tol, const
 }
 
 void ExpectScoresConform(const std::vector<float>& got, const std::vector<float>& ref, std::size_t n) {
+  float worst = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    worst = std::max(worst, std::fabs(got[i] - ref[i]) / std::max(std::fabs(ref[i]), 1.0f));
+  std::printf("scores vs GPD: worst |diff| / max(|score|, 1) = %.3g over %zu images\n", worst, n);
   for (std::size_t i = 0; i < n; ++i)
     EXPECT_LE(std::fabs(got[i] - ref[i]), 1e-5f * std::max(std::fabs(ref[i]), 1.0f))
         << "image " << i << ": " << got[i] << " vs GPD " << ref[i];
