@@ -95,6 +95,19 @@ inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::k
                                                            {"int8", Precision::kInt8},
                                                            {"int8_full", Precision::kInt8Full}};
 
+/// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
+struct LeNetConfig {
+  /// fp32 is the reference and default; int8 / int8_full cost up to 1.9 % / 4.7 % score error on
+  /// GPD's conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput.
+  Precision precision = Precision::kFp32;
+
+  template <class V>
+  void VisitFields(V& v) {
+    v.Enum("precision", precision, kPrecisionNames);
+  }
+  void Validate(std::string_view prefix) const;
+};
+
 /// Weights packed once for the SIMD kernels (plus the originals for the reference path).
 class LeNet {
  public:

@@ -104,6 +104,11 @@ Expected<std::vector<uint8_t>> ReadFile(const std::string& path) {
 
 }  // namespace
 
+void LeNetConfig::Validate(std::string_view prefix) const {
+  TONGS_CHECK(EnumName(kPrecisionNames, precision) != "?", prefix, "precision has an unknown value ",
+              static_cast<int>(precision));
+}
+
 void LeNetWeights::Validate() const {
   for (const TensorSpec& t : kTensors) {
     const std::vector<float>& v = this->*t.member;

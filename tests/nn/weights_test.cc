@@ -158,5 +158,18 @@ TEST(WeightFile, MissingFilesAndWrongSizesNameTheFile) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(LeNetConfig, DefaultsToFp32AndRejectsUnknownPrecision) {
+  LeNetConfig c;
+  EXPECT_EQ(c.precision, Precision::kFp32);
+  c.Validate("scorer.");
+  c.precision = static_cast<Precision>(7);
+  try {
+    c.Validate("scorer.");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("scorer.precision"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace tongs
