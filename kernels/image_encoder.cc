@@ -39,12 +39,25 @@ void ShadowConfig::Validate(std::string_view prefix) const {
               "jitter_clamp must be in (0, 8.5], got ", jitter_clamp);
 }
 
+namespace {
+// "<prefix><name>" in a stack buffer: validation runs on every call and must not allocate.
+struct Prefix {
+  char buf[160];
+  std::size_t n = 0;
+  Prefix(std::string_view a, std::string_view b) {
+    for (std::string_view p : {a, b})
+      for (char c : p)
+        if (n + 1 < sizeof(buf)) buf[n++] = c;
+    buf[n] = '\0';
+  }
+  operator std::string_view() const { return {buf, n}; }  // NOLINT: implicit by design
+};
+}  // namespace
+
 void ImageEncoderConfig::Validate(std::string_view prefix) const {
-  geometry.Validate(std::string(prefix) + "geometry.");
-  shadow.Validate(std::string(prefix) + "shadow.");
+  geometry.Validate(Prefix(prefix, "geometry."));
+  shadow.Validate(Prefix(prefix, "shadow."));
   TONGS_CHECK(max_neighbours >= 1, prefix, "max_neighbours must be >= 1, got ", max_neighbours);
-  TONGS_CHECK(max_shadow_points >= 0, prefix, "max_shadow_points must be >= 0, got ",
-              max_shadow_points);
 }
 
 HandPose HandPoseFromBatch(const CandidateBatch& batch, std::size_t i) {

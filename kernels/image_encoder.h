@@ -94,14 +94,12 @@ struct ImageEncoderConfig {
   ImageGeometry geometry;  ///< image box
   ShadowConfig shadow;     ///< shadow channels
   int max_neighbours = 8192;  ///< capacity of one sample's neighbour list (workspace sizing) [points]
-  int max_shadow_points = 1 << 17;  ///< capacity of one sample's given shadow list (kGiven) [points]
 
   template <class V>
   void VisitFields(V& v) {
     v("geometry", geometry);
     v("shadow", shadow);
     v("max_neighbours", max_neighbours);
-    v("max_shadow_points", max_shadow_points);
   }
   void Validate(std::string_view prefix) const;
 };
