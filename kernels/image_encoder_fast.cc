@@ -660,10 +660,6 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       P3[i] = dcnt[i] > 0 ? static_cast<float>(1.0 - static_cast<double>(davg[i])) : 0.0f;
       P4[i] = scnt[i] > 0 ? mx - savg[i] : 0.0f;
     }
-    std::memset(dcnt, 0, sizeof(float) * kPlane);
-    std::memset(davg, 0, sizeof(float) * kPlane);
-    std::memset(scnt, 0, sizeof(float) * kPlane);
-    std::memset(savg, 0, sizeof(float) * kPlane);
     float* T = PlaneAt(s.tmp.data(), 0);
     float* P[5] = {PlaneAt(s.planes.data(), 0), PlaneAt(s.planes.data(), 1), PlaneAt(s.planes.data(), 2), P3, P4};
     uint8_t* o[5];
@@ -688,9 +684,22 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       Dilate(P4, P4, T);
       Normalize(P + 4, 1, true, o + 4);
     }
-    for (float* n : {N0, N1, N2}) std::memset(n, 0, sizeof(float) * kPlane);
-    std::memset(s.occ.data(), 0, sizeof(uint64_t) * kSize);
-    std::memset(s.occ.data() + (1 + view) * kSize, 0, sizeof(uint64_t) * kSize);
+    // Back to all-zero state, touching only the cells this view wrote (the neighbours' pixels,
+    // and the shadow's occupancy bits), not 100 KB per view.
+    for (std::size_t q = 0; q < n_in; ++q) {
+      const int pix = pixv[q];
+      N0[pix] = N1[pix] = N2[pix] = 0.0f;
+      dcnt[pix] = davg[pix] = 0.0f;
+    }
+    uint64_t* socc = s.occ.data() + (1 + view) * kSize;
+    for (int r = 0; r < kSize; ++r) {
+      for (uint64_t bits = socc[r]; bits; bits &= bits - 1) {
+        const int pix = r * kSize + __builtin_ctzll(bits);
+        scnt[pix] = savg[pix] = 0.0f;
+      }
+      socc[r] = 0;
+      s.occ[r] = 0;
+    }
   }
 }
 
