@@ -279,6 +279,7 @@ void ReleaseSlot(LeNetWorkspace::Impl& ws, std::size_t i) {
 }  // namespace
 }  // namespace nn_internal
 
+using nn_internal::S;
 using nn_internal::Slot;
 
 LeNet::LeNet(LeNetWeights weights) : packed_(std::make_unique<Packed>()) {

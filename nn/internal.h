@@ -47,20 +47,19 @@ inline constexpr std::size_t kQ2Plane = kIn2Plane + kPad;
 }  // namespace tongs::nn_internal
 
 namespace tongs {
-using namespace nn_internal;  // NOLINT: constants of the layout below
 struct LeNet::Packed {
   LeNetWeights w;                 // original layouts (reference path, ip2)
   AlignedVec<float> w1;           // [20/5][375][5]   k = ic*25 + kr*5 + kc
   AlignedVec<float> w2;           // [50/5][500][5]
   AlignedVec<float> ip1;          // [7200][512]     zero-padded units
   AlignedVec<float> ip1_bias_pad; // [512]
-  int off1[kK1];                  // input offset of tap k in conv1 (ic*3600 + kr*60 + kc)
-  int off2[kK2];                  // ... in conv2 (ic*784 + kr*28 + kc)
+  int off1[nn_internal::kK1];     // input offset of tap k in conv1 (ic*3600 + kr*60 + kc)
+  int off2[nn_internal::kK2];     // ... in conv2 (ic*784 + kr*28 + kc)
   // int8 (symmetric per-output-channel weight scales)
   AlignedVec<int32_t> w1q;        // [20/5][4 groups][25 taps][5]: 4 s8 (channels 4g..4g+3)
   AlignedVec<int32_t> w2q;        // [50/5][5 groups][25 taps][5]
-  float s1[S::kC1], s2[S::kC2];   // weight scales
-  int32_t wsum2[S::kC2];          // sum of conv2 s8 weights (removes the activation zero point)
+  float s1[LeNetShape::kC1], s2[LeNetShape::kC2];  // weight scales
+  int32_t wsum2[LeNetShape::kC2];          // sum of conv2 s8 weights (removes the activation zero point)
   AlignedVec<int32_t> ip1q;       // [512/64][7200/4 quads][64 units]: 4 s8 weights (features 4kq..4kq+3)
   AlignedVec<float> sip1;         // [512] per-unit weight scale
   AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
