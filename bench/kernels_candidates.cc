@@ -131,7 +131,9 @@ void CandidateArgs(benchmark::internal::Benchmark* b) {
 }
 
 BENCHMARK(BM_SampleAndFrames)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Candidates)->Apply(CandidateArgs)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(0.2);
+// Process CPU time (all threads): with 2 threads it shows the total work, i.e. the parallel
+// efficiency, which the wall time on this shared, oversubscribed machine cannot.
+BENCHMARK(BM_Candidates)->Apply(CandidateArgs)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(0.2);
 
 }  // namespace
 }  // namespace tongs
