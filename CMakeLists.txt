@@ -36,3 +36,7 @@ if(TONGS_BUILD_BENCH)
 endif()
 
 include(Install)
+
+if(TONGS_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
