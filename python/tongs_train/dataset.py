@@ -63,16 +63,32 @@ class Dataset:
     def __init__(self, root: str):
         self.root = root
         man_path = os.path.join(root, "manifest.json")
-        if not os.path.exists(man_path):
-            raise FileNotFoundError("no manifest.json in %r (run `tongs datagen` first)" % root)
-        with open(man_path) as f:
-            self.manifest = json.load(f)
+        if os.path.exists(man_path):
+            with open(man_path) as f:
+                self.manifest = json.load(f)
+        elif any(n.startswith("shard_") and n.endswith(".json") for n in os.listdir(root)):
+            # Generation still running: no manifest yet, the shard markers tell what is complete.
+            self.manifest = {"format": "tongs-grasp-dataset", "version": 1, "shards": [], "complete": False}
+        else:
+            raise FileNotFoundError("no manifest.json or shard in %r (run `tongs datagen` first)" % root)
         if self.manifest.get("format") != "tongs-grasp-dataset":
             raise ValueError("%r is not a tongs grasp dataset" % man_path)
         if self.manifest.get("version") != 1:
             raise ValueError("unsupported dataset version %r" % self.manifest.get("version"))
         self.shards: list[Shard] = []
-        for entry in self.manifest["shards"]:
+        entries = list(self.manifest["shards"])
+        # Shards completed after the manifest was written (another process still running) have
+        # their marker: include them, so a dataset can be used while it grows.
+        listed = {int(e["shard"]) for e in entries}
+        for name in sorted(os.listdir(root)):
+            if name.startswith("shard_") and name.endswith(".json"):
+                k = int(name[6:11])
+                if k not in listed:
+                    with open(os.path.join(root, name)) as f:
+                        marker = json.load(f)
+                    entries.append({"shard": k, "count": int(marker["count"])})
+        entries.sort(key=lambda e: int(e["shard"]))
+        for entry in entries:
             k = int(entry["shard"])
             n = int(entry["count"])
             if n == 0:
