@@ -15,7 +15,9 @@ namespace {
 std::atomic<long> g_allocs{0};
 }  // namespace
 
-// Counting replacements of the global allocation functions (this test binary only).
+// Counting replacements of the global allocation functions (this test binary only). They are a
+// matched malloc/free pair; GCC's -Wmismatched-new-delete cannot see that through the replacement.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   g_allocs.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
