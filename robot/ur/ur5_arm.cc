@@ -113,13 +113,21 @@ RobotStatus Ur5Arm::Connect(Millis timeout) {
       if (auto st = dashboard_.PowerOn(Left(deadline)); !st) return st;
     if (auto st = dashboard_.BrakeRelease(Left(deadline)); !st) return st;
   }
-  auto s = State(Left(deadline));
-  if (!s) return s.error();
-  if (s->robot_mode != RobotMode::kRunning)
-    return MakeRobotError(RobotErrorCode::kNotReady, "robot mode ", RobotModeName(s->robot_mode), " (need RUNNING)");
-  if (const auto e = SafetyModeError(s->safety_mode); e != RobotErrorCode::kNone)
-    return MakeRobotError(e, "safety mode ", SafetyModeName(s->safety_mode));
-  return {};
+  // The state stream may lag the Dashboard by a few packages: wait (bounded) for it to agree.
+  uint64_t seq = 0;
+  for (;;) {
+    auto s = rtde_->WaitNewer(seq, std::min(Left(deadline), Millis(config_.io_timeout_ms)));
+    if (!s) return s.error();
+    seq = s->sequence;
+    auto a = Decode(*s);
+    if (!a) return a.error();
+    const RobotErrorCode e = SafetyModeError(a->safety_mode);
+    if (a->robot_mode == RobotMode::kRunning && e == RobotErrorCode::kNone) return {};
+    if (Clock::now() >= deadline) {
+      if (e != RobotErrorCode::kNone) return MakeRobotError(e, "safety mode ", SafetyModeName(a->safety_mode));
+      return MakeRobotError(RobotErrorCode::kNotReady, "robot mode ", RobotModeName(a->robot_mode), " (need RUNNING)");
+    }
+  }
 }
 
 void Ur5Arm::Disconnect() {
@@ -161,10 +169,20 @@ RobotStatus Ur5Arm::RunMotion(const std::string& program, uint32_t id, const cha
   if (auto st = script_.Send(program, std::min(Left(deadline), Millis(config_.io_timeout_ms))); !st)
     return MakeRobotError(st.error().code, what, ": sending program: ", st.error().message);
   const auto start_deadline = Clock::now() + Millis(config_.move_start_timeout_ms);
+  // A program written into a connection the controller has just dropped is lost without an
+  // error: if it has not started after a third of the start budget, reconnect and resend once.
+  auto resend_at = Clock::now() + Millis(config_.move_start_timeout_ms / 3);
+  bool resent = false;
   const rtde::Recipe& r = rtde_->output_recipe();
   uint64_t seq = s0->sequence;
   bool started = false;
   for (;;) {
+    if (!started && !resent && Clock::now() >= resend_at) {
+      resent = true;
+      if (!script_.connected())
+        (void)script_.Connect(config_.host, static_cast<uint16_t>(config_.secondary_port), std::min(Left(deadline), Millis(config_.io_timeout_ms)));
+      (void)script_.Send(program, std::min(Left(deadline), Millis(config_.io_timeout_ms)));
+    }
     auto s = rtde_->WaitNewer(seq, std::min(Left(deadline), Millis(200)));
     if (!s) {
       if (s.error().code == RobotErrorCode::kTimeout && Clock::now() < deadline) continue;
@@ -225,12 +243,23 @@ RobotStatus Ur5Arm::Stop(Millis timeout) {
   // Confirm over RTDE when it is up: no program running.
   if (!rtde_->connected()) (void)rtde_->Connect(Left(deadline));
   uint64_t seq = 0;
+  auto resend_at = Clock::now() + Millis(1000);
   while (rtde_->connected() && Clock::now() < deadline) {
     auto s = rtde_->WaitNewer(seq, std::min(Left(deadline), Millis(200)));
     if (!s) continue;
     seq = s->sequence;
     auto a = Decode(*s);
     if (a && !a->program_running) return {};
+    if (Clock::now() >= resend_at) {  // the stop may have gone into a dropped connection
+      resend_at = Clock::now() + Millis(1000);
+      if (!script_.connected())
+        (void)script_.Connect(config_.host, static_cast<uint16_t>(config_.secondary_port), std::min(Left(deadline), Millis(config_.io_timeout_ms)));
+      if (!script_.Send(script::StopProgram(4.0), Left(deadline))) {
+        if (!dashboard_.connected())
+          (void)dashboard_.Connect(config_.host, static_cast<uint16_t>(config_.dashboard_port), Left(deadline));
+        (void)dashboard_.Stop(Left(deadline));
+      }
+    }
   }
   return rtde_->connected() ? MakeRobotError(RobotErrorCode::kTimeout, "stop: program still running after ", timeout.count(), " ms")
                             : RobotStatus{};  // sent; no state stream to confirm with

@@ -425,7 +425,8 @@ TEST(UrSimPower, PowerOnAndBrakeReleaseSequence) {
   ac.secondary_port = sim2.secondary_port();
   ac.rtde_port = sim2.rtde_port();
   Ur5Arm arm(ac);
-  ASSERT_TRUE(arm.Connect(Millis(30000)));
+  auto connected = arm.Connect(Millis(30000));
+  ASSERT_TRUE(connected) << connected.error().ToString();
   EXPECT_EQ(sim2.state().robot_mode, RobotMode::kRunning);
 }
 
@@ -506,7 +507,8 @@ TEST_F(UrSimTest, ArmDisconnectMidMoveAndReconnect) {
   EXPECT_TRUE(arm.Stop(Millis(20000)));
   EXPECT_FALSE(sim_->state().program_running);
   // The next motion reconnects every channel by itself.
-  ASSERT_TRUE(arm.MoveJ(target, MotionLimits{}, Millis(30000)));
+  auto again = arm.MoveJ(target, MotionLimits{}, Millis(30000));
+  ASSERT_TRUE(again) << again.error().ToString();
 }
 
 TEST(UrArm, ConnectionRefusedIsBoundedAndClear) {
