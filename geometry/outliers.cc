@@ -34,13 +34,31 @@ double Threshold(const float* mean, std::size_t n, double mul) {
   return mu + mul * std::sqrt(std::max(var, 0.0));
 }
 
+// Order-independent mean of sqrt(d2) over the neighbours: each distance is rounded once to a
+// fixed-point integer (2^-32 m, far below float resolution at a metre) and summed exactly in
+// int64, so the result does not depend on the order the neighbours are visited in. The fast path
+// can then select the k nearest with nth_element (no sort) and still match the serial
+// brute-force reference bit for bit. Distances are clamped to kMaxDist (51 x 1e6 m x 2^32 fits
+// int64); beyond that a point is an outlier under any threshold anyway.
+constexpr double kFixScale = 4294967296.0;  // 2^32 per metre
+constexpr double kMaxDist = 1e6;            // [m]
+inline int64_t FixedDist(float d2) {
+  const double d = std::min(std::sqrt(static_cast<double>(d2)), kMaxDist);
+  return static_cast<int64_t>(d * kFixScale + 0.5);
+}
+
+// d2[0..count) holds the point itself (distance 0, the minimum) and its neighbours in any order:
+// the mean over the count - 1 after removing one minimum.
 float MeanOfSqrt(const float* d2, std::size_t count) {
-  // d2[0] is the point itself (distance 0, smallest index among duplicates is not guaranteed to
-  // be the point, but its distance is 0 either way): average over the k after it.
   if (count <= 1) return 0.0f;
-  double s = 0;
-  for (std::size_t j = 1; j < count; ++j) s += std::sqrt(static_cast<double>(d2[j]));
-  return static_cast<float>(s / static_cast<double>(count - 1));
+  int64_t s = 0;
+  float mn = d2[0];
+  for (std::size_t j = 0; j < count; ++j) {
+    s += FixedDist(d2[j]);
+    mn = std::min(mn, d2[j]);
+  }
+  s -= FixedDist(mn);
+  return static_cast<float>(static_cast<double>(s) / kFixScale / static_cast<double>(count - 1));
 }
 }  // namespace
 
@@ -50,18 +68,39 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
   if (n == 0) return;
   ws.index.Build(c, cfg.index_cell_m);
   const int k = std::min(cfg.mean_k, kMaxK) + 1;  // + the point itself
+  const std::size_t kk = static_cast<std::size_t>(std::min<std::size_t>(static_cast<std::size_t>(k), ws.index.size()));
   exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t e) {
     // Stack scratch: no allocation inside tasks.
     uint32_t idx[kMaxK + 1];
     float d2[kMaxK + 1];
     uint64_t heap[kMaxK + 1];
-    const std::size_t kk = static_cast<std::size_t>(k);
-    float hint = 0.0f;  // previous point's k-th distance (+25 %): neighbours in index order are near
+    constexpr std::size_t kBuf = 1024;
+    float buf[kBuf];
+    // Previous point's k-th distance (+25 %): consecutive voxel centroids are neighbours, so a
+    // plain radius pass at that radius nearly always holds >= k points; the k smallest of them
+    // are then the k nearest overall (selected with nth_element, summed order-independently).
+    // Too few or too many points fall back to the exact best-first Knn.
+    float hint = 0.0f;
     for (std::size_t i = b; i < e; ++i) {
-      const std::size_t got = ws.index.Knn(Vec3f(c.x[i], c.y[i], c.z[i]), std::span<uint32_t>(idx, kk),
-                                           std::span<float>(d2, kk), std::span<uint64_t>(heap, kk), hint);
+      const Vec3f q(c.x[i], c.y[i], c.z[i]);
+      if (hint > 0.0f) {
+        std::size_t found = 0;
+        ws.index.ForEachInRadius(q, hint, [&](uint32_t, float dd) {
+          if (found < kBuf) buf[found] = dd;
+          ++found;
+        });
+        if (found >= kk && found <= kBuf && kk > 0) {
+          std::nth_element(buf, buf + (kk - 1), buf + found);
+          ws.mean_dist[i] = MeanOfSqrt(buf, kk);
+          hint = 1.25f * std::sqrt(buf[kk - 1]);
+          continue;
+        }
+      }
+      const std::size_t got =
+          ws.index.Knn(q, std::span<uint32_t>(idx, static_cast<std::size_t>(k)),
+                       std::span<float>(d2, static_cast<std::size_t>(k)), std::span<uint64_t>(heap, static_cast<std::size_t>(k)));
       ws.mean_dist[i] = MeanOfSqrt(d2, got);
-      hint = got == kk ? 1.25f * std::sqrt(d2[got - 1]) : 0.0f;
+      hint = got == static_cast<std::size_t>(k) ? 1.25f * std::sqrt(d2[got - 1]) : 0.0f;
     }
   });
 }

@@ -26,6 +26,7 @@ void PlaneConfig::Validate(std::string_view p) const {
 void PlaneWorkspace::Reserve(const PlaneConfig& config, std::size_t max_points) {
   score.reserve(static_cast<std::size_t>(config.iterations));
   partial.reserve(10 * (max_points / 8192 + 1));
+  subset.reserve(3 * std::min<std::size_t>(max_points, static_cast<std::size_t>(config.max_score_points)));
 }
 
 namespace {
@@ -55,16 +56,18 @@ Hypothesis MakeHypothesis(const CloudView& c, const Vec3f& vp, uint64_t seed, ui
   return h;
 }
 
-// Inliers of hypothesis h among the scoring subset j -> point floor(j * n / m), j < m.
-uint32_t Score(const CloudView& c, const Hypothesis& h, std::size_t m, float thr, float max_below) {
+// Inliers of hypothesis h among the scoring subset j -> point floor(j * n / m), j < m, given
+// as contiguous columns sx/sy/sz (gathered once per call: no 64-bit division per point and
+// hypothesis, and a loop the compiler vectorises; same points, same float expression).
+uint32_t Score(const float* sx, const float* sy, const float* sz, const Hypothesis& h, std::size_t m, float thr,
+               float max_below) {
   if (!h.ok) return 0;
   uint32_t count = 0, below = 0;
-  const std::size_t n = c.n;
+  const float n0 = h.n[0], n1 = h.n[1], n2 = h.n[2], d = h.d;
   for (std::size_t j = 0; j < m; ++j) {
-    const std::size_t i = m == n ? j : static_cast<std::size_t>((static_cast<uint64_t>(j) * n) / m);
-    const float dist = h.n[0] * c.x[i] + h.n[1] * c.y[i] + h.n[2] * c.z[i] + h.d;
-    count += std::fabs(dist) <= thr;
-    below += dist < -thr;
+    const float dist = n0 * sx[j] + n1 * sy[j] + n2 * sz[j] + d;
+    count += std::fabs(dist) <= thr ? 1u : 0u;
+    below += dist < -thr ? 1u : 0u;
   }
   return static_cast<double>(below) <= static_cast<double>(max_below) * static_cast<double>(m - count) ? count : 0;
 }
@@ -132,16 +135,30 @@ void CountInliers(const CloudView& c, PlaneFit& p, float thr, ForChunks&& for_ch
 
 template <class ForChunks>
 PlaneFit FitImpl(const CloudView& c, const Vec3f& viewpoint, const PlaneConfig& cfg, uint64_t seed,
-                 ForChunks&& for_chunks, std::vector<uint32_t>& score, std::vector<double>& partial) {
+                 ForChunks&& for_chunks, std::vector<uint32_t>& score, std::vector<double>& partial,
+                 std::vector<float>& subset) {
   PlaneFit fit;
   if (c.n < 3) return fit;
   const std::size_t iters = static_cast<std::size_t>(cfg.iterations);
-  const std::size_t m = std::min<std::size_t>(c.n, static_cast<std::size_t>(cfg.max_score_points));
+  const std::size_t npts = c.n;
+  const std::size_t m = std::min<std::size_t>(npts, static_cast<std::size_t>(cfg.max_score_points));
   const float thr = cfg.inlier_distance_m;
+  const float *sx = c.x, *sy = c.y, *sz = c.z;
+  if (m < npts) {
+    subset.resize(3 * m);
+    float* gx = subset.data();
+    float* gy = gx + m;
+    float* gz = gy + m;
+    for (std::size_t j = 0; j < m; ++j) {
+      const std::size_t i = static_cast<std::size_t>((static_cast<uint64_t>(j) * npts) / m);
+      gx[j] = c.x[i]; gy[j] = c.y[i]; gz[j] = c.z[i];
+    }
+    sx = gx; sy = gy; sz = gz;
+  }
   score.resize(iters);
   for_chunks(iters, 4, [&](std::size_t b, std::size_t e) {
     for (std::size_t t = b; t < e; ++t)
-      score[t] = Score(c, MakeHypothesis(c, viewpoint, seed, t), m, thr, cfg.max_below_fraction);
+      score[t] = Score(sx, sy, sz, MakeHypothesis(c, viewpoint, seed, t), m, thr, cfg.max_below_fraction);
   });
   std::size_t best = 0;
   for (std::size_t t = 1; t < iters; ++t)
@@ -172,7 +189,7 @@ PlaneFit FitImpl(const CloudView& c, const Vec3f& viewpoint, const PlaneConfig& 
 PlaneFit FitPlaneRansac(const CloudView& c, const Vec3f& viewpoint, const PlaneConfig& cfg, uint64_t seed,
                         const Executor& exec, PlaneWorkspace& ws) {
   auto par = [&](std::size_t n, std::size_t grain, auto&& body) { exec.ForEach(n, grain, body); };
-  return FitImpl(c, viewpoint, cfg, seed, par, ws.score, ws.partial);
+  return FitImpl(c, viewpoint, cfg, seed, par, ws.score, ws.partial, ws.subset);
 }
 
 PlaneFit FitPlaneRansacReference(const CloudView& c, const Vec3f& viewpoint, const PlaneConfig& cfg, uint64_t seed) {
@@ -181,7 +198,8 @@ PlaneFit FitPlaneRansacReference(const CloudView& c, const Vec3f& viewpoint, con
   };
   std::vector<uint32_t> score;
   std::vector<double> partial;
-  return FitImpl(c, viewpoint, cfg, seed, serial, score, partial);
+  std::vector<float> subset;
+  return FitImpl(c, viewpoint, cfg, seed, serial, score, partial, subset);
 }
 
 std::size_t MarkPlanePoints(const CloudView& c, const PlaneFit& plane, const PlaneConfig& cfg, const Executor& exec,

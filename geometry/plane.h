@@ -66,6 +66,7 @@ struct PlaneFit {
 struct PlaneWorkspace {
   std::vector<uint32_t> score;  ///< inliers per hypothesis
   std::vector<double> partial;  ///< per-chunk sums of the refinement
+  std::vector<float> subset;    ///< scoring subset, x | y | z columns (3 max_score_points)
   void Reserve(const PlaneConfig& config, std::size_t max_points);
 };
 
