@@ -28,6 +28,12 @@ _FONT = {
 }
 for _c, _rows in {
     "a": ["00000", "00000", "01110", "00001", "01111", "10001", "01111"],
+    "b": ["10000", "10000", "10110", "11001", "10001", "10001", "11110"],
+    "d": ["00001", "00001", "01101", "10011", "10001", "10001", "01111"],
+    "g": ["00000", "00000", "01111", "10001", "01111", "00001", "01110"],
+    "k": ["10000", "10000", "10010", "10100", "11000", "10100", "10010"],
+    "m": ["00000", "00000", "11010", "10101", "10101", "10001", "10001"],
+    "w": ["00000", "00000", "10001", "10001", "10101", "10101", "01010"],
     "c": ["00000", "00000", "01110", "10000", "10000", "10001", "01110"],
     "e": ["00000", "00000", "01110", "10001", "11111", "10000", "01110"],
     "h": ["10000", "10000", "10110", "11001", "10001", "10001", "10001"],
@@ -101,8 +107,8 @@ def plot_curves(path: str, panels, width: int = 800, height: int = 360) -> None:
         if hi - lo < 1e-9:
             lo, hi = lo - 0.5, hi + 0.5
         n = max(len(ys) for ys in series.values())
-        _text(img, 2, y0, "%.3f" % hi)
-        _text(img, 2, y1 - 7, "%.3f" % lo)
+        _text(img, x0 - 46, y0, "%.3f" % hi)
+        _text(img, x0 - 46, y1 - 7, "%.3f" % lo)
         _text(img, x0, y1 + 8, "1")
         _text(img, x1 - 6 * len(str(n)), y1 + 8, str(n))
         _text(img, (x0 + x1) // 2 - 15, y1 + 22, "epoch")
@@ -118,3 +124,13 @@ def plot_curves(path: str, panels, width: int = 800, height: int = 360) -> None:
             img[ly:ly + 7, lx:lx + 10] = colour
             _text(img, lx + 14, ly, name)
     write_png(path, img)
+
+
+def plot_report(report_path: str, png_path: str) -> None:
+    """Redraws the learning curves of a trainer report (models/*.json)."""
+    import json
+    h = json.load(open(report_path))["history"]
+    plot_curves(png_path, [
+        ("balanced loss", {"train": h["train_loss"], "val": h["val_loss"]}),
+        ("accuracy", {"train bal": h["train_acc"], "val bal": h["val_balanced_acc"], "val": h["val_acc"]}),
+    ])
