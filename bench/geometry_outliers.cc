@@ -6,7 +6,7 @@
 // point, then the mean), kept to show the before/after ratio in one run. "k:<K>" is
 // RemoveStatisticalOutliers with mean_k = K (1 thread); its counters compare the mask with the
 // k = 50 mask (PCL tutorial value) on the same cloud: removed, removed_k50, and the number of
-// points whose keep flag differs (diff_vs_k50). CPU time is what to compare on a shared machine.
+// points whose keep flag differs (diff_vs_k50). "cell_mm:<C>" sets index_cell_m (speed only). CPU time is what to compare on a shared machine.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
@@ -78,10 +78,11 @@ void RunBaseline(benchmark::State& state, std::string name) {
   state.counters["pts"] = static_cast<double>(c.size());
 }
 
-void RunK(benchmark::State& state, std::string name, int k) {
+void RunK(benchmark::State& state, std::string name, int k, float cell_m) {
   const Cloud& src = Voxelized(name);
   OutlierConfig cfg;
   cfg.mean_k = k;
+  if (cell_m > 0) cfg.index_cell_m = cell_m;
   OutlierWorkspace ws;
   ws.Reserve(src.size());
   Cloud c = src;
@@ -112,11 +113,13 @@ struct OutlierRegistrar {
       benchmark::RegisterBenchmark((std::string("Outliers/") + cloud + "/knn_sorted_baseline").c_str(), RunBaseline,
                                    std::string(cloud))
           ->Unit(benchmark::kMillisecond);
-      for (int k : {50, 16, 10, 8}) {
-        benchmark::RegisterBenchmark((std::string("Outliers/") + cloud + "/k:" + std::to_string(k)).c_str(), RunK,
-                                     std::string(cloud), k)
-            ->Unit(benchmark::kMillisecond);
-      }
+      for (int k : {50, 16, 10, 8})
+        for (int cell_mm : {0, 3, 5, 10}) {
+          const std::string cell = cell_mm ? "/cell_mm:" + std::to_string(cell_mm) : std::string("/cell:default");
+          benchmark::RegisterBenchmark((std::string("Outliers/") + cloud + "/k:" + std::to_string(k) + cell).c_str(),
+                                       RunK, std::string(cloud), k, 0.001f * static_cast<float>(cell_mm))
+              ->Unit(benchmark::kMillisecond);
+        }
     }
   }
 } outlier_registrar;

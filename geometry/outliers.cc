@@ -84,12 +84,24 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
     for (std::size_t i = b; i < e; ++i) {
       const Vec3f q(c.x[i], c.y[i], c.z[i]);
       if (hint > 0.0f) {
+        // Branch-free collection: every candidate is written, the slot advances only when it
+        // lies within the hint radius; a run that could overflow the buffer aborts the pass.
         std::size_t found = 0;
-        ws.index.ForEachInRadius(q, hint, [&](uint32_t, float dd) {
-          if (found < kBuf) buf[found] = dd;
-          ++found;
+        bool overflow = false;
+        const float r2 = hint * hint;
+        ws.index.ForEachRun(q, hint, [&](const float* px, const float* py, const float* pz, std::size_t rb,
+                                         std::size_t re) {
+          if (overflow || found + (re - rb) > kBuf) {
+            overflow = true;
+            return;
+          }
+          for (std::size_t j = rb; j < re; ++j) {
+            const float dd = SquaredDistance(px[j], py[j], pz[j], q.x(), q.y(), q.z());
+            buf[found] = dd;
+            found += dd <= r2 ? 1 : 0;
+          }
         });
-        if (found >= kk && found <= kBuf && kk > 0) {
+        if (!overflow && found >= kk && kk > 0) {
           std::nth_element(buf, buf + (kk - 1), buf + found);
           ws.mean_dist[i] = MeanOfSqrt(buf, kk);
           hint = 1.25f * std::sqrt(buf[kk - 1]);

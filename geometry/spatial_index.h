@@ -62,6 +62,18 @@ class SpatialIndex {
   template <class F>
   void ForEachInRadius(const Vec3f& q, float r, F&& f) const;
 
+  /// Calls f(x, y, z, begin, end) for each contiguous run [begin, end) of stored points (columns
+  /// x/y/z in the index's internal order) that may hold points within r of q: a superset of the
+  /// ball, deterministic order. For branch-free kernels that mask by SquaredDistance() <= r*r
+  /// themselves (a data-dependent branch per candidate mispredicts about half the time).
+  template <class F>
+  void ForEachRun(const Vec3f& q, float r, F&& f) const {
+    const float* px = sx_.data();
+    const float* py = sy_.data();
+    const float* pz = sz_.data();
+    VisitRuns(q, r, [&](std::size_t b, std::size_t e) { f(px, py, pz, b, e); });
+  }
+
   /// Number of points within r of q (no output buffer).
   std::size_t CountInRadius(const Vec3f& q, float r) const;
 
