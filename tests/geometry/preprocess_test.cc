@@ -109,6 +109,31 @@ TEST(Outliers, MaskMatchesBruteForce) {
   }
 }
 
+// The fast SOR path's hint-radius pass overflows its 1024-entry buffer in a dense blob and
+// falls back to the best-first Knn; isolated points need the fallback too. Mask and removed
+// count must still equal the brute-force reference, serial and with 2 threads.
+TEST(Outliers, DenseBlobAndIsolatedPointsMatchBruteForce) {
+  Cloud c;
+  for (int i = 0; i < 30; ++i)
+    for (int j = 0; j < 30; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0f));
+  for (int k = 0; k < 1500; ++k)  // 1500 points within 0.3 mm: > 1024 in any hint ball
+    c.PushBack(Vec3f(0.045f + 1e-4f * static_cast<float>(k % 3), 0.045f + 1e-4f * static_cast<float>((k / 3) % 3),
+                     1e-4f * static_cast<float>(k % 7)));
+  for (int k = 0; k < 300; ++k) c.PushBack(Vec3f(0.003f * static_cast<float>(k % 30), 0.2f, 0.01f * (k / 30)));
+  for (int k = 0; k < 7; ++k) c.PushBack(Vec3f(0.6f + 0.05f * k, -0.3f, 0.2f));
+  OutlierConfig cfg;
+  const std::vector<uint8_t> ref = StatisticalOutlierMaskReference(c.view(), cfg);
+  std::size_t ref_removed = 0;
+  for (uint8_t k : ref) ref_removed += !k;
+  for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+    OutlierWorkspace ws;
+    Cloud fast = c;
+    EXPECT_EQ(RemoveStatisticalOutliers(fast, cfg, ex, ws), ref_removed);
+    EXPECT_EQ(ws.keep, ref);
+  }
+  EXPECT_GT(ref_removed, 0u);
+}
+
 TEST(Outliers, RemovesInjectedFarPoints) {
   Cloud c;
   for (int i = 0; i < 40; ++i)
