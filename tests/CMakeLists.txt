@@ -15,8 +15,11 @@ function(tongs_add_test_suite lib)
   target_compile_definitions(tongs_${lib}_tests PRIVATE
     TONGS_SHARED_DIR="${TONGS_SHARED_DIR}" TONGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   tongs_set_target_properties(tongs_${lib}_tests)
-  gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS "${lib};${ARG_LABELS}" ENVIRONMENT "TONGS_SHARED_DIR=${TONGS_SHARED_DIR}")
+  # gtest_discover_tests flattens list-valued properties: escape the ';' between labels.
+  set(labels ${lib} ${ARG_LABELS})
+  string(REPLACE ";" "\\;" labels "${labels}")
+  gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 120
+    PROPERTIES LABELS "${labels}" ENVIRONMENT "TONGS_SHARED_DIR=${TONGS_SHARED_DIR}")
 endfunction()
 
 tongs_add_test_suite(geometry DEPS TBB::tbb)

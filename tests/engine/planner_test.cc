@@ -49,7 +49,9 @@ void ExpectSaneGrasps(const Result& r, const PlannerConfig& cfg) {
     EXPECT_TRUE(std::isfinite(g.score));
     EXPECT_GE(g.width_m, 0.0);
     EXPECT_LE(g.width_m, cfg.candidates.gripper.hand.max_aperture_m() + 1e-6);
-    if (i > 0) EXPECT_GE(r.grasps[i - 1].score, g.score);
+    if (i > 0) {
+      EXPECT_GE(r.grasps[i - 1].score, g.score);
+    }
     if (cfg.mode == Mode::kImproved && r.plane.valid) {
       // HCR'18 §3.2.3: no returned grasp approaches from below the support plane.
       EXPECT_LE(R.col(0).dot(r.plane.normal_up.cast<double>()), 1e-6) << "grasp " << i;
@@ -78,11 +80,12 @@ INSTANTIATE_TEST_SUITE_P(Clouds, PlannerOnClouds,
                                                           "milk_cartoon_all_small_clorox.pcd",
                                                           "frame_20121214T142255.814212.pcd"),
                                           testing::Values(Mode::kGpd, Mode::kImproved)),
-                         [](const auto& info) {
-                           std::string n = std::get<0>(info.param).substr(0, std::get<0>(info.param).find('.'));
+                         [](const auto& p) {
+                           const std::string& file = std::get<0>(p.param);
+                           std::string n = file.substr(0, file.find('.'));
                            for (char& ch : n)
                              if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
-                           return n + (std::get<1>(info.param) == Mode::kGpd ? "_gpd" : "_improved");
+                           return n + (std::get<1>(p.param) == Mode::kGpd ? "_gpd" : "_improved");
                          });
 
 TEST(Planner, BothModesFindGraspsOnTheDemoScene) {
