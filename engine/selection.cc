@@ -23,6 +23,16 @@ void RankByScore(std::vector<uint32_t>& idx, ScoreFn score) {
   });
 }
 
+// Final ranking: S descending with a total tie-break, so std::sort (which, unlike
+// std::stable_sort, never allocates) is deterministic. Originals and generated candidates that
+// share an index differ in their flags (kNeighbour / kClusterMean).
+bool BetterGrasp(const Grasp& a, const Grasp& b) {
+  if (a.score != b.score) return a.score > b.score;
+  if (a.cluster != b.cluster) return a.cluster < b.cluster;
+  if (a.flags != b.flags) return a.flags < b.flags;
+  return a.candidate < b.candidate;
+}
+
 Mat3 NearestRotation(const Mat3& m) {
   Eigen::JacobiSVD<Mat3> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Mat3 d = Mat3::Identity();
@@ -99,7 +109,7 @@ void SelectGpd(const CandidateBatch& c, const SelectionConfig& cfg, SelectionWor
   // GPD appends all selected hands when 3 or fewer clusters result (grasp_detector.cpp:288-294).
   if (clustered.size() <= 3)
     for (std::size_t r = 0; r < n_sel; ++r) out.push_back(ToGrasp(c, ws.order[r]));
-  std::stable_sort(out.begin(), out.end(), [](const Grasp& a, const Grasp& b) { return a.score > b.score; });
+  std::sort(out.begin(), out.end(), BetterGrasp);
 }
 
 void SelectNeighbour(const CandidateBatch& c, const SelectionConfig& cfg, NeighbourScorer* scorer,
@@ -222,8 +232,7 @@ void SelectNeighbour(const CandidateBatch& c, const SelectionConfig& cfg, Neighb
       g.candidate = static_cast<uint32_t>(i);
       finish(g, ws.extra_cluster[i]);
     }
-  // Rank by S; ties keep pool order (originals in rank order first, then extras).
-  std::stable_sort(ws.pool.begin(), ws.pool.end(), [](const Grasp& a, const Grasp& b) { return a.score > b.score; });
+  std::sort(ws.pool.begin(), ws.pool.end(), BetterGrasp);
   const std::size_t n_out = std::min<std::size_t>(ws.pool.size(), static_cast<std::size_t>(cfg.num_output));
   out.insert(out.end(), ws.pool.begin(), ws.pool.begin() + static_cast<std::ptrdiff_t>(n_out));
 }

@@ -3,6 +3,8 @@
 // workers run the kernels' bodies).
 #include <gtest/gtest.h>
 
+#include <execinfo.h>
+
 #include <atomic>
 #include <cstdlib>
 #include <new>
@@ -18,8 +20,16 @@
 namespace {
 std::atomic<long> g_allocs{0};
 std::atomic<bool> g_counting{false};
+bool g_trace = false;  // TONGS_ALLOC_TRACE=1: print the stack of every counted allocation
 void* Allocate(std::size_t n, std::size_t align) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocs.fetch_add(1, std::memory_order_relaxed);
+  if (g_counting.load(std::memory_order_relaxed)) {
+    g_allocs.fetch_add(1, std::memory_order_relaxed);
+    if (g_trace) {
+      void* frames[24];
+      const int k = backtrace(frames, 24);
+      backtrace_symbols_fd(frames, k, 2);  // writes to stderr without allocating
+    }
+  }
   if (n == 0) n = 1;
   void* p = align > alignof(std::max_align_t) ? std::aligned_alloc(align, (n + align - 1) / align * align)
                                               : std::malloc(n);
@@ -48,6 +58,7 @@ TEST(PlannerAlloc, PlanMakesNoHeapAllocationAfterWarmUp) {
 #if !TONGS_COUNT_ALLOCS
   GTEST_SKIP() << "allocation counting is off under sanitizers";
 #else
+  g_trace = std::getenv("TONGS_ALLOC_TRACE") != nullptr;
   const Cloud frames[2] = {DemoCloud(4), DemoCloud(5)};
   for (Mode mode : {Mode::kGpd, Mode::kImproved})
     for (int threads : {1, 2}) {
