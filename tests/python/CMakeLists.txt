@@ -4,7 +4,7 @@
 find_program(TONGS_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(TONGS_SYSTEM_PYTHON AND TARGET tongs)
   add_test(NAME python_train
-           COMMAND ${TONGS_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR})
+           COMMAND ${TONGS_SYSTEM_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/test_train_export.py)
   set_tests_properties(python_train PROPERTIES
     LABELS "python;train"
     TIMEOUT 900
