@@ -66,7 +66,7 @@ def xorshift_ip1(count=3_600_000, seed=0x2545F491, lanes=2048):
 @pytest.fixture(scope="session")
 def model_config(tmp_path_factory):
     """{"model": ...} for the Planner: the embedded model if built in, else GPD params + substitute."""
-    if tongs.has_default_model():
+    if tongs.has_default_model() and not os.environ.get("TONGS_PY_TEST_GPD_PARAMS"):
         return {}
     if not os.path.isdir(LENET):
         pytest.skip("no embedded model and no GPD params in TONGS_SHARED_DIR")
@@ -158,8 +158,9 @@ def test_identical_to_cli(model_config, krylon, tmp_path):
     cfg_path = tmp_path / "cfg.yaml"
     cfg_path.write_text(json.dumps(cfg))  # JSON is YAML
     out = tmp_path / "out"
-    subprocess.run([exe, "detect", "--input", KRYLON, "--out", str(out), "--config", str(cfg_path)],
-                   check=True, capture_output=True)
+    run = subprocess.run([exe, "detect", "--input", KRYLON, "--out", str(out), "--config", str(cfg_path)],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
     cli = json.loads((out / "grasps.json").read_text())
     r = tongs.Planner(str(cfg_path)).plan(krylon.points, viewpoint=krylon.viewpoint)
     assert len(cli["grasps"]) == len(r) > 0
