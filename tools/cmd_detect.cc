@@ -25,8 +25,10 @@ int RunDetect(const CommonFlags& f, const DetectFlags& d) {
   MakeDirs(f.out);
   WriteGraspsJson(f.out + "/grasps.json", in, cfg, r);
   WriteCloud(planner.processed_cloud(), f.out + "/cloud.ply");
-  const ViewCamera cam = in.camera ? *in.camera : FitCamera(in.cloud);
+  const ViewCamera cam = ZoomToFit(in.camera ? *in.camera : FitCamera(in.cloud),
+                                   planner.processed_cloud().empty() ? in.cloud : planner.processed_cloud());
   DrawOptions opt;
+  opt.highlight = &planner.processed_cloud();
   opt.half_opening_m = 0.5 * (cfg.candidates.gripper.hand.outer_diameter_m - cfg.candidates.gripper.hand.finger_width_m);
   opt.title = "tongs " + std::string(EnumName(kModeNames, cfg.mode)) + " | " + in.name;
   DrawScene(f.out + "/grasps.png", in.cloud, cam, r.grasps, opt);

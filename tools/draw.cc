@@ -71,6 +71,27 @@ ViewCamera FitCamera(const Cloud& cloud, int width, int height) {
   return cam;
 }
 
+ViewCamera ZoomToFit(const ViewCamera& cam, const Cloud& focus, double fill) {
+  const Projector project(cam);
+  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
+  for (std::size_t i = 0; i < focus.size(); ++i) {
+    cv::Point2d px;
+    if (!project(focus.point(i).cast<double>(), px)) continue;
+    u0 = std::min(u0, px.x), u1 = std::max(u1, px.x), v0 = std::min(v0, px.y), v1 = std::max(v1, px.y);
+  }
+  if (!(u1 > u0 && v1 > v0)) return cam;
+  const double s = std::min(fill * cam.width / (u1 - u0), fill * cam.height / (v1 - v0));
+  if (s <= 1.0) return cam;
+  // Scale about the box centre, then move the centre to the image centre.
+  ViewCamera z = cam;
+  const double uc = 0.5 * (u0 + u1), vc = 0.5 * (v0 + v1);
+  z.fx = cam.fx * s;
+  z.fy = cam.fy * s;
+  z.cx = (cam.cx - uc) * s + 0.5 * (cam.width - 1);
+  z.cy = (cam.cy - vc) * s + 0.5 * (cam.height - 1);
+  return z;
+}
+
 void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera& cam,
                const std::vector<Grasp>& grasps, const DrawOptions& opt) {
   cv::Mat img(cam.height, cam.width, CV_8UC3, cv::Scalar(40, 40, 40));
@@ -83,27 +104,36 @@ void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera
     if (project(cloud.point(i).cast<double>(), px, &z)) zmin = std::min(zmin, z), zmax = std::max(zmax, z);
   }
   const Vec3 view_dir = cam.T_base_camera.linear().col(2);
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    cv::Point2d px;
-    double z;
-    if (!project(cloud.point(i).cast<double>(), px, &z)) continue;
-    const int u = static_cast<int>(std::lround(px.x)), v = static_cast<int>(std::lround(px.y));
-    const double t = zmax > zmin ? (z - zmin) / (zmax - zmin) : 0.5;
-    double shade = 1.0;
-    if (cloud.has_normals()) shade = 0.35 + 0.65 * std::abs(cloud.normal(i).cast<double>().dot(view_dir));
-    // Near = warm, far = cool; splat 2x2 with a z-buffer.
-    const cv::Vec3b colour(static_cast<uchar>(shade * (80 + 175 * t)), static_cast<uchar>(shade * (120 + 60 * (1 - t))),
-                           static_cast<uchar>(shade * (230 - 150 * t)));
-    for (int dv = 0; dv < 2; ++dv)
-      for (int du = 0; du < 2; ++du) {
-        const int uu = u + du, vv = v + dv;
-        if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
-        if (z < zbuf.at<float>(vv, uu)) {
-          zbuf.at<float>(vv, uu) = static_cast<float>(z);
-          img.at<cv::Vec3b>(vv, uu) = colour;
+  // Splat size grows with the zoom so that surfaces stay closed.
+  const int splat = std::clamp(static_cast<int>(std::lround(cam.fx / 400.0)) + 1, 2, 6);
+  auto splat_cloud = [&](const Cloud& c, bool dim) {
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      cv::Point2d px;
+      double z;
+      if (!project(c.point(i).cast<double>(), px, &z)) continue;
+      const int u = static_cast<int>(std::lround(px.x)), v = static_cast<int>(std::lround(px.y));
+      const double t = zmax > zmin ? std::clamp((z - zmin) / (zmax - zmin), 0.0, 1.0) : 0.5;
+      double shade = 1.0;
+      if (c.has_normals()) shade = 0.35 + 0.65 * std::abs(c.normal(i).cast<double>().dot(view_dir));
+      // Context: grey by depth. Highlight: near = warm, far = cool, shaded by the normal.
+      const cv::Vec3b colour =
+          dim ? cv::Vec3b(static_cast<uchar>(110 - 50 * t), static_cast<uchar>(110 - 50 * t), static_cast<uchar>(110 - 50 * t))
+              : cv::Vec3b(static_cast<uchar>(shade * (80 + 175 * t)), static_cast<uchar>(shade * (120 + 60 * (1 - t))),
+                          static_cast<uchar>(shade * (230 - 150 * t)));
+      const float zf = static_cast<float>(dim ? z : z - 0.002);  // highlight wins near-ties
+      for (int dv = 0; dv < splat; ++dv)
+        for (int du = 0; du < splat; ++du) {
+          const int uu = u + du - splat / 2, vv = v + dv - splat / 2;
+          if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
+          if (zf < zbuf.at<float>(vv, uu)) {
+            zbuf.at<float>(vv, uu) = zf;
+            img.at<cv::Vec3b>(vv, uu) = colour;
+          }
         }
-      }
-  }
+    }
+  };
+  splat_cloud(cloud, opt.highlight != nullptr);
+  if (opt.highlight) splat_cloud(*opt.highlight, false);
   const int n = std::min<int>(static_cast<int>(grasps.size()), opt.max_grasps);
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   for (int k = 0; k < n; ++k) lo = std::min(lo, grasps[k].score), hi = std::max(hi, grasps[k].score);

@@ -21,7 +21,13 @@ struct ViewCamera {
 /// every point is in view.
 ViewCamera FitCamera(const Cloud& cloud, int width = 640, int height = 480);
 
+/// Zooms `cam` (same pose) so that the given points fill about `fill` of the image: a picture
+/// of a tabletop pile from a fixed Kinect pose is mostly table otherwise.
+ViewCamera ZoomToFit(const ViewCamera& cam, const Cloud& focus, double fill = 0.6);
+
 struct DrawOptions {
+  const Cloud* highlight = nullptr;  ///< drawn bright over the (dimmed) context cloud, e.g. the
+                                     ///< preprocessed points the planner used; null: none
   double half_opening_m = 0.055;  ///< finger centre-line offset from the palm centre [m]
   int max_grasps = 10;            ///< grasps drawn (best last, on top)
   std::string title;              ///< printed in the top-left corner
