@@ -56,7 +56,9 @@ class ScopedStage {
   ScopedStage(StageTimes& t, Stage s) : t_(t), s_(static_cast<std::size_t>(s)), start_(Clock::now()) {}
   ~ScopedStage() {
     const auto end = Clock::now();
-    t_.start_ns[s_] = std::chrono::duration_cast<std::chrono::nanoseconds>(start_ - t_.call_start).count();
+    // A stage run in chunks keeps the start of its first chunk (the trace spans all of them).
+    if (t_.ms[s_] == 0)
+      t_.start_ns[s_] = std::chrono::duration_cast<std::chrono::nanoseconds>(start_ - t_.call_start).count();
     t_.ms[s_] += std::chrono::duration<double, std::milli>(end - start_).count();
   }
   ScopedStage(const ScopedStage&) = delete;

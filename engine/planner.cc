@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "engine/config_yaml.h"
@@ -141,7 +142,8 @@ struct Planner::Workspace final : NeighbourScorer {
   void LoadInput(const Observation& obs);
   void Candidates(const Deadline& deadline, Result& r);
   void BuildNeighbourLists(const CandidateBatch& b, std::size_t begin, std::size_t end, bool per_candidate, Csr& out);
-  void EncodeAndScore(CandidateBatch& b, std::size_t begin, std::size_t end, const Csr& lists, bool per_candidate);
+  void EncodeAndScore(CandidateBatch& b, std::size_t begin, std::size_t end, const Csr& lists, bool per_candidate,
+                      StageTimes* times = nullptr);
   // HCR'18 §3.3 steps 3-4: candidates generated around clusters are collision-checked with the
   // grid search's kernel (their finger placement and approach depth are decided anew for the
   // perturbed frame), then encoded and scored like the originals.
@@ -305,9 +307,11 @@ void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_
 }
 
 void Planner::Workspace::EncodeAndScore(CandidateBatch& b, std::size_t begin, std::size_t end, const Csr& lists,
-                                        bool per_candidate) {
+                                        bool per_candidate, StageTimes* times) {
   const std::size_t n = end - begin;
   if (n == 0) return;
+  std::optional<ScopedStage> stage;
+  if (times) stage.emplace(*times, Stage::kEncode);
   poses.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     poses[i] = HandPoseFromBatch(b, begin + i);
@@ -318,6 +322,10 @@ void Planner::Workspace::EncodeAndScore(CandidateBatch& b, std::size_t begin, st
   in.neighbours = lists.view();
   in.viewpoint = viewpoint.cast<double>();
   EncodeImages(in, std::span<const HandPose>(poses.data(), n), cfg.encoder, enc_ws, exec, images);
+  if (times) {
+    stage.reset();
+    stage.emplace(*times, Stage::kScore);
+  }
   // HCR'18 §3.3: S_cnn from GPD's LeNet.
   ForwardBatch(net, images.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, nn_ws, exec,
                cfg.model.precision);
@@ -451,8 +459,7 @@ const Result& Planner::plan(const Observation& obs, Deadline deadline) {
       ScopedStage t(r.times, Stage::kEncode);
       w.BuildNeighbourLists(w.cands, b, e, /*per_candidate=*/false, w.nbr);
     }
-    ScopedStage t(r.times, Stage::kScore);
-    w.EncodeAndScore(w.cands, b, e, w.nbr, /*per_candidate=*/false);
+    w.EncodeAndScore(w.cands, b, e, w.nbr, /*per_candidate=*/false, &r.times);
     scored = e;
   }
   w.cands.Resize(scored);
