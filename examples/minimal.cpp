@@ -7,7 +7,7 @@
 int main() {
   tongs::Planner planner(tongs::PlannerConfig::ForMode(tongs::Mode::kImproved));
   const tongs::Cloud cloud = tongs::DemoCloud(/*seed=*/1);  // or tongs::ReadCloud("scene.pcd")
-  const tongs::Result& result = planner.plan({cloud.view(), cloud.viewpoints[0]}, tongs::Deadline::In(100));
+  const tongs::Result& result = planner.plan({cloud.view(), cloud.viewpoints[0]}, tongs::Deadline::In(2000));
   for (const tongs::Grasp& g : result.grasps) {
     const tongs::Vec3 p = g.T_base_grasp.translation(), a = g.T_base_grasp.linear().col(0);
     std::printf("score %6.2f  palm (%.3f %.3f %.3f)  approach (%.2f %.2f %.2f)  width %.1f mm\n", g.score, p.x(), p.y(),
