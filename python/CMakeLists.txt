@@ -30,7 +30,7 @@ print(os.path.relpath(hits[0] if hits else sysconfig.get_path("platlib", "posix_
     OUTPUT_VARIABLE _tongs_py_rel OUTPUT_STRIP_TRAILING_WHITESPACE)
   set(TONGS_PYTHON_INSTALL_DIR ${_tongs_py_rel} CACHE STRING "Install dir of the tongs module, relative to the prefix")
 endif()
-install(TARGETS tongs_py LIBRARY DESTINATION ${TONGS_PYTHON_INSTALL_DIR})
+install(TARGETS tongs_py LIBRARY DESTINATION ${TONGS_PYTHON_INSTALL_DIR} COMPONENT python)
 
 if(TONGS_BUILD_TESTS)
   # pytest on the module in the build dir; the CLI comparison test runs `tongs detect` when the
