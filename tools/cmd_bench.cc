@@ -14,6 +14,7 @@ struct BenchFlags {
   DepthFlags depth;
   int runs = 50;
   int warmup = 2;
+  bool sweep_deadline = false;
 };
 
 double Percentile(std::vector<double> v, double p) {
@@ -24,9 +25,46 @@ double Percentile(std::vector<double> v, double p) {
   return v[std::clamp<std::size_t>(rank, 1, v.size()) - 1];
 }
 
+// Best grasp score against the deadline (issue 5): for each deadline, `runs` plans; the median of
+// the best S (no grasp: not plotted) and the share of partial results. Writes <out>/deadline.png.
+int RunDeadlineSweep(const CommonFlags& f, const BenchFlags& b, const PlannerConfig& cfg, const Input& in) {
+  Planner planner(cfg);
+  const Observation obs = ObservationOf(in);
+  for (int i = 0; i < b.warmup; ++i) planner.plan(obs);
+  const std::vector<double> deadlines = {5, 10, 20, 30, 50, 75, 100, 150, 200, 300, 500, 1000};
+  std::vector<double> best(deadlines.size(), std::nan("")), partial(deadlines.size(), 0), latency(deadlines.size(), 0);
+  Progress progress("deadline sweep", deadlines.size() * static_cast<std::size_t>(b.runs));
+  std::size_t done = 0;
+  for (std::size_t d = 0; d < deadlines.size(); ++d) {
+    std::vector<double> s, t;
+    for (int i = 0; i < b.runs; ++i) {
+      const Result& r = planner.plan(obs, Deadline::In(deadlines[d]));
+      if (!r.grasps.empty()) s.push_back(r.grasps[0].score);
+      t.push_back(r.times.total_ms);
+      partial[d] += r.partial ? 1.0 / b.runs : 0.0;
+      progress.Update(++done);
+    }
+    if (!s.empty()) best[d] = Percentile(s, 50);
+    latency[d] = Percentile(t, 50);
+  }
+  progress.Finish();
+  MakeDirs(f.out);
+  const std::string png = f.out + "/deadline.png";
+  DrawDeadlinePlot(png, deadlines, best, partial, latency,
+                   in.name + ", " + std::string(EnumName(kModeNames, cfg.mode)) + ", " +
+                       std::to_string(cfg.candidates.sampler.num_samples) + " samples");
+  std::printf("  deadline_ms  best_S(p50)  partial  latency_ms(p50)\n");
+  for (std::size_t d = 0; d < deadlines.size(); ++d)
+    std::printf("  %11.0f  %11.2f  %6.0f%%  %15.1f\n", deadlines[d], best[d], 100 * partial[d], latency[d]);
+  std::printf("  wrote %s\n", png.c_str());
+  return 0;
+}
+
+
 int RunBench(const CommonFlags& f, const BenchFlags& b) {
   const PlannerConfig cfg = ConfigFromFlags(f);
   const Input in = LoadInput(f, b.depth);
+  if (b.sweep_deadline) return RunDeadlineSweep(f, b, cfg, in);
   Planner planner(cfg);
   const Observation obs = ObservationOf(in);
   for (int i = 0; i < b.warmup; ++i) planner.plan(obs);
@@ -87,6 +125,8 @@ Command RegisterBench(CLI::App& root, CommonFlags& f) {
   AddDepthFlags(*sub, b.depth);
   sub->add_option("--runs", b.runs, "Timed plan() calls")->capture_default_str()->check(CLI::Range(1, 1000000));
   sub->add_option("--warmup", b.warmup, "Untimed calls first (the workspace warms up)")->capture_default_str();
+  sub->add_flag("--sweep-deadline", b.sweep_deadline,
+                "Best grasp score against the deadline (5 ms .. 1 s, --runs each): table + <out>/deadline.png");
   return {sub, [&f] { return RunBench(f, b); }};
 }
 

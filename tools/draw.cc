@@ -177,4 +177,62 @@ void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera
   if (!written) throw IoError("cannot write ", png_path);
 }
 
+void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& deadline_ms,
+                      const std::vector<double>& best_score, const std::vector<double>& partial_share,
+                      const std::vector<double>& latency_ms, const std::string& title) {
+  const int W = 760, H = 440, left = 70, right = 20, top = 40, bottom = 60;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  const double x0 = std::log10(deadline_ms.front()), x1 = std::log10(deadline_ms.back());
+  double y0 = std::numeric_limits<double>::infinity(), y1 = -y0;
+  for (double v : best_score)
+    if (std::isfinite(v)) y0 = std::min(y0, v), y1 = std::max(y1, v);
+  if (!(y1 > y0)) y0 = (std::isfinite(y0) ? y0 : 0) - 1, y1 = y0 + 2;
+  const double pad = 0.1 * (y1 - y0);
+  y0 -= pad, y1 += pad;
+  auto X = [&](double ms) { return left + (std::log10(ms) - x0) / (x1 - x0) * (W - left - right); };
+  auto Y = [&](double v) { return top + (y1 - v) / (y1 - y0) * (H - top - bottom); };
+  const cv::Scalar axis(60, 60, 60), grid(225, 225, 225), line(40, 130, 40), bar(200, 200, 200);
+  for (std::size_t i = 0; i < deadline_ms.size(); ++i) {  // partial share: bars from the bottom
+    const double x = X(deadline_ms[i]), h = partial_share[i] * (H - top - bottom);
+    cv::rectangle(img, cv::Point2d(x - 8, H - bottom - h), cv::Point2d(x + 8, H - bottom), bar, cv::FILLED);
+    cv::line(img, {static_cast<int>(x), top}, {static_cast<int>(x), H - bottom}, grid, 1);
+    char lab[32];
+    std::snprintf(lab, sizeof lab, "%g", deadline_ms[i]);
+    cv::putText(img, lab, cv::Point2d(x - 10, H - bottom + 18), cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1, cv::LINE_AA);
+  }
+  for (int k = 0; k <= 4; ++k) {
+    const double v = y0 + (y1 - y0) * k / 4.0;
+    cv::line(img, cv::Point2d(left, Y(v)), cv::Point2d(W - right, Y(v)), grid, 1);
+    char lab[32];
+    std::snprintf(lab, sizeof lab, "%.2f", v);
+    cv::putText(img, lab, cv::Point2d(8, Y(v) + 4), cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1, cv::LINE_AA);
+  }
+  cv::rectangle(img, {left, top}, {W - right, H - bottom}, axis, 1);
+  cv::Point2d prev(-1, -1);
+  for (std::size_t i = 0; i < deadline_ms.size(); ++i) {
+    if (!std::isfinite(best_score[i])) {
+      prev = {-1, -1};
+      continue;
+    }
+    const cv::Point2d p(X(deadline_ms[i]), Y(best_score[i]));
+    if (prev.x >= 0) cv::line(img, prev, p, line, 2, cv::LINE_AA);
+    cv::circle(img, p, 4, line, cv::FILLED, cv::LINE_AA);
+    char lab[32];
+    std::snprintf(lab, sizeof lab, "%.0f ms", latency_ms[i]);
+    cv::putText(img, lab, p + cv::Point2d(-14, -9), cv::FONT_HERSHEY_SIMPLEX, 0.35, cv::Scalar(90, 90, 90), 1, cv::LINE_AA);
+    prev = p;
+  }
+  cv::putText(img, "best grasp score S vs deadline: " + title, {left, 24}, cv::FONT_HERSHEY_SIMPLEX, 0.5, axis, 1,
+              cv::LINE_AA);
+  cv::putText(img, "deadline [ms] (log)   grey bars: share of partial results   labels: median latency",
+              {left, H - 18}, cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1, cv::LINE_AA);
+  bool written = false;
+  try {
+    written = cv::imwrite(png_path, img);
+  } catch (const cv::Exception& e) {
+    throw IoError("cannot write ", png_path, ": ", e.what());
+  }
+  if (!written) throw IoError("cannot write ", png_path);
+}
+
 }  // namespace tongs::cli

@@ -39,4 +39,11 @@ struct DrawOptions {
 void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera& cam,
                const std::vector<Grasp>& grasps, const DrawOptions& opt);
 
+/// A line chart of the best grasp's score against the deadline (log x axis), with the share of
+/// partial results as grey bars and the median latency printed per point. NaN scores (no grasp)
+/// are left out. Throws tongs::Error(kIo) if the file cannot be written.
+void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& deadline_ms,
+                      const std::vector<double>& best_score, const std::vector<double>& partial_share,
+                      const std::vector<double>& latency_ms, const std::string& title);
+
 }  // namespace tongs::cli
