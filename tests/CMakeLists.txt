@@ -29,9 +29,5 @@ tongs_add_test_suite(engine DEPS tongs::sim yaml-cpp)
 tongs_add_test_suite(robot LABELS tsan)
 tongs_add_test_suite(sim DEPS mujoco::mujoco embree)
 add_subdirectory(python)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tools/CMakeLists.txt)
-  add_subdirectory(tools)
-endif()
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/install/CMakeLists.txt)
-  add_subdirectory(install)
-endif()
+add_subdirectory(tools)    # the CLI: exit codes, messages, thread-count independence
+add_subdirectory(install)  # find_package(tongs) from a downstream project

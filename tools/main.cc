@@ -51,7 +51,9 @@ int main(int argc, char** argv) {
       if (c.app->parsed()) return c.run();
   } catch (const tongs::Error& e) {
     std::fprintf(stderr, "tongs: %s\n", e.what());
-    return e.code() == tongs::ErrorCode::kInvalidInput ? 2 : 1;
+    // Bad input — invalid values, and unreadable, truncated or malformed files — is 2;
+    // everything else (robot faults, runtime failures) is 1.
+    return e.code() == tongs::ErrorCode::kInvalidInput || e.code() == tongs::ErrorCode::kIo ? 2 : 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "tongs: %s\n", e.what());
     return 1;
