@@ -168,7 +168,7 @@ struct Planner::Workspace final : NeighbourScorer {
   Csr nbr, extra_nbr;
   // Re-check scratch (one candidate at a time, serial: the extras are few).
   std::vector<uint32_t> hand_idx;
-  std::vector<float> col[6], slab[6], sx, sy, scx, label[6];
+  std::vector<float> col[4], slab[3], sx, sy, scx, label[6];  // neighbourhood dx dy dz + crop scratch; slab xyz
   std::vector<uint32_t> scidx, slab_idx;
   HandSearchParams hand_params;
   SupportPlane plane;
