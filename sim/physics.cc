@@ -24,13 +24,15 @@ void PhysicsConfig::Validate(std::string_view p) const {
   TONGS_CHECK(max_settle_s > 0, p, "max_settle_s must be > 0, got ", max_settle_s);
 }
 
-namespace {
-
 // mj_loadXML keeps global parser state in 2.2.2 (mj_freeLastXML): one load at a time.
-std::mutex& LoadMutex() {
+std::mutex& MujocoLoadMutex() {
   static std::mutex m;
   return m;
 }
+
+namespace {
+
+std::mutex& LoadMutex() { return MujocoLoadMutex(); }
 
 // MuJoCo's default warning handler prints and writes MUJOCO_LOG.TXT into the working directory;
 // warnings (e.g. an unstable simulation) are read from mjData::warning instead.

@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -45,6 +46,10 @@ struct BoxWalls {
   double height_m = 0.12;     ///< wall height above the table [m]
   double thickness_m = 0.01;  ///< wall thickness [m]
 };
+
+/// mj_loadXML keeps global parser state in MuJoCo 2.2.2 (mj_freeLastXML): every model load in the
+/// process (PhysicsWorld, sim/trial.cc) holds this one mutex.
+std::mutex& MujocoLoadMutex();
 
 class PhysicsWorld {
  public:
