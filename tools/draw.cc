@@ -235,4 +235,55 @@ void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& de
   if (!written) throw IoError("cannot write ", png_path);
 }
 
+void DrawBarChart(const std::string& png_path, const std::vector<std::string>& labels,
+                  const std::vector<std::string>& series, const std::vector<std::vector<double>>& values,
+                  const std::string& title) {
+  const int group_w = 40 + 34 * static_cast<int>(series.size());
+  const int left = 60, right = 20, top = 50, bottom = 120;
+  const int W = std::max(520, left + right + group_w * static_cast<int>(labels.size())), H = 420;
+  cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
+  const cv::Scalar axis(60, 60, 60), grid(225, 225, 225);
+  const cv::Scalar colours[] = {{180, 120, 40}, {60, 160, 60}, {40, 90, 200}, {150, 60, 150}};
+  auto Y = [&](double pct) { return top + (100.0 - pct) / 100.0 * (H - top - bottom); };
+  for (int k = 0; k <= 5; ++k) {
+    const double v = 20.0 * k;
+    cv::line(img, cv::Point2d(left, Y(v)), cv::Point2d(W - right, Y(v)), grid, 1);
+    cv::putText(img, std::to_string(static_cast<int>(v)) + "%", cv::Point2d(12, Y(v) + 4), cv::FONT_HERSHEY_SIMPLEX,
+                0.4, axis, 1, cv::LINE_AA);
+  }
+  for (std::size_t g = 0; g < labels.size(); ++g) {
+    const int x0 = left + static_cast<int>(g) * group_w + 20;
+    for (std::size_t s = 0; s < series.size(); ++s) {
+      const double v = std::clamp(s < values.size() && g < values[s].size() ? values[s][g] : 0.0, 0.0, 100.0);
+      const int x = x0 + 34 * static_cast<int>(s);
+      cv::rectangle(img, cv::Point2d(x, Y(v)), cv::Point2d(x + 28, Y(0)), colours[s % 4], cv::FILLED);
+      char lab[16];
+      std::snprintf(lab, sizeof lab, "%.0f", v);
+      cv::putText(img, lab, cv::Point2d(x + 3, Y(v) - 4), cv::FONT_HERSHEY_SIMPLEX, 0.38, axis, 1, cv::LINE_AA);
+    }
+    // Labels written downwards at 45 degrees would need rotation; stack long names in two lines.
+    const std::string& name = labels[g];
+    const std::size_t cut = name.size() > 14 ? name.find('+') : std::string::npos;
+    cv::putText(img, name.substr(0, cut), cv::Point2d(x0, H - bottom + 18), cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1,
+                cv::LINE_AA);
+    if (cut != std::string::npos)
+      cv::putText(img, name.substr(cut), cv::Point2d(x0, H - bottom + 34), cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1,
+                  cv::LINE_AA);
+  }
+  cv::rectangle(img, {left, top}, {W - right, static_cast<int>(Y(0))}, axis, 1);
+  cv::putText(img, title, {left, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.55, axis, 1, cv::LINE_AA);
+  for (std::size_t s = 0; s < series.size(); ++s) {
+    const cv::Point legend(left + 190 * static_cast<int>(s), H - 30);
+    cv::rectangle(img, legend, legend + cv::Point(14, -10), colours[s % 4], cv::FILLED);
+    cv::putText(img, series[s], legend + cv::Point(20, 0), cv::FONT_HERSHEY_SIMPLEX, 0.45, axis, 1, cv::LINE_AA);
+  }
+  bool written = false;
+  try {
+    written = cv::imwrite(png_path, img);
+  } catch (const cv::Exception& e) {
+    throw IoError("cannot write ", png_path, ": ", e.what());
+  }
+  if (!written) throw IoError("cannot write ", png_path);
+}
+
 }  // namespace tongs::cli

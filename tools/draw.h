@@ -46,4 +46,10 @@ void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& de
                       const std::vector<double>& best_score, const std::vector<double>& partial_share,
                       const std::vector<double>& latency_ms, const std::string& title);
 
+/// Grouped bars: one group per label (e.g. a variant), one bar per series (e.g. success rate and
+/// completion), values in percent [0, 100] printed above the bars. Throws tongs::Error(kIo).
+void DrawBarChart(const std::string& png_path, const std::vector<std::string>& labels,
+                  const std::vector<std::string>& series, const std::vector<std::vector<double>>& values_percent,
+                  const std::string& title);
+
 }  // namespace tongs::cli
