@@ -93,7 +93,13 @@ void DrawAttempt(const std::string& path, const AttemptRecord& a, const Cloud& c
   opt.half_opening_m = 0.5 * (a.gripper.hand.outer_diameter_m - a.gripper.hand.finger_width_m);
   opt.max_grasps = 1;
   opt.title = AttemptTitle(a);
-  DrawScene(path, cloud, ZoomToFit(ViewOf(a.camera), cloud, 0.7), {a.grasp}, opt);
+  // Zoom on the objects: the fixed camera sees mostly table.
+  Cloud objects;
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    if (cloud.z[i] > 0.005f) objects.PushBack(Vec3f(cloud.x[i], cloud.y[i], cloud.z[i]));
+  if (objects.size() == 0) objects = cloud;
+  opt.highlight = &objects;
+  DrawScene(path, cloud, ZoomToFit(ViewOf(a.camera), objects, 0.7), {a.grasp}, opt);
 }
 
 void WriteOutputs(const std::string& dir, const EvalConfig& cfg, const RunRecords& run, const std::string& shard) {
