@@ -165,7 +165,7 @@ std::vector<std::string> AblationVariants() {
 
 namespace {
 
-enum : uint64_t { kDrawRender = 1, kDrawScene = 2 };
+enum : uint64_t { kDrawRender = 1, kDrawScene = 2, kDrawPlanner = 3 };
 
 int NumRoundsOf(const EvalConfig& c, std::size_t set_size) {
   return c.protocol == Protocol::kIsolated ? static_cast<int>(set_size) * c.trials_per_object : c.rounds;
@@ -217,7 +217,7 @@ double MsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, Planner& planner, int round,
+RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, int round,
                   const std::string& object_name, const AttemptFn& on_attempt, std::mutex& callback_mutex) {
   RoundOut out;
   RoundRecord& rr = out.round;
@@ -243,6 +243,11 @@ RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, 
       break;
     }
     Observation obs{view.cloud.view(), view.T_base_camera.translation().cast<float>()};
+    // A fresh frame seed per attempt, as a robot re-running detection draws new samples: with
+    // one seed, a scene a failed attempt left unchanged would give the same grasp again.
+    PlannerConfig pc = v.planner;
+    pc.seed = RandomBits(c.seed, static_cast<uint64_t>(round) * 1000 + attempt, kDrawPlanner);
+    Planner planner(pc);
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<Grasp> grasps;
     try {
@@ -364,7 +369,6 @@ RunRecords RunEval(const EvalConfig& config, const std::vector<MeshAsset>& set,
       TONGS_CHECK(r.name != name, "eval: variant '", name, "' is given twice");
     VariantRun r{name, VariantConfig(name)};
     r.planner.threads = 1;  // rounds run in parallel; one serial planner per round
-    r.planner.seed = config.seed;
     r.planner.candidates.gripper = config.gripper;
     r.planner.candidates.sampler.zone_height_m = config.gripper.hand.depth_m;
     if (config.num_samples > 0) r.planner.candidates.sampler.num_samples = config.num_samples;
@@ -392,8 +396,7 @@ RunRecords RunEval(const EvalConfig& config, const std::vector<MeshAsset>& set,
       const std::string object =
           config.protocol == Protocol::kIsolated ? set[static_cast<std::size_t>(round / config.trials_per_object)].name : "";
       for (std::size_t v = 0; v < runs.size(); ++v) {
-        Planner planner(runs[v].planner);
-        slot[k][v] = RunRound(config, scene, runs[v], planner, round, object, opt.on_attempt, callback_mutex);
+        slot[k][v] = RunRound(config, scene, runs[v], round, object, opt.on_attempt, callback_mutex);
         std::lock_guard<std::mutex> lock(progress_mutex);
         ++progress.rounds_done;
         progress.attempts += slot[k][v].round.attempts;
