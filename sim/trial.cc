@@ -232,9 +232,36 @@ void CheckGrasp(const HandGeometry& hand, const TrialGrasp& grasp) {
 void QuietWarning(const char*) {}
 
 struct Hull {
-  std::vector<Vec3f> vertices;               // object frame [m]
-  std::vector<std::array<int, 3>> faces;     // outward
+  std::vector<Vec3f> vertices;  // object frame [m]; MuJoCo rebuilds the faces (qhull)
 };
+
+// The hull vertices that are extreme along kHullDirections fixed directions (a Fibonacci
+// sphere): an inner approximation of the hull with at most that many vertices. YCB hulls have
+// 400-3700 vertices; MuJoCo's compile (qhull, inertia) and every support-function query scale
+// with the count. For a 3 cm sphere-like hull the approximation sinks < 0.5 mm; box corners and
+// thin edges are kept (they are extreme along some direction).
+constexpr int kHullDirections = 200;
+std::vector<Vec3f> ExtremeVertices(const std::vector<Vec3f>& v) {
+  if (v.size() <= static_cast<std::size_t>(kHullDirections)) return v;
+  std::vector<uint8_t> keep(v.size(), 0);
+  const double golden = std::numbers::pi * (3.0 - std::sqrt(5.0));
+  for (int k = 0; k < kHullDirections; ++k) {
+    const double z = 1.0 - (2.0 * k + 1.0) / kHullDirections, r = std::sqrt(1.0 - z * z);
+    const Vec3f d(static_cast<float>(r * std::cos(golden * k)), static_cast<float>(r * std::sin(golden * k)),
+                  static_cast<float>(z));
+    std::size_t best = 0;
+    float best_dot = -std::numeric_limits<float>::infinity();
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      const float dot = d.dot(v[i]);
+      if (dot > best_dot) { best_dot = dot; best = i; }
+    }
+    keep[best] = 1;
+  }
+  std::vector<Vec3f> out;
+  for (std::size_t i = 0; i < v.size(); ++i)
+    if (keep[i]) out.push_back(v[i]);
+  return out;
+}
 
 uint64_t MeshHash(const TriangleMesh& mesh) {
   uint64_t h = 1469598103934665603ull;  // FNV-1a over the vertex and index bytes
@@ -295,36 +322,19 @@ Hull ComputeHull(const TriangleMesh& mesh) {
   };
   if (adr >= 0) {
     const int* graph = m->mesh_graph + adr;
-    const int nv = graph[0], nf = graph[1];
+    const int nv = graph[0];
     const int* globalid = graph + 2 + nv;
-    const int* face = graph + 2 + 3 * nv + 3 * nf;
-    std::unordered_map<int, int> local;
-    for (int i = 0; i < nv; ++i) {
-      local[globalid[i]] = i;
-      hull.vertices.push_back(vertex(globalid[i]));
-    }
-    Vec3 c = Vec3::Zero();
-    for (const Vec3f& v : hull.vertices) c += v.cast<double>();
-    c /= std::max(1, nv);
-    for (int f = 0; f < nf; ++f) {
-      std::array<int, 3> t{local[face[3 * f]], local[face[3 * f + 1]], local[face[3 * f + 2]]};
-      const Vec3 a = hull.vertices[t[0]].cast<double>(), b = hull.vertices[t[1]].cast<double>(),
-                 cc = hull.vertices[t[2]].cast<double>();
-      if ((b - a).cross(cc - a).dot(a - c) < 0) std::swap(t[1], t[2]);  // outward
-      hull.faces.push_back(t);
-    }
+    for (int i = 0; i < nv; ++i) hull.vertices.push_back(vertex(globalid[i]));
   }
-  if (hull.faces.empty()) {  // no convex graph (degenerate mesh): give MuJoCo every vertex
-    hull.vertices = mesh.vertices;
-    for (const auto& t : mesh.triangles)
-      hull.faces.push_back({static_cast<int>(t[0]), static_cast<int>(t[1]), static_cast<int>(t[2])});
-  }
+  if (hull.vertices.size() < 4) hull.vertices = mesh.vertices;  // no convex graph (degenerate mesh)
+  hull.vertices = ExtremeVertices(hull.vertices);
   mj_deleteModel(m);
   return hull;
 }
 
-// Hull building dominates a trial (about 15 ms per 16k-face YCB mesh): every distinct mesh is
-// hulled once per process. Scenes scale their meshes, so the key is the mesh content.
+// Hull building dominated a trial (MuJoCo's compile of 8 full 16k-face YCB meshes: 0.12 s): every
+// distinct mesh is hulled once per process and the trial model gets only the decimated hull
+// vertices (compile ~0.01-0.03 s). Scenes scale their meshes, so the key is the mesh content.
 std::shared_ptr<const Hull> CachedHull(const TriangleMesh& mesh) {
   static std::mutex mutex;
   static std::unordered_map<uint64_t, std::shared_ptr<const Hull>> cache;
@@ -383,8 +393,6 @@ class TrialWorld {
     for (std::size_t i = 0; i < n; ++i) {
       x << "<mesh name=\"m" << i << "\" vertex=\"";
       for (const Vec3f& v : hulls[i]->vertices) x << v.x() << " " << v.y() << " " << v.z() << " ";
-      x << "\" face=\"";
-      for (const auto& f : hulls[i]->faces) x << f[0] << " " << f[1] << " " << f[2] << " ";
       x << "\"/>\n";
     }
     x << "</asset>\n<worldbody>\n<geom name=\"table\" type=\"plane\" size=\"" << scene.table.size_x_m / 2 + 1 << " "
@@ -692,7 +700,10 @@ TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGr
     reach.Extend(lifted.min);
     reach.Extend(lifted.max);
   }
-  constexpr double kFreeMargin = 0.03;  // [m] objects this close to the hand's reach move freely
+  // Objects within 1 cm of the hand's reach move freely, and those near where they would be
+  // lifted to. Measured on 8-object YCB piles: 3 cm (every object free) cost 0.16 s CPU per
+  // physics trial, 1 cm 0.14 s, 1 cm without the second round 0.09 s.
+  constexpr double kFreeMargin = 0.01;  // [m]
   std::vector<uint8_t> is_free(n, 0);
   for (int i : ObjectsNear(scene, bounds, reach, kFreeMargin)) is_free[static_cast<std::size_t>(i)] = 1;
   // ... and what touches those, lifted with them (one round of growth).
