@@ -366,11 +366,17 @@ constexpr double kHandArmature = 1000.0;  // [kg] effective inertia of the drive
 constexpr double kCloseSpeed = 0.2;       // [m/s] free closing speed of one finger
 constexpr double kFingerMass = 0.05;      // [kg]
 constexpr double kPalmMass = 0.5;         // [kg]
+// Reflected inertia of a finger's drive [kg]. Without it a 50 g finger against the stiff pad
+// contact below chatters (the opening swings +-1.4 mm, the fingers never come to rest, and a
+// 125 g cube lags 1.3 cm behind the lift); measured on the tests' 5 cm cube: 0.3 kg stops the
+// chatter, closing settles in 0.17 s, and a 125 g or 1 kg cube slips < 1 mm through lift and
+// shake (1 kg: 0.5 and 1 kg armature let it slip 6 mm).
+constexpr double kFingerArmature = 0.3;
 // Finger pads: the finger geoms take priority in their contacts (their friction, solref and solimp
 // apply unmixed). MuJoCo's defaults (time constant 0.02 s, impedance 0.9-0.95) let a 40 N grip
 // sink 12 mm into a 5 cm cube and a 1 kg cube creep out of a 40 N grip within a second; with a
-// 4 ms time constant (2 timesteps) and impedance 0.99-0.999 the pads sink < 1.5 mm and a 1 kg cube
-// slips < 5 mm through lift and shake (measured on the tests' cube).
+// 4 ms time constant (2 timesteps) and impedance 0.99-0.999 the pads sink < 0.1 mm (with the
+// finger armature below).
 constexpr const char* kFingerSolref = "0.004 1";
 constexpr const char* kFingerSolimp = "0.99 0.999 0.001";
 
@@ -427,7 +433,7 @@ class TrialWorld {
     for (int s = 0; s < 2; ++s) {
       const double sign = s == 0 ? -1.0 : 1.0;  // left finger at -y closes along +y
       x << "<body name=\"f" << side[s] << "\"><joint name=\"j" << side[s] << "\" type=\"slide\" axis=\"0 " << -sign
-        << " 0\" range=\"0 " << a2 << "\" damping=\"" << damping << "\"/>"
+        << " 0\" range=\"0 " << a2 << "\" damping=\"" << damping << "\" armature=\"" << kFingerArmature << "\"/>"
         << "<geom name=\"finger_" << side[s] << "\" type=\"box\" pos=\"" << L / 2 << " " << sign * (a2 + fw / 2)
         << " 0\" size=\"" << L / 2 << " " << fw / 2 << " " << h << "\" mass=\"" << kFingerMass << "\" priority=\"1\" solref=\"" << kFingerSolref << "\" solimp=\"" << kFingerSolimp << "\" friction=\""
         << cfg.finger_friction << " " << pc.torsional_friction << " " << pc.rolling_friction << "\"/></body>\n";

@@ -56,12 +56,10 @@ TEST(Trial, GoodTopDownGraspOnACubeSucceeds) {
   ASSERT_EQ(r.held.size(), 1u);
   EXPECT_EQ(r.held[0], 0);
   EXPECT_EQ(r.collided_with, -2);
-  // The fingers rest on the cube's faces (soft contacts sink in by at most a few mm).
-  EXPECT_NEAR(r.final_width_m, 0.05, 0.004);
+  // The fingers rest on the cube's faces (soft contacts sink in by < 1 mm).
+  EXPECT_NEAR(r.final_width_m, 0.05, 0.001);
   ASSERT_EQ(r.T_base_objects_after.size(), 1u);
-  // Lifted with the hand (10 cm; the light cube lags ~1.3 cm while the lift starts: MuJoCo's soft
-  // friction) and well above min_lift_m.
-  EXPECT_GT(r.T_base_objects_after[0].translation().z() - 0.025, 0.08);
+  EXPECT_GT(r.T_base_objects_after[0].translation().z() - 0.025, 0.095);  // lifted 10 cm with the hand
   EXPECT_GT(r.sim_time_s, 1.0);  // lift (1 s) and shake (1 s) ran
   // GPD's analytic label: the two opposite faces are antipodal.
   EXPECT_EQ(r.analytic, AntipodalLabel::kFull);
