@@ -170,6 +170,44 @@ TEST(Trial, InvalidInputThrows) {
   EXPECT_THROW(HandCollision(s, HandGeometry{}, g), Error);
 }
 
+// A real YCB mesh (16k faces): a side grasp across the upright tomato soup can at half height.
+TEST(Trial, SideGraspOnAYcbCanSucceedsInBothStyles) {
+  TriangleMesh mesh = LoadMesh(std::string(TONGS_SHARED_DIR) + "/data/meshes/ycb_005_tomato_soup_can.stl");
+  if (Bounds(mesh).extent().maxCoeff() > 0.5) ScaleInPlace(mesh, 0.001);
+  Scene s;
+  s.table.size_x_m = 1.0;
+  s.table.size_y_m = 1.0;
+  SceneObject o;
+  o.name = "can";
+  o.mesh = mesh;
+  const Aabb b = Bounds(mesh);
+  o.T_base_object.translation() = Vec3(-b.centre().x(), -b.centre().y(), -b.min.z() + 0.0005);  // upright at the origin
+  s.objects.push_back(o);
+  const double radius = 0.5 * b.extent().x(), height = b.extent().z();
+  ASSERT_LT(2 * radius, HandGeometry{}.max_aperture_m());
+  TrialGrasp g;  // approach +x, closing along y, hand axis up; fingertips 1.5 cm past the axis
+  g.T_base_hand.linear() = Mat3::Identity();
+  g.T_base_hand.translation() = Vec3(0.015 - g.finger_length_m, 0, height / 2);
+  const TrialResult r = RunTrial(s, HandGeometry{}, g, TrialConfig{});
+  EXPECT_EQ(r.outcome, TrialOutcome::kSuccess) << r.reason;
+  EXPECT_EQ(r.held, std::vector<int>{0});
+  EXPECT_FALSE(r.analytic_collides);
+  EXPECT_EQ(r.analytic_object, 0);
+  // The fingers hold the can across (nearly) its diameter.
+  EXPECT_GT(r.final_width_m, 2 * radius - 0.01);
+  EXPECT_LT(r.final_width_m, 2 * radius + 0.002);
+  TrialConfig vgn;
+  vgn.style = TrialStyle::kVgn;  // a side grasp: VGN lifts along +z
+  const TrialResult rv = RunTrial(s, HandGeometry{}, g, vgn);
+  EXPECT_EQ(rv.outcome, TrialOutcome::kSuccess) << rv.reason;
+  EXPECT_GT(rv.T_base_objects_after[0].translation().z() - o.T_base_object.translation().z(), 0.09);
+  // Deterministic on a real mesh too.
+  const TrialResult r2 = RunTrial(s, HandGeometry{}, g, TrialConfig{});
+  EXPECT_EQ(std::memcmp(r.T_base_objects_after[0].matrix().data(), r2.T_base_objects_after[0].matrix().data(),
+                        16 * sizeof(double)),
+            0);
+}
+
 // ---------------------------------------------------------------------------------------------
 // HandCollision against a brute-force reference: the separating-axis test (Akenine-Moller) of
 // every triangle against every hand box, plus a parity inside test of each box centre.
