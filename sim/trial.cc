@@ -427,15 +427,16 @@ class TrialWorld {
       << "\">\n";
     for (const char* ax : {"1 0 0", "0 1 0", "0 0 1"})
       x << "<joint type=\"slide\" axis=\"" << ax << "\" armature=\"" << kHandArmature << "\"/>\n";
-    x << "<geom name=\"palm\" type=\"box\" pos=\"" << -pt / 2 << " 0 0\" size=\"" << pt / 2 << " " << a2 + fw << " " << h
-      << "\" mass=\"" << kPalmMass << "\"/>\n";
+    x << "<geom name=\"palm\" type=\"box\" pos=\"" << -pt / 2 << " 0 0\" size=\"" << pt / 2 << " " << a2 + fw << " "
+      << h << "\" mass=\"" << kPalmMass << "\"/>\n";
     const char* side[2] = {"l", "r"};
     for (int s = 0; s < 2; ++s) {
       const double sign = s == 0 ? -1.0 : 1.0;  // left finger at -y closes along +y
       x << "<body name=\"f" << side[s] << "\"><joint name=\"j" << side[s] << "\" type=\"slide\" axis=\"0 " << -sign
         << " 0\" range=\"0 " << a2 << "\" damping=\"" << damping << "\" armature=\"" << kFingerArmature << "\"/>"
         << "<geom name=\"finger_" << side[s] << "\" type=\"box\" pos=\"" << L / 2 << " " << sign * (a2 + fw / 2)
-        << " 0\" size=\"" << L / 2 << " " << fw / 2 << " " << h << "\" mass=\"" << kFingerMass << "\" priority=\"1\" solref=\"" << kFingerSolref << "\" solimp=\"" << kFingerSolimp << "\" friction=\""
+        << " 0\" size=\"" << L / 2 << " " << fw / 2 << " " << h << "\" mass=\"" << kFingerMass
+        << "\" priority=\"1\" solref=\"" << kFingerSolref << "\" solimp=\"" << kFingerSolimp << "\" friction=\""
         << cfg.finger_friction << " " << pc.torsional_friction << " " << pc.rolling_friction << "\"/></body>\n";
     }
     x << "</body>\n</worldbody>\n<contact><exclude body1=\"fl\" body2=\"fr\"/></contact>\n<actuator>\n"
@@ -444,7 +445,10 @@ class TrialWorld {
 
     m_ = LoadModel(x.str(), {});
     d_ = mj_makeData(m_);
-    if (!d_) throw RuntimeError("MuJoCo: mj_makeData failed");
+    if (!d_) {
+      mj_deleteModel(m_);
+      throw RuntimeError("MuJoCo: mj_makeData failed");
+    }
     geom_object_.assign(static_cast<std::size_t>(m_->ngeom), -1);
     for (std::size_t i = 0; i < n; ++i) {
       const int b = mj_name2id(m_, mjOBJ_BODY, ("o" + std::to_string(i)).c_str());
@@ -555,8 +559,8 @@ class TrialWorld {
         int other = -1;
         if (con.geom1 == finger_geom_[s]) other = con.geom2;
         if (con.geom2 == finger_geom_[s]) other = con.geom1;
-        if (other >= 0 && geom_object_[static_cast<std::size_t>(other)] >= 0)
-          touch[static_cast<std::size_t>(geom_object_[static_cast<std::size_t>(other)])] |= static_cast<uint8_t>(1 << s);
+        const int object = other >= 0 ? geom_object_[static_cast<std::size_t>(other)] : -1;
+        if (object >= 0) touch[static_cast<std::size_t>(object)] |= static_cast<uint8_t>(1 << s);
       }
     }
     return touch;
@@ -639,6 +643,23 @@ int HandCollision(const Scene& scene, const HandGeometry& hand, const TrialGrasp
   return BoxesCollide(scene, table, near, rs, boxes, grasp.T_base_hand);
 }
 
+// Execution (kTongs), in simulated time:
+//   approach  pre-grasp -> grasp along the approach at lift_speed_m_s, fingers held open. When the
+//             volume the hand sweeps on the way is free of every mesh (checked exactly, like the
+//             poses), the approach cannot touch anything and the hand starts at the grasp pose.
+//   close     both finger motors push with grip_force_n for up to close_time_s, ending early once
+//             both fingers have been still (< 2 mm/s) for 10 steps.
+//   decide 1  kEmpty if no object touches both fingers and the fingers closed to < 2 mm.
+//   lift      lift_height_m along +z of the base frame at lift_speed_m_s.
+//   shake     along the hand axis (z of the hand frame), d(t) = A sin(2 pi f t) for shake_time_s:
+//             a translation, so the grip must carry the inertial load across the contact normal
+//             (top-down grasps: sideways; side grasps: up and down against gravity).
+//   decide 2  held = objects touching both fingers that rose >= min_lift_m; kSuccess if any,
+//             else kSlipped.
+// kVgn (eval-protocols.md §1.1): approach in 2 mm steps, stopping at the first contact of a
+// hand geom; close; retreat lift_height_m (+z for side grasps, back along the approach
+// otherwise); held = objects touching a finger, kSuccess if any and the opening >
+// vgn_min_width_fraction x max aperture.
 TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp, const TrialConfig& config) {
   config.Validate("trial.");
   CheckGrasp(hand, grasp);
