@@ -73,6 +73,11 @@ EvalConfig EvalConfigFor(Protocol protocol) {
       break;
     }
   }
+  // Object masses in the trials: household objects are hollow or partly filled, so their mass per
+  // hull volume is well below water's. YCB's published masses over their hull volumes: cracker box
+  // 411 g / 2.5 l, soup can 349 g / 0.37 l, mustard 603 g / 0.9 l, banana 66 g / 0.2 l: ~160-940,
+  // median ~500 kg/m^3.
+  c.trial.physics.density_kg_m3 = 500.0;
   if (protocol == Protocol::kIsolated || protocol == Protocol::kClutter)
     c.camera = KinectCameraConfig(WorkspaceCentre(c.scene) + Vec3(0, 0, 0.03));
   return c;

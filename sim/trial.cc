@@ -26,6 +26,8 @@ void TrialConfig::Validate(std::string_view p) const {
               "pregrasp_offset_m must be >= 0, got ", pregrasp_offset_m);
   TONGS_CHECK(finite_pos(grip_force_n), p, "grip_force_n must be > 0, got ", grip_force_n);
   TONGS_CHECK(finite_pos(finger_friction), p, "finger_friction must be > 0, got ", finger_friction);
+  TONGS_CHECK(collision_tolerance_m >= 0 && collision_tolerance_m < 0.01, p,
+              "collision_tolerance_m must be in [0, 0.01), got ", collision_tolerance_m);
   TONGS_CHECK(finite_pos(close_time_s), p, "close_time_s must be > 0, got ", close_time_s);
   TONGS_CHECK(std::isfinite(lift_height_m) && lift_height_m >= 0, p, "lift_height_m must be >= 0, got ", lift_height_m);
   TONGS_CHECK(finite_pos(lift_speed_m_s), p, "lift_speed_m_s must be > 0, got ", lift_speed_m_s);
@@ -59,6 +61,18 @@ std::array<Box3, 3> HandBoxes(const HandGeometry& hand, double finger_length_m, 
   return {{{Vec3(-back_m, -a2 - fw, -h), Vec3(L, -a2, h)},
            {Vec3(-back_m, a2, -h), Vec3(L, a2 + fw, h)},
            {Vec3(-hand.palm_thickness_m - back_m, -a2 - fw, -h), Vec3(0, a2 + fw, h)}}};
+}
+
+// The boxes shrunk by `tol` on every face: the collision test ignores intersections shallower
+// than the tolerance (TrialConfig::collision_tolerance_m).
+std::array<Box3, 3> Shrunk(std::array<Box3, 3> boxes, double tol) {
+  for (Box3& b : boxes) {
+    const Vec3 half = 0.5 * (b.hi - b.lo);
+    const Vec3 t = Vec3::Constant(tol).cwiseMin(0.45 * half);  // never empty
+    b.lo += t;
+    b.hi -= t;
+  }
+  return boxes;
 }
 
 Aabb BaseBounds(const std::array<Box3, 3>& boxes, const Isometry3& T_base_hand) {
@@ -633,9 +647,11 @@ void AnalyticLabel(const Scene& scene, const std::vector<int>& near, const HandG
 
 }  // namespace
 
-int HandCollision(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp) {
+int HandCollision(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp, double tolerance_m) {
   CheckGrasp(hand, grasp);
-  const auto boxes = HandBoxes(hand, grasp.finger_length_m);
+  TONGS_CHECK(tolerance_m >= 0 && tolerance_m < 0.01, "trial: collision tolerance must be in [0, 0.01) m, got ",
+              tolerance_m);
+  const auto boxes = Shrunk(HandBoxes(hand, grasp.finger_length_m), tolerance_m);
   const std::vector<Aabb> bounds = ObjectBounds(scene);
   const std::vector<int> near = ObjectsNear(scene, bounds, BaseBounds(boxes, grasp.T_base_hand), 1e-6);
   const TriangleMesh table = scene.TableMesh();
@@ -685,7 +701,8 @@ TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGr
   const std::vector<int> near_grasp = ObjectsNear(scene, bounds, BaseBounds(boxes, T_grasp), 0.0);
   AnalyticLabel(scene, near_grasp, hand, grasp, config, r);
 
-  const int pre = BoxesCollide(scene, table, near, rs, boxes, T_pre);
+  const auto solid = Shrunk(boxes, config.collision_tolerance_m);
+  const int pre = BoxesCollide(scene, table, near, rs, solid, T_pre);
   if (pre != -2) {
     r.outcome = TrialOutcome::kCollisionPregrasp;
     r.collided_with = pre;
@@ -695,7 +712,7 @@ TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGr
   }
   bool approach_free = true;
   if (config.style == TrialStyle::kTongs) {
-    const int at = BoxesCollide(scene, table, near, rs, boxes, T_grasp);
+    const int at = BoxesCollide(scene, table, near, rs, solid, T_grasp);
     if (at != -2) {
       r.outcome = TrialOutcome::kCollisionGrasp;
       r.collided_with = at;
@@ -703,7 +720,7 @@ TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGr
       r.reason = "hand at the grasp pose intersects " + ObjectName(scene, at);
       return r;
     }
-    approach_free = BoxesCollide(scene, table, near, rs, swept, T_grasp) == -2;
+    approach_free = BoxesCollide(scene, table, near, rs, Shrunk(swept, config.collision_tolerance_m), T_grasp) == -2;
   } else {
     approach_free = false;  // VGN: move in 2 mm steps and stop at the first contact
   }

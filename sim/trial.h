@@ -4,7 +4,7 @@
 //   1. Collision, on the FULL meshes (not only what the camera saw): the hand's boxes (two fingers
 //      open to the maximal aperture, the palm plate behind them) at the pre-grasp pose (backed off
 //      pregrasp_offset_m along the approach) and at the grasp pose must not intersect any object
-//      mesh or the table slab. Exact box/triangle-mesh intersection through Embree: the box edges
+//      mesh or the table slab deeper than collision_tolerance_m. Exact box/triangle-mesh intersection through Embree: the box edges
 //      are cast as rays against the meshes, the mesh edges inside the box's bounds are tested
 //      against the box, and an object wholly inside a box is caught by its vertices.
 //   2. Physics (MuJoCo, sim/physics.h): objects as convex hulls at their scene poses; the hand is a
@@ -47,6 +47,10 @@ inline constexpr EnumEntry<TrialStyle> kTrialStyleNames[] = {{"tongs", TrialStyl
 struct TrialConfig {
   TrialStyle style = TrialStyle::kTongs;  ///< execution and success test (see header)
   double pregrasp_offset_m = 0.05;    ///< pre-grasp pose backed off along the approach [m] (VGN 5 cm)
+  double collision_tolerance_m = 0.002;  ///< box/mesh intersections shallower than this are not
+                                         ///< collisions [m]: a finger brushing a surface within the
+                                         ///< sensor's noise (~1.5 mm at 0.65 m) and the planner's
+                                         ///< 3 mm voxels pushes the object in the physics instead
   double grip_force_n = 40.0;         ///< closing force per finger [N] (Robotiq 2F-85: 20-235 N)
   double finger_friction = 1.0;       ///< finger pad/object sliding friction [] (rubber pads)
   double close_time_s = 0.5;          ///< simulated time allowed for closing [s]
@@ -64,7 +68,8 @@ struct TrialConfig {
   template <class V>
   void VisitFields(V& v) {
     v.Enum("style", style, kTrialStyleNames);
-    v("pregrasp_offset_m", pregrasp_offset_m); v("grip_force_n", grip_force_n);
+    v("pregrasp_offset_m", pregrasp_offset_m); v("collision_tolerance_m", collision_tolerance_m);
+    v("grip_force_n", grip_force_n);
     v("finger_friction", finger_friction); v("close_time_s", close_time_s);
     v("lift_height_m", lift_height_m); v("lift_speed_m_s", lift_speed_m_s);
     v("shake_amplitude_m", shake_amplitude_m); v("shake_frequency_hz", shake_frequency_hz);
@@ -110,8 +115,9 @@ struct TrialResult {
 };
 
 /// Which hand boxes of `hand` at T_base_hand intersect the scene: object index, -1 for the table,
-/// -2 for none (the first found in object order, table last).
-int HandCollision(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp);
+/// -2 for none (the first found in object order, table last). Intersections shallower than
+/// tolerance_m (the boxes shrunk by it on every face) do not count.
+int HandCollision(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp, double tolerance_m = 0.0);
 
 /// Runs one trial (see header). Throws tongs::Error(kInvalidInput) for a bad config or hand.
 TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGrasp& grasp,
