@@ -10,6 +10,7 @@
 
 #include "geometry/error.h"
 #include "sim/mesh_io.h"
+#include "sim/mujoco_load.h"
 
 namespace tongs {
 
@@ -31,12 +32,34 @@ std::mutex& MujocoLoadMutex() {
 }
 
 namespace {
-
-std::mutex& LoadMutex() { return MujocoLoadMutex(); }
-
 // MuJoCo's default warning handler prints and writes MUJOCO_LOG.TXT into the working directory;
 // warnings (e.g. an unstable simulation) are read from mjData::warning instead.
 void QuietWarning(const char*) {}
+}  // namespace
+
+mjModel* sim_internal::LoadMjcf(const std::string& xml,
+                                const std::vector<std::pair<std::string, std::string>>& files, const char* what) {
+  std::lock_guard<std::mutex> lock(MujocoLoadMutex());
+  mju_user_warning = &QuietWarning;
+  auto vfs = std::make_unique<mjVFS>();  // ~2 MB: heap (toolchain.md)
+  mj_defaultVFS(vfs.get());
+  auto add = [&](const std::string& name, const std::string& bytes) {
+    if (mj_makeEmptyFileVFS(vfs.get(), name.c_str(), static_cast<int>(bytes.size())) != 0) {
+      mj_deleteVFS(vfs.get());
+      throw RuntimeError("MuJoCo VFS: cannot add ", name, " (", bytes.size(), " bytes)");
+    }
+    std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), name.c_str())], bytes.data(), bytes.size());
+  };
+  for (const auto& [name, bytes] : files) add(name, bytes);
+  add("model.xml", xml);
+  char err[1024] = {0};
+  mjModel* m = mj_loadXML("model.xml", vfs.get(), err, sizeof(err));
+  mj_deleteVFS(vfs.get());
+  if (!m) throw RuntimeError("MuJoCo could not compile ", what, ": ", err);
+  return m;
+}
+
+namespace {
 
 // Element names "m3.stl", "o3", "g3". (Appending instead of operator+ sidesteps GCC 12's false
 // -Wrestrict on `"m" + std::to_string(i)`.)
@@ -118,28 +141,12 @@ PhysicsWorld::PhysicsWorld(const std::vector<SceneObject>& objects, const Physic
   x << "</worldbody>\n</mujoco>\n";
   const std::string xml = x.str();
 
-  {
-    std::lock_guard<std::mutex> lock(LoadMutex());
-    mju_user_warning = &QuietWarning;
-    auto vfs = std::make_unique<mjVFS>();  // ~2 MB: heap (toolchain.md)
-    mj_defaultVFS(vfs.get());
-    auto add = [&](const std::string& name, const std::string& bytes) {
-      if (mj_makeEmptyFileVFS(vfs.get(), name.c_str(), static_cast<int>(bytes.size())) != 0) {
-        mj_deleteVFS(vfs.get());
-        throw RuntimeError("MuJoCo VFS: cannot add ", name, " (", bytes.size(), " bytes)");
-      }
-      std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), name.c_str())], bytes.data(), bytes.size());
-    };
-    for (std::size_t i = 0; i < objects.size(); ++i) {
-      TONGS_CHECK(!objects[i].mesh.empty(), "physics: object ", i, " (", objects[i].name, ") has an empty mesh");
-      add(Name("m", i, ".stl"), EncodeBinaryStl(objects[i].mesh));
-    }
-    add("model.xml", xml);
-    char err[1024] = {0};
-    impl_->m = mj_loadXML("model.xml", vfs.get(), err, sizeof(err));
-    mj_deleteVFS(vfs.get());
-    if (!impl_->m) throw RuntimeError("MuJoCo could not compile the scene: ", err);
+  std::vector<std::pair<std::string, std::string>> files;
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    TONGS_CHECK(!objects[i].mesh.empty(), "physics: object ", i, " (", objects[i].name, ") has an empty mesh");
+    files.emplace_back(Name("m", i, ".stl"), EncodeBinaryStl(objects[i].mesh));
   }
+  impl_->m = sim_internal::LoadMjcf(xml, files, "the scene");
   impl_->d = mj_makeData(impl_->m);
   if (!impl_->d) throw RuntimeError("MuJoCo: mj_makeData failed");
   const mjModel* m = impl_->m;

@@ -16,6 +16,7 @@
 #include "geometry/error.h"
 #include "sim/datagen.h"
 #include "sim/mesh_io.h"
+#include "sim/mujoco_load.h"
 #include "sim/ray_scene.h"
 
 namespace tongs {
@@ -243,8 +244,6 @@ void CheckGrasp(const HandGeometry& hand, const TrialGrasp& grasp) {
 // ---------------------------------------------------------------------------------------------
 // Convex hulls, computed once per distinct mesh
 
-void QuietWarning(const char*) {}
-
 struct Hull {
   std::vector<Vec3f> vertices;  // object frame [m]; MuJoCo rebuilds the faces (qhull)
 };
@@ -293,24 +292,7 @@ uint64_t MeshHash(const TriangleMesh& mesh) {
 
 // Loads an MJCF string (plus optional VFS files) under the process-wide MuJoCo load mutex.
 mjModel* LoadModel(const std::string& xml, const std::vector<std::pair<std::string, std::string>>& files) {
-  std::lock_guard<std::mutex> lock(MujocoLoadMutex());
-  mju_user_warning = &QuietWarning;
-  auto vfs = std::make_unique<mjVFS>();  // ~2 MB: heap (toolchain.md)
-  mj_defaultVFS(vfs.get());
-  auto add = [&](const std::string& name, const std::string& bytes) {
-    if (mj_makeEmptyFileVFS(vfs.get(), name.c_str(), static_cast<int>(bytes.size())) != 0) {
-      mj_deleteVFS(vfs.get());
-      throw RuntimeError("MuJoCo VFS: cannot add ", name, " (", bytes.size(), " bytes)");
-    }
-    std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), name.c_str())], bytes.data(), bytes.size());
-  };
-  for (const auto& [name, bytes] : files) add(name, bytes);
-  add("model.xml", xml);
-  char err[1024] = {0};
-  mjModel* m = mj_loadXML("model.xml", vfs.get(), err, sizeof(err));
-  mj_deleteVFS(vfs.get());
-  if (!m) throw RuntimeError("MuJoCo could not compile the trial model: ", err);
-  return m;
+  return sim_internal::LoadMjcf(xml, files, "the trial model");
 }
 
 // MuJoCo's own hull (qhull, the shape its mesh geoms collide as), read back from the compiled

@@ -18,14 +18,6 @@
 namespace tongs::cli {
 namespace {
 
-std::string ReadTextFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot read '", path, "'");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // The commit of the source tree this binary was built from (recorded in the manifest); empty
 // when git or the tree is unavailable. The tree is found from this file's compile-time path.
 std::string GitCommit() {
@@ -54,7 +46,7 @@ struct DatagenFlags {
 
 int RunDatagen(const CommonFlags& f, const DatagenFlags& d) {
   DatagenConfig cfg;
-  if (!d.datagen_config.empty()) config::ReadYaml(ReadTextFile(d.datagen_config), cfg, d.datagen_config);
+  if (!d.datagen_config.empty()) config::ReadYaml(ReadText(d.datagen_config), cfg, d.datagen_config);
   // The gripper of a planner config (--config, the file `tongs detect` uses) drives candidates
   // and labels, so one file retrains the model for another hand.
   if (!f.config.empty()) cfg.gripper = LoadConfigFile(f.config).candidates.gripper;

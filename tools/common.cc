@@ -17,15 +17,21 @@
 
 namespace tongs::cli {
 
-namespace {
-
 std::string ReadText(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot read ", path);
+  if (!in) throw IoError("cannot read '", path, "'");
   std::ostringstream ss;
   ss << in.rdbuf();
   return ss.str();
 }
+
+void WriteText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out) throw IoError("cannot write '", path, "'");
+}
+
+namespace {
 
 std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));

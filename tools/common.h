@@ -38,6 +38,11 @@ Observation ObservationOf(const Input& in);
 /// grasps.json (schema in README.md). Deterministic: no timings, no thread count.
 void WriteGraspsJson(const std::string& path, const Input& in, const PlannerConfig& cfg, const Result& r);
 
+/// A whole file as bytes; throws tongs::Error(kIo) naming the file when it cannot be read.
+std::string ReadText(const std::string& path);
+/// Writes (replaces) a file; throws tongs::Error(kIo) naming the file on failure.
+void WriteText(const std::string& path, const std::string& text);
+
 /// Creates the directory (and parents); throws tongs::Error(kIo) on failure.
 void MakeDirs(const std::string& dir);
 

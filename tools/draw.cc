@@ -13,6 +13,18 @@
 namespace tongs::cli {
 
 namespace {
+void WritePng(const std::string& png_path, const cv::Mat& img) {
+  bool written = false;
+  try {
+    written = cv::imwrite(png_path, img);
+  } catch (const cv::Exception& e) {
+    throw IoError("cannot write ", png_path, ": ", e.what());
+  }
+  if (!written) throw IoError("cannot write ", png_path);
+}
+}  // namespace
+
+namespace {
 
 struct Projector {
   explicit Projector(const ViewCamera& c) : cam(c), T_camera_base(c.T_base_camera.inverse()) {}
@@ -168,13 +180,7 @@ void DrawScene(const std::string& png_path, const Cloud& cloud, const ViewCamera
     cv::putText(img, legend, {8, cam.height - 10}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(230, 230, 230), 1,
                 cv::LINE_AA);
   }
-  bool written = false;
-  try {
-    written = cv::imwrite(png_path, img);
-  } catch (const cv::Exception& e) {
-    throw IoError("cannot write ", png_path, ": ", e.what());
-  }
-  if (!written) throw IoError("cannot write ", png_path);
+  WritePng(png_path, img);
 }
 
 void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& deadline_ms,
@@ -226,13 +232,7 @@ void DrawDeadlinePlot(const std::string& png_path, const std::vector<double>& de
               cv::LINE_AA);
   cv::putText(img, "deadline [ms] (log)   grey bars: share of partial results   labels: median latency",
               {left, H - 18}, cv::FONT_HERSHEY_SIMPLEX, 0.4, axis, 1, cv::LINE_AA);
-  bool written = false;
-  try {
-    written = cv::imwrite(png_path, img);
-  } catch (const cv::Exception& e) {
-    throw IoError("cannot write ", png_path, ": ", e.what());
-  }
-  if (!written) throw IoError("cannot write ", png_path);
+  WritePng(png_path, img);
 }
 
 void DrawBarChart(const std::string& png_path, const std::vector<std::string>& labels,
@@ -277,13 +277,7 @@ void DrawBarChart(const std::string& png_path, const std::vector<std::string>& l
     cv::rectangle(img, legend, legend + cv::Point(14, -10), colours[s % 4], cv::FILLED);
     cv::putText(img, series[s], legend + cv::Point(20, 0), cv::FONT_HERSHEY_SIMPLEX, 0.45, axis, 1, cv::LINE_AA);
   }
-  bool written = false;
-  try {
-    written = cv::imwrite(png_path, img);
-  } catch (const cv::Exception& e) {
-    throw IoError("cannot write ", png_path, ": ", e.what());
-  }
-  if (!written) throw IoError("cannot write ", png_path);
+  WritePng(png_path, img);
 }
 
 }  // namespace tongs::cli
