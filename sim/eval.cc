@@ -323,9 +323,15 @@ RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, 
     }
     scene.objects = std::move(keep);
     if (moved && !scene.objects.empty()) {
-      PhysicsWorld world(scene.objects, c.scene.physics);
-      world.Settle(c.settle_max_s);
-      for (std::size_t i = 0; i < scene.objects.size(); ++i) scene.objects[i].T_base_object = world.Pose(i);
+      try {
+        PhysicsWorld world(scene.objects, c.scene.physics);
+        world.Settle(c.settle_max_s);
+        for (std::size_t i = 0; i < scene.objects.size(); ++i) scene.objects[i].T_base_object = world.Pose(i);
+      } catch (const Error& e) {
+        if (e.code() != ErrorCode::kRuntime) throw;
+        rr.end = RoundEnd::kUnstable;  // e.g. hulls left interpenetrating by the trial
+        break;
+      }
       std::vector<SceneObject> inside;
       for (SceneObject& o : scene.objects) {
         if (InsideWorkspace(c, o)) inside.push_back(std::move(o));
@@ -351,13 +357,23 @@ int NumRounds(const EvalConfig& config, std::size_t set_size) { return NumRounds
 
 Scene EvalScene(const EvalConfig& c, const std::vector<MeshAsset>& set, int round) {
   TONGS_CHECK(!set.empty(), "eval: the mesh set is empty");
-  const uint64_t seed = SceneSeed(c, round);
-  if (c.protocol == Protocol::kIsolated) {
-    const std::size_t object = static_cast<std::size_t>(round / c.trials_per_object);
-    TONGS_CHECK(object < set.size(), "eval: round ", round, " is past the last object");
-    return MakeIsolatedScene(set[object], c.scene, seed);
+  // A pile whose settling diverges in MuJoCo is dropped again from the next seed of the round:
+  // still a function of (seed, round) alone.
+  constexpr int kTries = 4;
+  for (int attempt = 0;; ++attempt) {
+    const uint64_t seed = attempt == 0 ? SceneSeed(c, round)
+                                       : RandomBits(c.seed, static_cast<uint64_t>(round), kDrawScene + 16u * attempt);
+    try {
+      if (c.protocol == Protocol::kIsolated) {
+        const std::size_t object = static_cast<std::size_t>(round / c.trials_per_object);
+        TONGS_CHECK(object < set.size(), "eval: round ", round, " is past the last object");
+        return MakeIsolatedScene(set[object], c.scene, seed);
+      }
+      return MakeScene(set, c.scene, seed);
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::kRuntime || attempt + 1 == kTries) throw;
+    }
   }
-  return MakeScene(set, c.scene, seed);
 }
 
 RunRecords RunEval(const EvalConfig& config, const std::vector<MeshAsset>& set,

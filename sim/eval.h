@@ -115,11 +115,13 @@ struct AttemptRecord {
   bool success() const { return outcome == TrialOutcome::kSuccess; }
 };
 
-enum class RoundEnd : uint8_t { kCleared, kFailures, kNoGrasp, kEmptyCloud, kMaxAttempts, kSingle };
+/// Why a round ended. kUnstable: settling the scene after an attempt diverged in MuJoCo (the
+/// round keeps its attempts so far).
+enum class RoundEnd : uint8_t { kCleared, kFailures, kNoGrasp, kEmptyCloud, kMaxAttempts, kSingle, kUnstable };
 inline constexpr EnumEntry<RoundEnd> kRoundEndNames[] = {
     {"cleared", RoundEnd::kCleared},     {"failures", RoundEnd::kFailures},
     {"no_grasp", RoundEnd::kNoGrasp},    {"empty_cloud", RoundEnd::kEmptyCloud},
-    {"max_attempts", RoundEnd::kMaxAttempts}, {"single", RoundEnd::kSingle}};
+    {"max_attempts", RoundEnd::kMaxAttempts}, {"single", RoundEnd::kSingle}, {"unstable", RoundEnd::kUnstable}};
 
 struct RoundRecord {
   std::string protocol, variant;
