@@ -396,6 +396,7 @@ RunRecords RunEval(const EvalConfig& config, const std::vector<MeshAsset>& set,
     r.planner.preprocess.workspace = PlannerWorkspace(config);
     r.planner.capacity.max_points = camera.intrinsics.width * camera.intrinsics.height;
     r.planner.model.path = opt.model_path;
+    r.planner.model.precision = opt.precision;
     r.planner.Validate();
     runs.push_back(std::move(r));
   }

@@ -35,6 +35,7 @@ struct EvalFlags {
   bool ablation = false;
   std::string shard = "0/1";
   std::string model;
+  std::string precision = "fp32";
   bool no_pictures = false;
   // merge
   std::vector<std::string> merge_dirs;
@@ -175,6 +176,8 @@ int RunEvalCommand(const CommonFlags& f, const EvalFlags& e) {
   opt.shard_index = k;
   opt.shard_count = n;
   opt.model_path = e.model;
+  for (const auto& p : kPrecisionNames)
+    if (p.name == e.precision) opt.precision = p.value;
   if (!e.no_pictures)
     opt.on_attempt = [&](const AttemptRecord& a, const Cloud& cloud, const std::vector<Grasp>&) {
       if (a.success()) return;
@@ -299,6 +302,9 @@ Command RegisterEval(CLI::App& root, CommonFlags& flags) {
   sub->add_option("--eval-config", e.eval_config, "YAML with EvalConfig fields (sim/eval.h)")->check(CLI::ExistingFile);
   sub->add_option("--model", e.model, "Weight file (.tnn) for every variant; default: the embedded model")
       ->check(CLI::ExistingFile);
+  sub->add_option("--precision", e.precision, "Scoring arithmetic of every variant: fp32 (reference), int8, int8_full")
+      ->check(CLI::IsMember({"fp32", "int8", "int8_full"}))
+      ->capture_default_str();
   sub->add_flag("--no-pictures", e.no_pictures, "Do not draw a PNG of each failed attempt");
 
   CLI::App* merge = sub->add_subcommand("merge", "Join shard directories into the tables of the whole run");
