@@ -1,7 +1,7 @@
 // tongs train: trains GPD's LeNet on a `tongs datagen` dataset with the project's PyTorch trainer
 // (python/tongs_train, Debian's python3-torch on the CPU) and exports the project weight format.
 //
-//   tongs train --data data/train --out models/default.tnn [--max-minutes 55] [--seed 1]
+//   tongs train --data data/train --out models/default.tnn [--max-minutes 38] [--seed 1]
 //   tongs train --check-export MODEL --images X.u8 --scores-out S.f32
 //
 // --check-export is the C++ side of tests/python/test_train_export.py: it loads MODEL with the

@@ -142,7 +142,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dropout", type=float, default=0.5)
     ap.add_argument("--val-fraction", type=float, default=0.2)
     ap.add_argument("--patience", type=int, default=4, help="epochs without val improvement before stopping")
-    ap.add_argument("--max-minutes", type=float, default=50.0, help="wall-clock budget of the training loop")
+    ap.add_argument("--max-minutes", type=float, default=38.0,
+                    help="wall-clock budget of the training loop (datagen of the default 400 scenes took 18 min on a loaded 2-core machine: together under 60)")
     ap.add_argument("--no-twins", action="store_true", help="do not train on the symmetry twins")
     ap.add_argument("--max-val", type=int, default=20000, help="cap on validation examples evaluated")
     args = ap.parse_args(argv)
