@@ -26,6 +26,9 @@ add_subdirectory(robot)
 add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(examples)
+if(TONGS_FUZZ OR TONGS_BUILD_TESTS)
+  add_subdirectory(fuzz)  # check functions for tests/fuzz; libFuzzer binaries with TONGS_FUZZ
+endif()
 
 if(TONGS_BUILD_TESTS)
   enable_testing()

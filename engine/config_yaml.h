@@ -87,7 +87,10 @@ class YamlReader {
   void CheckUnknown() const {
     if (!node_ || !node_.IsMap()) return;
     for (const auto& kv : node_) {
-      const std::string key = kv.first.as<std::string>();
+      // A mapping or sequence used as a key ("{a: 1}: 2") has no string form: as<std::string>()
+      // would throw YAML::TypedBadConversion past ParseConfig (found by fuzz/, config_yaml).
+      if (!kv.first.IsScalar()) throw InvalidInput(Where(), " has a key that is not a scalar");
+      const std::string key = kv.first.Scalar();
       if (!seen_.count(key))
         throw InvalidInput("unknown config key '", Join(key), "'");
     }

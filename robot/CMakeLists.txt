@@ -9,4 +9,4 @@ find_package(Threads REQUIRED)
 tongs_glob(TONGS_ROBOT_SRC ${CMAKE_CURRENT_SOURCE_DIR})
 tongs_add_library(robot SOURCES ${TONGS_ROBOT_SRC}
   PUBLIC_DEPS Eigen3::Eigen Threads::Threads
-  PRIVATE_DEPS PkgConfig::MODBUS)
+  PRIVATE_DEPS PkgConfig::MODBUS nlohmann_json::nlohmann_json)

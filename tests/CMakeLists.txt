@@ -28,6 +28,7 @@ tongs_add_test_suite(nn DEPS hwy::hwy)
 tongs_add_test_suite(engine DEPS tongs::sim yaml-cpp)
 tongs_add_test_suite(robot LABELS tsan)
 tongs_add_test_suite(sim DEPS mujoco::mujoco embree)
+tongs_add_test_suite(fuzz)  # replays fuzz/regressions/ through the fuzz check functions
 add_subdirectory(python)
 add_subdirectory(tools)    # the CLI: exit codes, messages, thread-count independence
 add_subdirectory(install)  # find_package(tongs) from a downstream project

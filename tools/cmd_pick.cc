@@ -3,6 +3,7 @@
 // from a grasps.json of an earlier `tongs detect` with --grasp-json.
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -10,6 +11,7 @@
 #include "cli.h"
 #include "common.h"
 #include "geometry/error.h"
+#include "robot/grasps_json.h"
 #include "robot/pick.h"
 #include "robot/robot_url.h"
 #include "robot/robotiq/robotiq_gripper.h"
@@ -29,46 +31,13 @@ struct PickFlags {
   std::vector<double> scene_offset_m;  ///< where the detected scene's origin sits in the robot base frame
 };
 
-Vec3 ReadVec3(const nlohmann::json& j, const char* key) {
-  if (!j.contains(key) || !j[key].is_array() || j[key].size() != 3) throw InvalidInput("grasp field '", key, "' must be [x, y, z]");
-  return Vec3(j[key][0].get<double>(), j[key][1].get<double>(), j[key][2].get<double>());
-}
-
-/// grasps.json (schema tongs.grasps/1): each grasp by "T_base_grasp" (4x4 row-major) or by
-/// "position_m" + "approach" / "binormal" / "axis"; "width_m" optional. Ranked best first.
+/// grasps.json (schema tongs.grasps/1): the parser is robot::ParseGraspsJson (robot/grasps_json.h).
 std::vector<robot::GraspToExecute> ReadGrasps(const std::string& path, const PickFlags& p, const robot::PickConfig& cfg) {
-  std::ifstream in(path);
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw IoError("cannot read ", path);
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const std::exception& e) {
-    throw InvalidInput(path, ": not JSON: ", e.what());
-  }
-  const nlohmann::json& list = j.is_array() ? j : j.value("grasps", nlohmann::json::array());
-  std::vector<robot::GraspToExecute> out;
-  for (const auto& g : list) {
-    Isometry3 T = Isometry3::Identity();
-    if (g.contains("T_base_grasp")) {
-      const auto& m = g["T_base_grasp"];
-      if (!m.is_array() || m.size() != 4) throw InvalidInput(path, ": T_base_grasp must be 4x4");
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) T.matrix()(r, c) = m[r][c].get<double>();
-    } else {
-      T.linear().col(0) = ReadVec3(g, "approach");
-      T.linear().col(1) = ReadVec3(g, "binormal");
-      T.linear().col(2) = ReadVec3(g, "axis");
-      T.translation() = ReadVec3(g, "position_m");
-    }
-    if (!T.matrix().allFinite() || !(T.linear().transpose() * T.linear()).isIdentity(1e-6))
-      throw InvalidInput(path, ": grasp ", out.size() + 1, " is not a rigid transform");
-    const double width = g.value("width_m", 0.0);
-    robot::GraspToExecute e = p.frame == "camera" ? robot::GraspFromCamera(T, width, 0.0, cfg) : robot::GraspToExecute{T, width, 0.0, 0.0};
-    e.score = g.value("score", 0.0);
-    out.push_back(e);
-  }
-  if (out.empty()) throw InvalidInput(path, ": no grasps");
-  return out;
+  std::ostringstream text;
+  text << in.rdbuf();
+  return robot::ParseGraspsJson(text.str(), path, p.frame == "camera", cfg);
 }
 
 Command RegisterPick(CLI::App& root, CommonFlags& f) {

@@ -1,0 +1,1 @@
+{modrove, seed: imprve, seed:s: {}}:
