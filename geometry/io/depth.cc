@@ -16,8 +16,27 @@
 namespace tongs {
 namespace {
 
+// Largest depth image accepted [pixels]: 8192 x 4096, far above any depth camera. Without a cap a
+// 760 KB PNG declaring 20000 x 20000 pixels (zlib compresses zeros ~1000:1) made the reader
+// allocate over 2 GB (found by fuzz/, target depth_png).
+constexpr uint64_t kMaxDepthPixels = uint64_t{1} << 25;
+
+uint32_t Be32(const char* p) {
+  return (uint32_t{static_cast<unsigned char>(p[0])} << 24) | (uint32_t{static_cast<unsigned char>(p[1])} << 16) |
+         (uint32_t{static_cast<unsigned char>(p[2])} << 8) | uint32_t{static_cast<unsigned char>(p[3])};
+}
+
 DepthImage ReadPng(const std::string& path, double scale_m) {
   const std::string bytes = io_detail::ReadFileBytes(path);  // clear error for missing/empty files
+  // PNG only, and its size checked before decoding: imdecode sniffs every format OpenCV knows
+  // (JPEG 2000, TIFF, ...), and a .png path should not reach those decoders. The IHDR chunk
+  // (always first) holds width and height at bytes 16..23.
+  static constexpr char kSignature[8] = {'\x89', 'P', 'N', 'G', '\r', '\n', '\x1a', '\n'};
+  if (bytes.size() < 33 || bytes.compare(0, 8, kSignature, 8) != 0 || bytes.compare(12, 4, "IHDR") != 0)
+    throw IoError(path, ": not a PNG file (missing PNG signature / IHDR)");
+  const uint64_t w = Be32(bytes.data() + 16), h = Be32(bytes.data() + 20);
+  if (w == 0 || h == 0 || w * h > kMaxDepthPixels)
+    throw IoError(path, ": PNG of ", w, " x ", h, " pixels: depth images must have 1 to ", kMaxDepthPixels, " pixels");
   cv::Mat img;
   try {
     const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
@@ -99,6 +118,7 @@ DepthImage ReadNpy(const std::string& path) {
   }
   if (nd != 2 && !(nd == 3 && dims[2] == 1)) throw fail("depth must have shape (H, W), got " + shape.substr(0, 32));
   const std::size_t n = static_cast<std::size_t>(dims[0]) * static_cast<std::size_t>(dims[1]);
+  if (n > kMaxDepthPixels) throw fail("depth image of " + std::to_string(n) + " pixels exceeds the limit of " + std::to_string(kMaxDepthPixels));
   const std::size_t es = kind == 2 ? 8 : (kind == 1 ? 4 : 2);
   const std::size_t data = hstart + hlen;
   if (n * es > b.size() - data) throw IoError(path, ": truncated .npy: ", n * es, " data bytes needed, ", b.size() - data, " present");
