@@ -246,10 +246,16 @@ void Inject(Cell& c, const Event& e, std::vector<Event>& pending, double now_s) 
 
 }  // namespace
 
-EpisodeResult RunFaultEpisode(const CampaignConfig& cfg, int index) {
+namespace {
+
+// One episode; the cell is handed to `keep` (when given) instead of being torn down here, so the
+// campaign can tear it down on another thread while the next episode runs (teardown joins the
+// simulators' and clients' threads: ~0.15 s, a third of an episode).
+EpisodeResult RunEpisode(const CampaignConfig& cfg, int index, std::unique_ptr<Cell>* keep) {
   EpisodeResult res;
   res.index = index;
   try {
+    const auto t_setup = Clock::now();
     std::unique_ptr<Cell> owned;
     RobotStatus built;
     for (int attempt = 0; attempt < 3; ++attempt) {  // a loaded machine may miss a connect budget
@@ -259,6 +265,7 @@ EpisodeResult RunFaultEpisode(const CampaignConfig& cfg, int index) {
       if (built) break;
     }
     Cell& cell = *owned;
+    res.setup_s = Since(t_setup);
     if (!built) {
       res.violation = "setup failed: " + built.error().ToString();
       return res;
@@ -315,7 +322,7 @@ EpisodeResult RunFaultEpisode(const CampaignConfig& cfg, int index) {
     bool rest = false;
     double rest_s = res.execute_s;
     while (res.violation.empty()) {
-      std::this_thread::sleep_for(Millis(20));
+      std::this_thread::sleep_for(Millis(5));  // > one physics step (4 ms): still q means no motion
       const ur::UrSimState st = cell.ur_sim->state();
       double dq = 0;
       for (int j = 0; j < 6; ++j) dq = std::max(dq, std::abs(st.q[j] - prev[j]));
@@ -343,18 +350,29 @@ EpisodeResult RunFaultEpisode(const CampaignConfig& cfg, int index) {
     }
     res.safe = rest && res.violation.empty();
     if (first_fault_s >= 0) res.time_to_safe_s = std::max(0.0, rest_s - first_fault_s);
+    if (keep) *keep = std::move(owned);
   } catch (const std::exception& e) {
     res.violation = std::string("exception: ") + e.what();
   }
   return res;
 }
 
+}  // namespace
+
+EpisodeResult RunFaultEpisode(const CampaignConfig& cfg, int index) { return RunEpisode(cfg, index, nullptr); }
+
 CampaignReport RunFaultCampaign(const CampaignConfig& cfg, const std::function<void(const EpisodeResult&)>& progress) {
   CampaignReport r;
   const auto t0 = Clock::now();
+  std::thread reaper;  // tears down the previous episode's cell while this one runs
   for (int i = 0; i < cfg.episodes; ++i) {
-    EpisodeResult e = RunFaultEpisode(cfg, i);
+    std::unique_ptr<Cell> cell;
+    EpisodeResult e = RunEpisode(cfg, i, &cell);
+    if (reaper.joinable()) reaper.join();
+    reaper = std::thread([c = std::move(cell)]() mutable { c.reset(); });
     ++r.episodes;
+    r.mean_setup_s += e.setup_s / cfg.episodes;
+    r.mean_execute_s += e.execute_s / cfg.episodes;
     for (FaultKind k : e.injected) ++r.injected[static_cast<size_t>(k)];
     if (e.safe) {
       ++r.safe;
@@ -367,6 +385,7 @@ CampaignReport RunFaultCampaign(const CampaignConfig& cfg, const std::function<v
     if (e.time_to_safe_s >= 0 && e.safe) r.time_to_safe_s.push_back(e.time_to_safe_s);
     if (progress) progress(e);
   }
+  if (reaper.joinable()) reaper.join();
   r.wall_s = Since(t0);
   if (!r.time_to_safe_s.empty()) {
     std::vector<double> t = r.time_to_safe_s;
@@ -382,7 +401,8 @@ CampaignReport RunFaultCampaign(const CampaignConfig& cfg, const std::function<v
 std::string CampaignReport::Summary() const {
   std::ostringstream o;
   char line[160];
-  std::snprintf(line, sizeof line, "fault campaign: %d episodes in %.1f s\n", episodes, wall_s);
+  std::snprintf(line, sizeof line, "fault campaign: %d episodes in %.1f s (per episode: setup %.3f s, pick %.3f s)\n",
+                episodes, wall_s, mean_setup_s, mean_execute_s);
   o << line;
   std::snprintf(line, sizeof line,
                 "  safe state reached: %d / %d (picks completed %d, aborted to a safe state %d, of which the "

@@ -91,9 +91,10 @@ struct CampaignConfig {
   uint64_t seed = 1;            ///< same seed, same fault schedule (timing of the reaction varies)
   int episodes = 100;           ///< episodes to run
   int max_faults = 3;           ///< faults per episode are drawn from 0..max_faults
-  double fault_window_s = 0.6;  ///< faults land uniformly in [0, window] after Execute starts [s]
+  double fault_window_s = 0.25; ///< faults land uniformly in [0, window] after Execute starts [s]
+                                ///< (a fault-free pick at speed_scale 200 takes ~0.23 s)
   double episode_bound_s = 20;  ///< an episode that has not reached a safe state by then fails [s]
-  double speed_scale = 40;      ///< simulated motions run this many times faster [-]
+  double speed_scale = 200;     ///< simulated motions run this many times faster [-]
 };
 
 struct EpisodeResult {
@@ -102,6 +103,7 @@ struct EpisodeResult {
   PickOutcome outcome;
   bool safe = false;            ///< ended at rest within the bound (the campaign's criterion)
   std::string violation;        ///< why not, when !safe
+  double setup_s = 0;           ///< simulators, links and clients up and connected [s]
   double execute_s = 0;         ///< Execute wall time [s]
   double time_to_safe_s = -1;   ///< first fault -> safe state [s]; -1 without an injected fault
 };
@@ -112,6 +114,7 @@ struct CampaignReport {
   std::vector<double> time_to_safe_s;               ///< episodes with at least one fault
   double worst_time_to_safe_s = 0, p99_time_to_safe_s = 0, median_time_to_safe_s = 0;
   double wall_s = 0;
+  double mean_setup_s = 0, mean_execute_s = 0;      ///< per episode [s]
   std::vector<EpisodeResult> failures;              ///< every episode with !safe
   std::string Summary() const;                      ///< the table `tongs fault-campaign` prints
 };

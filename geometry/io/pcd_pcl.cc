@@ -105,7 +105,10 @@ PcdHeader ParseHeader(const std::string& path, const std::string& bytes) {
       for (int k = 0; k < 7; ++k) {
         char* end = nullptr;
         h.viewpoint[k] = std::strtod(tok[static_cast<std::size_t>(k)].c_str(), &end);
-        if (end == tok[static_cast<std::size_t>(k)].c_str() || *end != '\0' || !std::isfinite(h.viewpoint[k]))
+        // Finite as a float too: the viewpoint is stored as Vec3f, and 1e300 would become inf
+        // (found by fuzz/, target pcd).
+        if (end == tok[static_cast<std::size_t>(k)].c_str() || *end != '\0' || !std::isfinite(h.viewpoint[k]) ||
+            !std::isfinite(static_cast<float>(h.viewpoint[k])))
           throw fail("bad VIEWPOINT value '" + tok[static_cast<std::size_t>(k)] + "'");
       }
       h.has_viewpoint = true;

@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <thread>
 
 #include "robot/net.h"
@@ -55,14 +57,18 @@ TEST(FaultProxy, RelaysAndInjects) {
 TEST(FaultCampaign, ScheduleIsSeededAndEpisodesEndSafe) {
   CampaignConfig c;
   c.seed = 1;
-  c.episodes = 60;
+  c.episodes = 40;  // ~0.3 s each; `tongs fault-campaign --episodes 5000` is the full campaign
+  if (const char* n = std::getenv("TONGS_FAULT_EPISODES")) c.episodes = std::atoi(n);  // local experiments
+  if (const char* v = std::getenv("TONGS_FAULT_SPEED")) c.speed_scale = std::atof(v);
+  if (const char* m = std::getenv("TONGS_FAULT_MAX")) c.max_faults = std::atoi(m);
   const CampaignReport r = RunFaultCampaign(c);
-  EXPECT_EQ(r.episodes, 60);
-  EXPECT_EQ(r.safe, 60) << r.Summary();
+  std::printf("%s", r.Summary().c_str());
+  EXPECT_EQ(r.episodes, c.episodes);
+  EXPECT_EQ(r.safe, c.episodes) << r.Summary();
   EXPECT_TRUE(r.failures.empty()) << r.Summary();
   uint64_t faults = 0;
   for (uint64_t n : r.injected) faults += n;
-  EXPECT_GT(faults, 30u) << r.Summary();  // ~1.5 per episode are drawn; most land during the pick
+  EXPECT_GT(faults, static_cast<uint64_t>(c.episodes / 2)) << r.Summary();  // ~1.5 per episode are drawn
   EXPECT_GT(r.succeeded, 0) << r.Summary();
   EXPECT_GT(r.aborted_safe, 0) << r.Summary();
   EXPECT_LE(r.worst_time_to_safe_s, c.episode_bound_s);
