@@ -383,6 +383,13 @@ CampaignReport RunFaultCampaign(const CampaignConfig& cfg, const std::function<v
       r.failures.push_back(e);
     }
     if (e.time_to_safe_s >= 0 && e.safe) r.time_to_safe_s.push_back(e.time_to_safe_s);
+    std::string key = "done";
+    if (!e.outcome.success) {
+      key = std::string(EnumName(kPickStageNames, e.outcome.stage)) + " " +
+            std::string(EnumName(kRobotErrorCodeNames, e.outcome.error.code));
+      if (!e.outcome.safe_state) key += " (unconfirmed)";
+    }
+    ++r.outcomes[key];
     if (progress) progress(e);
   }
   if (reaper.joinable()) reaper.join();
@@ -421,6 +428,14 @@ std::string CampaignReport::Summary() const {
                 "  time to safe state (%zu episodes with a fault): median %.3f s, p99 %.3f s, worst %.3f s\n",
                 time_to_safe_s.size(), median_time_to_safe_s, p99_time_to_safe_s, worst_time_to_safe_s);
   o << line;
+  std::vector<std::pair<int, std::string>> by_count;
+  for (const auto& [k, n] : outcomes) by_count.emplace_back(-n, k);
+  std::sort(by_count.begin(), by_count.end());
+  o << "  outcomes (stage, error):\n";
+  for (const auto& [n, k] : by_count) {
+    std::snprintf(line, sizeof line, "    %-44s %8d\n", k.c_str(), -n);
+    o << line;
+  }
   for (const auto& f : failures) {
     o << "  FAILED episode " << f.index << ": " << f.violation << " (" << f.outcome.Summary() << "; faults:";
     for (FaultKind k : f.injected) o << " " << EnumName(kFaultKindNames, k);

@@ -18,6 +18,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -116,6 +117,9 @@ struct CampaignReport {
   double wall_s = 0;
   double mean_setup_s = 0, mean_execute_s = 0;      ///< per episode [s]
   std::vector<EpisodeResult> failures;              ///< every episode with !safe
+  /// Episodes per outcome: "done", or "<stage> <error code>" with " (unconfirmed)" when the
+  /// executor could not confirm its safe state (Stop or Halt failed on a still-faulty link).
+  std::map<std::string, int> outcomes;
   std::string Summary() const;                      ///< the table `tongs fault-campaign` prints
 };
 

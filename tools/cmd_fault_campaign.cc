@@ -48,6 +48,7 @@ Command RegisterFaultCampaign(CLI::App& root, CommonFlags& f) {
                                   {"executor_unconfirmed", r.executor_unconfirmed},
                                   {"failed", r.failures.size()},
                                   {"faults_injected", by_kind},
+                                  {"outcomes", r.outcomes},
                                   {"episodes_with_fault", r.time_to_safe_s.size()},
                                   {"time_to_safe_s", {{"median", r.median_time_to_safe_s},
                                                       {"p99", r.p99_time_to_safe_s},

@@ -187,7 +187,12 @@ int64_t GetInt(const Recipe& r, std::string_view v, int i) {
     case ValueType::kUint32: return rd.U32();
     case ValueType::kInt32: return rd.I32();
     case ValueType::kUint64: return static_cast<int64_t>(rd.U64());
-    case ValueType::kDouble: return static_cast<int64_t>(rd.F64());
+    case ValueType::kDouble: {
+      // The controller names the types: a DOUBLE where Ur5Arm expects an INT32 (robot_mode...)
+      // can carry NaN or 1e300, whose cast to int64 is undefined (found by fuzz/, target rtde).
+      const double d = rd.F64();
+      return d > -9.2e18 && d < 9.2e18 ? static_cast<int64_t>(d) : 0;
+    }
     default: return 0;
   }
 }
