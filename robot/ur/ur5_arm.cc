@@ -240,9 +240,13 @@ RobotStatus Ur5Arm::Stop(Millis timeout) {
     if (!st) return MakeRobotError(RobotErrorCode::kConnection, "stop: neither the secondary interface nor the Dashboard answered: ", st.error().message);
     sent = true;
   }
-  // Confirm over RTDE when it is up: no program running.
+  // Confirm over RTDE when it is up: no program running, in a package that arrived after the
+  // stop was sent. The cached package may predate it (after a reconnect it is the last one of the
+  // dropped stream): a moveL sent just before a drop then looked "not running" yet, Stop returned
+  // success, and the motion ran afterwards (fault campaign, seed 1, episodes 347 and 2381).
   if (!rtde_->connected()) (void)rtde_->Connect(Left(deadline));
   uint64_t seq = 0;
+  if (auto cached = rtde_->WaitNewer(0, Millis(0))) seq = cached->sequence;
   auto resend_at = Clock::now() + Millis(1000);
   while (rtde_->connected() && Clock::now() < deadline) {
     auto s = rtde_->WaitNewer(seq, std::min(Left(deadline), Millis(200)));

@@ -77,5 +77,23 @@ TEST(FaultCampaign, ScheduleIsSeededAndEpisodesEndSafe) {
   EXPECT_TRUE(a.safe && b.safe) << a.violation << " / " << b.violation;
 }
 
+
+// Replays one episode of the seed-1 schedule (TONGS_FAULT_ONLY=index, TONGS_FAULT_REPEAT=n) to
+// investigate a campaign failure; skipped otherwise.
+TEST(FaultCampaign, ReplayOneEpisode) {
+  const char* only = std::getenv("TONGS_FAULT_ONLY");
+  if (!only) GTEST_SKIP() << "set TONGS_FAULT_ONLY=episode";
+  CampaignConfig c;
+  const int repeat = std::getenv("TONGS_FAULT_REPEAT") ? std::atoi(std::getenv("TONGS_FAULT_REPEAT")) : 1;
+  int unsafe = 0;
+  for (int k = 0; k < repeat; ++k) {
+    const EpisodeResult e = RunFaultEpisode(c, std::atoi(only));
+    std::printf("episode %d: safe %d %s | %s | execute %.3f s\n", e.index, e.safe, e.violation.c_str(),
+                e.outcome.Summary().c_str(), e.execute_s);
+    unsafe += !e.safe;
+  }
+  EXPECT_EQ(unsafe, 0);
+}
+
 }  // namespace
 }  // namespace tongs::robot
