@@ -11,7 +11,7 @@ list(REMOVE_ITEM TONGS_FUZZ_SRC ${CMAKE_CURRENT_SOURCE_DIR}/driver.cc)
 add_library(tongs_fuzz STATIC ${TONGS_FUZZ_SRC})
 add_library(tongs::fuzz ALIAS tongs_fuzz)
 target_include_directories(tongs_fuzz PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(tongs_fuzz PUBLIC tongs::geometry tongs::engine tongs::nn tongs::robot)
+target_link_libraries(tongs_fuzz PUBLIC tongs::geometry tongs::engine tongs::nn tongs::robot tongs::sim)
 tongs_set_target_properties(tongs_fuzz)
 
 if(TONGS_FUZZ)
@@ -25,7 +25,7 @@ if(TONGS_FUZZ)
                               PROPERTIES COMPILE_OPTIONS -mavx)
   set(TONGS_FUZZ_TARGETS
     pcd:FuzzPcd ply:FuzzPly depth_png:FuzzDepthPng depth_npy:FuzzDepthNpy config_yaml:FuzzConfigYaml
-    weights:FuzzWeights grasp_json:FuzzGraspJson rtde:FuzzRtde dashboard:FuzzDashboard
+    weights:FuzzWeights grasp_json:FuzzGraspJson eval_record:FuzzEvalRecord rtde:FuzzRtde dashboard:FuzzDashboard
     primary:FuzzPrimary modbus:FuzzModbus)
   add_custom_target(fuzz_all)
   add_executable(fuzz_seed_tool tools/seed_tool.cc)  # seeds from the product's own encoders

@@ -12,7 +12,7 @@
 namespace tongs::fuzz {
 
 namespace {
-constexpr std::array<Target, 11> kTargets{{
+constexpr std::array<Target, 12> kTargets{{
     {"pcd", FuzzPcd},
     {"ply", FuzzPly},
     {"depth_png", FuzzDepthPng},
@@ -20,6 +20,7 @@ constexpr std::array<Target, 11> kTargets{{
     {"config_yaml", FuzzConfigYaml},
     {"weights", FuzzWeights},
     {"grasp_json", FuzzGraspJson},
+    {"eval_record", FuzzEvalRecord},
     {"rtde", FuzzRtde},
     {"dashboard", FuzzDashboard},
     {"primary", FuzzPrimary},

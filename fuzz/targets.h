@@ -33,6 +33,7 @@ bool FuzzDepthNpy(const uint8_t* data, size_t size);  ///< bytes = a depth .npy,
 bool FuzzConfigYaml(const uint8_t* data, size_t size);  ///< engine ParseConfig + dump round trip
 bool FuzzWeights(const uint8_t* data, size_t size);     ///< nn ParseWeights (LoadWeightFile's parser)
 bool FuzzGraspJson(const uint8_t* data, size_t size);   ///< robot ParseGraspsJson (`tongs pick --grasp-json`)
+bool FuzzEvalRecord(const uint8_t* data, size_t size);  ///< sim eval records: attempts/rounds JSONL, run config
 // Robot peers: bytes = what the controller / gripper sends, played by a loopback peer to the
 // real client classes (RtdeClient, DashboardClient, RobotiqGripper over libmodbus) or, for the
 // primary/secondary stream, framed as ScriptClient frames it and given to primary::ParsePackage.

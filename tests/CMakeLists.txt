@@ -4,7 +4,7 @@ include(GoogleTest)
 get_filename_component(TONGS_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
 
 function(tongs_add_test_suite lib)
-  cmake_parse_arguments(ARG "" "" "DEPS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/*.cc)
   if(NOT srcs)
     return()
@@ -15,9 +15,10 @@ function(tongs_add_test_suite lib)
   target_compile_definitions(tongs_${lib}_tests PRIVATE
     TONGS_SHARED_DIR="${TONGS_SHARED_DIR}" TONGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   tongs_set_target_properties(tongs_${lib}_tests)
-  # gtest_discover_tests flattens list-valued properties: escape the ';' between labels.
-  set(labels ${lib} ${ARG_LABELS})
-  string(REPLACE ";" "\\;" labels "${labels}")
+  # One label per suite, the library's name: gtest_discover_tests (CMake 3.25) writes list-valued
+  # properties unquoted into its generated script, so a second label would become a property name.
+  # The tsan test preset selects the suites by these names.
+  set(labels ${lib})
   gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 120
     PROPERTIES LABELS "${labels}" ENVIRONMENT "TONGS_SHARED_DIR=${TONGS_SHARED_DIR}")
 endfunction()
@@ -26,7 +27,7 @@ tongs_add_test_suite(geometry DEPS TBB::tbb)
 tongs_add_test_suite(kernels DEPS TBB::tbb embree)
 tongs_add_test_suite(nn DEPS hwy::hwy)
 tongs_add_test_suite(engine DEPS tongs::sim yaml-cpp)
-tongs_add_test_suite(robot LABELS tsan)
+tongs_add_test_suite(robot)  # std::thread code: the tsan preset runs it
 tongs_add_test_suite(sim DEPS mujoco::mujoco embree)
 tongs_add_test_suite(fuzz)  # replays fuzz/regressions/ through the fuzz check functions
 add_subdirectory(python)

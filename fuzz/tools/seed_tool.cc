@@ -13,6 +13,7 @@
 #include "nn/lenet.h"
 #include "robot/robotiq/robotiq_protocol.h"
 #include "robot/ur/ur_protocol.h"
+#include "sim/eval.h"
 
 namespace {
 
@@ -69,6 +70,31 @@ void Grasps() {
       R"([{"position_m": [0.4, 0.0, 0.1], "approach": [0,0,-1], "binormal": [0,1,0], "axis": [1,0,0], "width_m": 0.05}])");
   Put("grasp_json", "two.json",
       R"({"grasps": [{"position_m": [0.1,0.2,0.3], "approach": [1,0,0], "binormal": [0,1,0], "axis": [0,0,1]}, {"T_base_grasp": [[0,-1,0,0],[1,0,0,0],[0,0,1,0],[0,0,0,1]]}]})");
+}
+
+// An attempt and a round record as `tongs eval` writes them, and a run config.
+void EvalRecords() {
+  tongs::AttemptRecord a;
+  a.protocol = "clutter";
+  a.variant = "improved";
+  a.objects = {{"box_0", "procedural:box:0.0500,0.0300,0.0400", 1.0, tongs::Isometry3::Identity()}};
+  a.camera = tongs::MakeCamera(tongs::EvalConfigFor(tongs::Protocol::kClutter).camera);
+  a.outcome = tongs::TrialOutcome::kSuccess;
+  a.held = {0};
+  a.reason = "holding object 0 (box_0)";
+  tongs::RunRecords run;
+  run.attempts = {a, a};
+  run.attempts[1].attempt = 1;
+  tongs::RoundRecord r;
+  r.protocol = "clutter";
+  r.variant = "improved";
+  r.objects = 1;
+  r.attempts = r.successes = r.removed = 1;
+  run.rounds = {r};
+  Put("eval_record", "attempts.jsonl", tongs::AttemptsJsonl(run));
+  Put("eval_record", "rounds.jsonl", tongs::RoundsJsonl(run));
+  Put("eval_record", "config_clutter.json", tongs::EvalConfigJson(tongs::EvalConfigFor(tongs::Protocol::kClutter)));
+  Put("eval_record", "config_vgn.json", tongs::EvalConfigJson(tongs::EvalConfigFor(tongs::Protocol::kVgnPile)));
 }
 
 std::string RtdeHandshake(int protocol, int major, const std::string& out_types, const std::string& in_types) {
@@ -175,6 +201,7 @@ int main(int argc, char** argv) {
   Configs();
   Weights();
   Grasps();
+  EvalRecords();
   Rtde();
   Dashboard();
   Primary();

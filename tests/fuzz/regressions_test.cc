@@ -13,6 +13,7 @@
 #include "fuzz/targets.h"
 #include "geometry/io/cloud_io.h"
 #include "robot/ur/ur_protocol.h"
+#include "sim/eval.h"
 
 namespace tongs::fuzz {
 namespace {
@@ -113,6 +114,15 @@ TEST(FuzzTargets, WellFormedConfigAndGraspsPass) {
   Check("config_yaml", "{}");
   Check("grasp_json", R"({"grasps": [{"T_base_grasp": [[1,0,0,0.4],[0,1,0,0],[0,0,1,0.1],[0,0,0,1]], "width_m": 0.03}]})");
   Check("grasp_json", R"([{"position_m": [0.4, 0, 0.1], "approach": [0,0,-1], "binormal": [0,1,0], "axis": [1,0,0]}])");
+  // Eval records as tongs eval writes them, and its run config.
+  RunRecords run;
+  run.attempts.resize(1);
+  run.attempts[0].variant = "gpd";
+  run.attempts[0].objects = {{"box_0", "procedural:box:0.05,0.03,0.04", 1.0, Isometry3::Identity()}};
+  Check("eval_record", AttemptsJsonl(run));
+  run.rounds.resize(2);
+  Check("eval_record", RoundsJsonl(run));
+  Check("eval_record", EvalConfigJson(EvalConfigFor(Protocol::kVgnPacked)));
 }
 
 TEST(FuzzTargets, WellFormedRobotStreamsPass) {
