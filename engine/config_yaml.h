@@ -71,11 +71,10 @@ class YamlReader {
     if (!node_ || node_.IsNull() || !node_[name]) return;
     const std::string path = Join(name);
     const std::string s = ScalarOf(node_[name], path);
-    for (const auto& e : table)
-      if (e.name == s) {
-        field = e.value;
-        return;
-      }
+    if (const E* v = EnumFromName(table, s)) {
+      field = *v;
+      return;
+    }
     std::string choices;
     for (const auto& e : table) {
       if (!choices.empty()) choices.push_back('|');

@@ -33,4 +33,12 @@ constexpr std::string_view EnumName(const EnumEntry<E> (&table)[N], E v) {
   return "?";
 }
 
+/// The value named `name` in a table, or nullptr when no entry has that name.
+template <class E, std::size_t N>
+constexpr const E* EnumFromName(const EnumEntry<E> (&table)[N], std::string_view name) {
+  for (const auto& e : table)
+    if (e.name == name) return &e.value;
+  return nullptr;
+}
+
 }  // namespace tongs

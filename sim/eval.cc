@@ -139,21 +139,16 @@ PlannerConfig VariantConfig(std::string_view spec) {
   const PlannerConfig on = PlannerConfig::ForMode(Mode::kImproved), off = PlannerConfig::ForMode(Mode::kGpd);
   while (pos != std::string_view::npos) {
     const bool enable = spec[pos] == '+';
-    const std::size_t next = spec.find_first_of("+-", pos + 1);
     // Feature names contain '-' (plane-check): extend the token while it is a prefix of one.
-    std::size_t end = next;
+    std::size_t end = spec.find_first_of("+-", pos + 1);
     std::string_view token = spec.substr(pos + 1, end == std::string_view::npos ? end : end - pos - 1);
     while (end != std::string_view::npos && token == "plane") {
       end = spec.find_first_of("+-", end + 1);
       token = spec.substr(pos + 1, end == std::string_view::npos ? end : end - pos - 1);
     }
-    bool found = false;
-    for (const auto& e : kFeatureNames)
-      if (e.name == token) {
-        ApplyFeature(e.value, enable ? on : off, cfg);
-        found = true;
-      }
-    if (!found) throw InvalidInput("variant '", spec, "': unknown feature '", token, "' (features: ", FeatureList(), ")");
+    const Feature* feature = EnumFromName(kFeatureNames, token);
+    if (!feature) throw InvalidInput("variant '", spec, "': unknown feature '", token, "' (features: ", FeatureList(), ")");
+    ApplyFeature(*feature, enable ? on : off, cfg);
     pos = end;
   }
   return cfg;

@@ -14,6 +14,10 @@ namespace {
 
 using Json = nlohmann::ordered_json;
 
+// GPD's antipodal label as the records and the CSV spell it.
+constexpr EnumEntry<AntipodalLabel> kAnalyticLabelNames[] = {
+    {"none", AntipodalLabel::kNone}, {"half", AntipodalLabel::kHalf}, {"full", AntipodalLabel::kFull}};
+
 // VisitFields <-> JSON: the same traversal writes and reads every config struct.
 struct JsonOut {
   Json& j;
@@ -57,12 +61,9 @@ struct JsonIn {
   void Enum(const char* name, E& field, const EnumEntry<E> (&table)[N]) {
     if (!j.contains(name)) return;
     const std::string s = j.at(name).is_string() ? j.at(name).get<std::string>() : std::string();
-    for (const auto& e : table)
-      if (e.name == s) {
-        field = e.value;
-        return;
-      }
-    throw InvalidInput(path, name, " has an unknown value '", s, "'");
+    const E* v = EnumFromName(table, s);
+    if (!v) throw InvalidInput(path, name, " has an unknown value '", s, "'");
+    field = *v;
   }
 };
 
@@ -143,9 +144,7 @@ Json AttemptToJson(const AttemptRecord& r) {
                       {"reason", r.reason},
                       {"held", r.held},
                       {"collided_with", r.collided_with},
-                      {"analytic_label", r.analytic == AntipodalLabel::kFull   ? "full"
-                                         : r.analytic == AntipodalLabel::kHalf ? "half"
-                                                                               : "none"},
+                      {"analytic_label", std::string(EnumName(kAnalyticLabelNames, r.analytic))},
                       {"analytic_collides", r.analytic_collides}};
   j["timing"] = Json{{"plan_ms", r.plan_ms}, {"trial_ms", r.trial_ms}};
   return j;
@@ -184,18 +183,16 @@ AttemptRecord AttemptFromJson(const Json& j, const std::string& where) {
     r.grasp.flags = g.at("flags").get<uint8_t>();
     const Json& o = j.at("outcome");
     const std::string result = o.at("result").get<std::string>();
-    bool known = false;
-    for (const auto& e : kTrialOutcomeNames)
-      if (e.name == result) {
-        r.outcome = e.value;
-        known = true;
-      }
-    TONGS_CHECK(known, where, ": unknown outcome '", result, "'");
+    const TrialOutcome* outcome = EnumFromName(kTrialOutcomeNames, result);
+    TONGS_CHECK(outcome, where, ": unknown outcome '", result, "'");
+    r.outcome = *outcome;
     r.reason = o.at("reason").get<std::string>();
     r.held = o.at("held").get<std::vector<int>>();
     r.collided_with = o.at("collided_with").get<int>();
     const std::string label = o.at("analytic_label").get<std::string>();
-    r.analytic = label == "full" ? AntipodalLabel::kFull : label == "half" ? AntipodalLabel::kHalf : AntipodalLabel::kNone;
+    const AntipodalLabel* analytic = EnumFromName(kAnalyticLabelNames, label);
+    TONGS_CHECK(analytic, where, ": unknown analytic_label '", label, "'");
+    r.analytic = *analytic;
     r.analytic_collides = o.at("analytic_collides").get<bool>();
     if (j.contains("timing")) {
       r.plan_ms = j["timing"].value("plan_ms", 0.0);
@@ -228,13 +225,9 @@ RoundRecord RoundFromJson(const Json& j, const std::string& where) {
     r.removed = j.at("removed").get<int>();
     r.fell_out = j.at("fell_out").get<int>();
     const std::string end = j.at("end").get<std::string>();
-    bool known = false;
-    for (const auto& e : kRoundEndNames)
-      if (e.name == end) {
-        r.end = e.value;
-        known = true;
-      }
-    TONGS_CHECK(known, where, ": unknown round end '", end, "'");
+    const RoundEnd* e = EnumFromName(kRoundEndNames, end);
+    TONGS_CHECK(e, where, ": unknown round end '", end, "'");
+    r.end = *e;
   } catch (const nlohmann::json::exception& e) {
     throw InvalidInput(where, ": malformed round record (", e.what(), ")");
   }
@@ -327,7 +320,7 @@ std::string AttemptsCsv(const RunRecords& run) {
     o << a.protocol << ',' << a.variant << ',' << a.round << ',' << a.attempt << ',' << a.objects.size() << ','
       << a.cloud_points << ',' << EnumName(kTrialOutcomeNames, a.outcome) << ',' << (a.success() ? 1 : 0) << ",\""
       << held << "\"," << a.collided_with << ','
-      << (a.analytic == AntipodalLabel::kFull ? "full" : a.analytic == AntipodalLabel::kHalf ? "half" : "none") << ','
+      << EnumName(kAnalyticLabelNames, a.analytic) << ','
       << (a.analytic_collides ? 1 : 0) << ',' << a.grasp.score << ',' << a.grasp.score_cnn << ','
       << a.grasp.score_cluster << ',' << a.grasp.width_m << ',' << a.grasp.depth_m << ',' << p.x() << ',' << p.y()
       << ',' << p.z() << ',' << ap.x() << ',' << ap.y() << ',' << ap.z() << ',' << a.plan_ms << ',' << a.trial_ms

@@ -684,24 +684,20 @@ TrialResult RunTrial(const Scene& scene, const HandGeometry& hand, const TrialGr
   AnalyticLabel(scene, near_grasp, hand, grasp, config, r);
 
   const auto solid = Shrunk(boxes, config.collision_tolerance_m);
-  const int pre = BoxesCollide(scene, table, near, rs, solid, T_pre);
-  if (pre != -2) {
-    r.outcome = TrialOutcome::kCollisionPregrasp;
-    r.collided_with = pre;
+  // A collision rejects the grasp before any physics: the hand never closed.
+  auto rejected = [&](TrialOutcome outcome, int with, const char* pose) {
+    r.outcome = outcome;
+    r.collided_with = with;
     r.final_width_m = hand.max_aperture_m();
-    r.reason = "hand at the pre-grasp pose intersects " + ObjectName(scene, pre);
+    r.reason = std::string("hand at the ") + pose + " pose intersects " + ObjectName(scene, with);
     return r;
-  }
+  };
+  const int pre = BoxesCollide(scene, table, near, rs, solid, T_pre);
+  if (pre != -2) return rejected(TrialOutcome::kCollisionPregrasp, pre, "pre-grasp");
   bool approach_free = true;
   if (config.style == TrialStyle::kTongs) {
     const int at = BoxesCollide(scene, table, near, rs, solid, T_grasp);
-    if (at != -2) {
-      r.outcome = TrialOutcome::kCollisionGrasp;
-      r.collided_with = at;
-      r.final_width_m = hand.max_aperture_m();
-      r.reason = "hand at the grasp pose intersects " + ObjectName(scene, at);
-      return r;
-    }
+    if (at != -2) return rejected(TrialOutcome::kCollisionGrasp, at, "grasp");
     approach_free = BoxesCollide(scene, table, near, rs, Shrunk(swept, config.collision_tolerance_m), T_grasp) == -2;
   } else {
     approach_free = false;  // VGN: move in 2 mm steps and stop at the first contact

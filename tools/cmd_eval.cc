@@ -132,12 +132,9 @@ void PrintSummary(const EvalConfig& cfg, const RunRecords& run, const std::strin
 }
 
 int RunEvalCommand(const CommonFlags& f, const EvalFlags& e) {
-  Protocol protocol = Protocol::kClutter;
-  bool known = false;
-  for (const auto& p : kProtocolNames)
-    if (p.name == e.protocol) protocol = p.value, known = true;
-  if (!known) throw InvalidInput("--protocol must be isolated, clutter, vgn-pile or vgn-packed, got '", e.protocol, "'");
-  EvalConfig cfg = EvalConfigFor(protocol);
+  const Protocol* protocol = EnumFromName(kProtocolNames, e.protocol);
+  if (!protocol) throw InvalidInput("--protocol must be isolated, clutter, vgn-pile or vgn-packed, got '", e.protocol, "'");
+  EvalConfig cfg = EvalConfigFor(*protocol);
   if (!e.eval_config.empty()) config::ReadYaml(ReadText(e.eval_config), cfg, e.eval_config);
   if (!f.config.empty()) cfg.gripper = LoadConfigFile(f.config).candidates.gripper;
   if (e.rounds) cfg.rounds = *e.rounds;
@@ -176,8 +173,7 @@ int RunEvalCommand(const CommonFlags& f, const EvalFlags& e) {
   opt.shard_index = k;
   opt.shard_count = n;
   opt.model_path = e.model;
-  for (const auto& p : kPrecisionNames)
-    if (p.name == e.precision) opt.precision = p.value;
+  if (const Precision* p = EnumFromName(kPrecisionNames, e.precision)) opt.precision = *p;  // CLI11 checked the name
   if (!e.no_pictures)
     opt.on_attempt = [&](const AttemptRecord& a, const Cloud& cloud, const std::vector<Grasp>&) {
       if (a.success()) return;
