@@ -41,7 +41,11 @@ inline constexpr EnumEntry<Mode> kModeNames[] = {{"gpd", Mode::kGpd}, {"improved
 struct ModelConfig {
   std::string path;                      ///< tongs weight file (.tnn); empty: the embedded default model
   std::string gpd_params_dir;            ///< alternatively GPD's params directory (8 .bin files)
-  Precision precision = Precision::kFp32;  ///< scoring arithmetic (fp32 is the reference)
+  /// Scoring arithmetic. int8_full (AVX-512 VNNI, ~3x fp32's images/s) ranks real candidates like
+  /// the fp32 reference (tests/engine/precision_agreement_test.cc, nn/README.md): the default.
+  /// Integer sums are exact, so results are also bit-identical on every SIMD target. fp32 is the
+  /// reference (GPD conformance); choose it on a CPU without VNNI, where int8 runs a portable loop.
+  Precision precision = Precision::kInt8Full;
   template <class V>
   void VisitFields(V& v) {
     v("path", path);

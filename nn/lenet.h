@@ -88,7 +88,7 @@ void SaveWeightFile(const LeNetWeights& weights, const std::string& path);
 std::vector<uint8_t> SerializeWeights(const LeNetWeights& weights);
 LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name);
 
-/// kFp32: the reference precision and the default. kInt8: conv1 + conv2 in int8, ip1/ip2 fp32.
+/// kFp32: the reference precision (the nn/ API default; the Planner defaults to kInt8Full). kInt8: conv1 + conv2 in int8, ip1/ip2 fp32.
 /// kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
 enum class Precision { kFp32, kInt8, kInt8Full };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
@@ -97,8 +97,8 @@ inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::k
 
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
 struct LeNetConfig {
-  /// fp32 is the reference and default; int8 / int8_full cost up to 1.9 % / 4.7 % score error on
-  /// GPD's conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput.
+  /// fp32 is the reference; int8 / int8_full cost up to 1.9 % / 4.7 % score error on GPD's
+  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput.
   Precision precision = Precision::kFp32;
 
   template <class V>
