@@ -1,6 +1,7 @@
 #include "engine/planner.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -132,12 +133,31 @@ LeNet LoadModel(const ModelConfig& m) {
 }
 
 constexpr std::size_t kChunkSamples = 64;   ///< samples per candidate chunk under a deadline
-constexpr std::size_t kChunkImages = 256;   ///< images per encode+score chunk
+constexpr std::size_t kChunkImages = 256;   ///< images per encode+score chunk (the image buffer)
+constexpr std::size_t kFirstChunkImages = 32;  ///< first chunk under a deadline: measures the rate
+constexpr std::size_t kMinChunkImages = 16;    ///< smallest chunk under a deadline
+constexpr std::size_t kExtraChunk = 16;        ///< generated candidates per chunk under a deadline
+
+// Images of the next chunk under a deadline: as many as the rate of the chunks so far says fit
+// in the time left, so that a chunk rarely runs far past the deadline.
+std::size_t ChunkForDeadline(const Deadline& dl, std::size_t done, double spent_ms) {
+  if (dl.never()) return kChunkImages;
+  if (done == 0 || spent_ms <= 0) return kFirstChunkImages;
+  const double fit = dl.RemainingMs() * static_cast<double>(done) / spent_ms;
+  return std::clamp<std::size_t>(fit > 0 ? static_cast<std::size_t>(fit) : 0, kMinChunkImages, kChunkImages);
+}
 
 }  // namespace
 
 struct Planner::Workspace final : NeighbourScorer {
   explicit Workspace(const PlannerConfig& c);
+
+  // Scratch of one candidate re-check (Recheck).
+  struct RecheckScratch {
+    std::vector<uint32_t> hand_idx;
+    std::vector<float> col[4], slab[3], sx, sy, scx, label[6];  // neighbourhood dx dy dz + crop scratch; slab xyz
+    std::vector<uint32_t> scidx, slab_idx;
+  };
 
   void LoadInput(const Observation& obs);
   void Candidates(const Deadline& deadline, Result& r);
@@ -148,7 +168,7 @@ struct Planner::Workspace final : NeighbourScorer {
   // grid search's kernel (their finger placement and approach depth are decided anew for the
   // perturbed frame), then encoded and scored like the originals.
   void CheckAndScore(CandidateBatch& x) override;
-  bool Recheck(CandidateBatch& x, std::size_t i);
+  bool Recheck(CandidateBatch& x, std::size_t i, RecheckScratch& s);
 
   PlannerConfig cfg;
   Executor exec;
@@ -166,14 +186,15 @@ struct Planner::Workspace final : NeighbourScorer {
   LeNetWorkspace nn_ws;
   SelectionWorkspace sel_ws;
   Csr nbr, extra_nbr;
-  // Re-check scratch (one candidate at a time, serial: the extras are few).
-  std::vector<uint32_t> hand_idx;
-  std::vector<float> col[4], slab[3], sx, sy, scx, label[6];  // neighbourhood dx dy dz + crop scratch; slab xyz
-  std::vector<uint32_t> scidx, slab_idx;
+  // Neighbour-list rows as (d2, index) keys, filled in parallel and then joined into a Csr; their
+  // capacities persist (no thread-local scratch, whose growth would depend on TBB's scheduling).
+  std::vector<std::vector<uint64_t>> rows;
+  std::vector<RecheckScratch> recheck;  // one per parallel chunk of generated candidates
   HandSearchParams hand_params;
   SupportPlane plane;
   Vec3f viewpoint = Vec3f::Zero();
-  Deadline deadline = Deadline::Never();
+  Deadline deadline = Deadline::Never();  ///< of the current plan() call (CheckAndScore stops at it)
+  bool extras_cut = false;                 ///< CheckAndScore left generated candidates unscored
   Result result;
 };
 
@@ -206,6 +227,9 @@ Planner::Workspace::Workspace(const PlannerConfig& c)
   nbr.indices.reserve(max_samples * 4096);
   extra_nbr.offsets.reserve(max_extra + 1);
   extra_nbr.indices.reserve(max_extra * 4096);
+  rows.resize(std::max(max_samples, std::min(max_extra, kChunkImages)));
+  for (auto& row : rows) row.reserve(4096);
+  recheck.resize(static_cast<std::size_t>(std::max(1, exec.threads())));
   hand_params = MakeHandSearchParams(cfg.candidates.gripper, cfg.candidates.grid, cfg.candidates.collision,
                                      cfg.candidates.antipodal);
   result.grasps.reserve(static_cast<std::size_t>(cfg.selection.num_output));
@@ -286,22 +310,43 @@ void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_
   // Row j: the image neighbourhood (GPD SPEC (c): 0.10 m, nearest first) of sample j, or of
   // candidate j for generated candidates, whose sample points moved. Only rows of candidates in
   // [begin, end) are filled; the others stay empty.
+  // The searches (a sort of a few thousand points each) run in parallel into per-row buffers,
+  // joined in row order afterwards: the lists do not depend on the thread count.
   const float radius = static_cast<float>(cfg.image_neighbourhood_m);
-  const std::size_t rows = per_candidate ? b.size : samples.size();
-  out.Clear();
-  std::size_t next = begin;
-  for (std::size_t row = 0; row < rows; ++row) {
-    bool used = false;
-    Vec3f s;
-    if (per_candidate) {
-      used = row >= begin && row < end;
-      if (used) s = {b.sx[row], b.sy[row], b.sz[row]};
-    } else {
-      while (next < end && b.sample_index[next] < row) ++next;
-      used = next < end && b.sample_index[next] == row;
-      if (used) s = {b.sx[next], b.sy[next], b.sz[next]};
+  const std::size_t n_rows = per_candidate ? b.size : samples.size();
+  const std::size_t first = per_candidate ? begin : (begin < end ? b.sample_index[begin] : 0);
+  const std::size_t last = per_candidate ? end : (begin < end ? b.sample_index[end - 1] + std::size_t{1} : 0);
+  TONGS_CHECK(last - first <= rows.size(), "planner: ", last - first, " neighbour rows > workspace ", rows.size());
+  // Row of candidate i (by sample for originals), and the candidate whose sample point a row uses.
+  auto row_of = [&](std::size_t i) { return per_candidate ? i : std::size_t{b.sample_index[i]}; };
+  exec.ForEach(last - first, 1, [&](std::size_t rb, std::size_t re) {
+    for (std::size_t r = rb; r < re; ++r) {
+      std::vector<uint64_t>& row = rows[r];
+      row.clear();
+      const std::size_t want = first + r;
+      // Originals: the first candidate of sample `want` in [begin, end), if any (candidates are
+      // ordered by sample); per candidate: the candidate itself.
+      std::size_t i = per_candidate ? want : std::size_t{end};
+      if (!per_candidate) {
+        const auto* lo = std::lower_bound(b.sample_index.data() + begin, b.sample_index.data() + end,
+                                          static_cast<uint32_t>(want));
+        i = static_cast<std::size_t>(lo - b.sample_index.data());
+      }
+      if (i < end && row_of(i) == want) {
+        // Nearest first, ties by index (GPD SPEC (c)): the key's integer order is (d2, index) order,
+        // since the bit pattern of a non-negative float is monotonic in its value.
+        pre.index.ForEachInRadius(Vec3f(b.sx[i], b.sy[i], b.sz[i]), radius, [&](uint32_t j, float d2) {
+          row.push_back(static_cast<uint64_t>(std::bit_cast<uint32_t>(d2)) << 32 | j);
+        });
+        std::sort(row.begin(), row.end());
+      }
     }
-    if (used) pre.index.RadiusSearch(s, radius, out.indices, /*sort_by_distance=*/true);
+  });
+  out.Clear();
+  for (std::size_t r = 0; r < n_rows; ++r) {
+    if (r >= first && r < last) {
+      for (const uint64_t key : rows[r - first]) out.indices.push_back(static_cast<uint32_t>(key));
+    }
     out.Close();
   }
 }
@@ -332,33 +377,35 @@ void Planner::Workspace::EncodeAndScore(CandidateBatch& b, std::size_t begin, st
   std::memcpy(b.score.data() + begin, scores.data(), n * sizeof(float));
 }
 
-bool Planner::Workspace::Recheck(CandidateBatch& x, std::size_t i) {
+bool Planner::Workspace::Recheck(CandidateBatch& x, std::size_t i, RecheckScratch& w) {
   const HandSearchParams& hp = hand_params;
   const Vec3f s(x.sx[i], x.sy[i], x.sz[i]);
   Mat3 R = x.rotation(i);
   // §3.2.3 holds for generated candidates too: none may approach from below.
   if (cfg.candidates.projection.enabled && plane.valid && ApproachesFromBelow(R, plane.normal_up.cast<double>()))
     return false;
-  hand_idx.clear();
-  pre.index.RadiusSearch(s, hp.reach_m, hand_idx);
-  const std::size_t n = hand_idx.size(), cap = PadToBlock(n) + kSimdPad;
-  for (auto* v : {&col[0], &col[1], &col[2], &col[3], &slab[0], &slab[1], &slab[2], &sx, &sy, &scx, &label[0],
-                  &label[1], &label[2], &label[3], &label[4], &label[5]})
+  w.hand_idx.clear();
+  pre.index.RadiusSearch(s, hp.reach_m, w.hand_idx);
+  const std::size_t n = w.hand_idx.size(), cap = PadToBlock(n) + kSimdPad;
+  for (auto* v : {&w.col[0], &w.col[1], &w.col[2], &w.col[3], &w.slab[0], &w.slab[1], &w.slab[2], &w.sx, &w.sy,
+                  &w.scx, &w.label[0], &w.label[1], &w.label[2], &w.label[3], &w.label[4], &w.label[5]})
     if (v->size() < cap) v->resize(cap);
-  if (scidx.size() < cap) scidx.resize(cap), slab_idx.resize(cap);
+  if (w.scidx.size() < cap) w.scidx.resize(cap), w.slab_idx.resize(cap);
   for (std::size_t q = 0; q < n; ++q) {
-    const uint32_t j = hand_idx[q];
-    col[0][q] = cloud.x[j] - s.x();
-    col[1][q] = cloud.y[j] - s.y();
-    col[2][q] = cloud.z[j] - s.z();
+    const uint32_t j = w.hand_idx[q];
+    w.col[0][q] = cloud.x[j] - s.x();
+    w.col[1][q] = cloud.y[j] - s.y();
+    w.col[2][q] = cloud.z[j] - s.z();
   }
-  const Neighbourhood nb{col[0].data(), col[1].data(), col[2].data(), hand_idx.data(), n};
+  const Neighbourhood nb{w.col[0].data(), w.col[1].data(), w.col[2].data(), w.hand_idx.data(), n};
   const HandAxes ax = ToHandAxes(R);
   const std::size_t m =
-      CropToSlab(hp, ax.c, nb, col[3].data(), slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data());
-  const Neighbourhood sl{slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data(), m};
-  HandScratch sc{sx.data(), sy.data(), scx.data(), scidx.data(),
-                 {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(), label[5].data()}};
+      CropToSlab(hp, ax.c, nb, w.col[3].data(), w.slab[0].data(), w.slab[1].data(), w.slab[2].data(),
+                 w.slab_idx.data());
+  const Neighbourhood sl{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_idx.data(), m};
+  HandScratch sc{w.sx.data(), w.sy.data(), w.scx.data(), w.scidx.data(),
+                 {w.label[0].data(), w.label[1].data(), w.label[2].data(), w.label[3].data(), w.label[4].data(),
+                  w.label[5].data()}};
   const HandResult hr = EvaluateHand(hp, ax, sl, cloud.nx.data(), cloud.ny.data(), cloud.nz.data(),
                                      MakeHandPlane(hp, plane, ax, s), sc);
   if (!(hr.flags & cand::kValid)) return false;
@@ -378,10 +425,23 @@ bool Planner::Workspace::Recheck(CandidateBatch& x, std::size_t i) {
 void Planner::Workspace::CheckAndScore(CandidateBatch& x) {
   // Collision-check every generated candidate, compact the valid ones to the front (keeping the
   // selection's cluster map in step), then encode and score them in chunks.
-  for (std::size_t i = 0; i < x.size; ++i)
-    if (!Recheck(x, i)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
-  for (std::size_t b = 0; b < x.size; b += kChunkImages) {
-    const std::size_t e = std::min(x.size, b + kChunkImages);
+  // One chunk per thread, each with its own scratch; every candidate writes only its own slot.
+  const std::size_t chunks = recheck.size();
+  const std::size_t grain = std::max<std::size_t>(1, (x.size + chunks - 1) / chunks);
+  exec.ForEach(x.size, grain, [&](std::size_t b, std::size_t e) {
+    RecheckScratch& s = recheck[b / grain];
+    for (std::size_t i = b; i < e; ++i)
+      if (!Recheck(x, i, s)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
+  });
+  // Under a deadline, small chunks; the ones the deadline leaves unscored drop out (not valid).
+  const std::size_t step = deadline.never() ? kChunkImages : kExtraChunk;
+  for (std::size_t b = 0; b < x.size; b += step) {
+    if (deadline.Expired()) {
+      for (std::size_t i = b; i < x.size; ++i) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
+      extras_cut = true;
+      break;
+    }
+    const std::size_t e = std::min(x.size, b + step);
     BuildNeighbourLists(x, b, e, /*per_candidate=*/true, extra_nbr);
     EncodeAndScore(x, b, e, extra_nbr, /*per_candidate=*/true);
   }
@@ -447,14 +507,22 @@ const Result& Planner::plan(const Observation& obs, Deadline deadline) {
   }
   w.Candidates(deadline, r);
 
-  // GPD's 15-channel images and LeNet scores, in chunks so that a deadline can stop between them.
+  // GPD's 15-channel images and LeNet scores, in chunks so that a deadline can stop between them
+  // (sized by the rate so far, ChunkForDeadline). Chunks end at a sample boundary where one lies
+  // inside: the hands of one sample share its neighbour list and shadow (kernels/image_encoder.h),
+  // which a split would compute twice.
   std::size_t scored = 0;
-  for (std::size_t b = 0; b < w.cands.size; b += kChunkImages) {
+  const Clock::time_point scoring_start = Clock::now();
+  for (std::size_t b = 0, e = 0; b < w.cands.size; b = e) {
     if (deadline.Expired()) {
       r.partial = true;
       break;
     }
-    const std::size_t e = std::min(w.cands.size, b + kChunkImages);
+    const double spent_ms = std::chrono::duration<double, std::milli>(Clock::now() - scoring_start).count();
+    e = std::min(w.cands.size, b + ChunkForDeadline(deadline, scored, spent_ms));
+    std::size_t f = e;
+    while (e < w.cands.size && f > b && w.cands.sample_index[f] == w.cands.sample_index[f - 1]) --f;
+    if (f > b) e = f;
     {
       ScopedStage t(r.times, Stage::kEncode);
       w.BuildNeighbourLists(w.cands, b, e, /*per_candidate=*/false, w.nbr);
@@ -469,7 +537,10 @@ const Result& Planner::plan(const Observation& obs, Deadline deadline) {
     ScopedStage t(r.times, Stage::kSelect);
     const bool late = deadline.Expired();
     r.partial |= late;
+    w.deadline = deadline;
+    w.extras_cut = false;
     SelectGrasps(w.cands, w.cfg.selection, late ? nullptr : &w, w.sel_ws, r.grasps);
+    r.partial |= w.extras_cut;
   }
   return finish();
 }
