@@ -149,6 +149,20 @@ BENCHMARK(BM_Forward)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
+// The int8 paths on a CPU without AVX-512 VNNI: the portable integer loops (identical outputs),
+// forced here, beside fp32 in the same run, so a user of such a CPU sees which precision to pick.
+void BM_ForwardPortableInt8(benchmark::State& state) {
+  nn_internal::ForcePortableInt8ForTest(true);
+  BM_Forward(state);
+  nn_internal::ForcePortableInt8ForTest(false);
+  state.SetLabel(std::string(EnumName(kPrecisionNames, static_cast<Precision>(state.range(2)))) + " (portable)");
+}
+BENCHMARK(BM_ForwardPortableInt8)
+    ->ArgNames({"batch", "threads", "precision"})
+    ->ArgsProduct({{64}, {1}, {1, 2}})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
 // fp32 kernel could be).

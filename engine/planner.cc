@@ -193,6 +193,7 @@ struct Planner::Workspace final : NeighbourScorer {
   HandSearchParams hand_params;
   SupportPlane plane;
   Vec3f viewpoint = Vec3f::Zero();
+  Precision precision = Precision::kFp32;  ///< cfg.model.precision resolved for this CPU
   Deadline deadline = Deadline::Never();  ///< of the current plan() call (CheckAndScore stops at it)
   bool extras_cut = false;                 ///< CheckAndScore left generated candidates unscored
   Result result;
@@ -230,6 +231,7 @@ Planner::Workspace::Workspace(const PlannerConfig& c)
   rows.resize(std::max(max_samples, std::min(max_extra, kChunkImages)));
   for (auto& row : rows) row.reserve(4096);
   recheck.resize(static_cast<std::size_t>(std::max(1, exec.threads())));
+  precision = ResolvePrecision(cfg.model.precision);
   hand_params = MakeHandSearchParams(cfg.candidates.gripper, cfg.candidates.grid, cfg.candidates.collision,
                                      cfg.candidates.antipodal);
   result.grasps.reserve(static_cast<std::size_t>(cfg.selection.num_output));
@@ -372,8 +374,7 @@ void Planner::Workspace::EncodeAndScore(CandidateBatch& b, std::size_t begin, st
     stage.emplace(*times, Stage::kScore);
   }
   // HCR'18 §3.3: S_cnn from GPD's LeNet.
-  ForwardBatch(net, images.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, nn_ws, exec,
-               cfg.model.precision);
+  ForwardBatch(net, images.data.data(), n, ImageBatch::kStride, scores.data(), nullptr, nn_ws, exec, precision);
   std::memcpy(b.score.data() + begin, scores.data(), n * sizeof(float));
 }
 
@@ -460,6 +461,7 @@ Planner::Planner(Planner&&) noexcept = default;
 Planner& Planner::operator=(Planner&&) noexcept = default;
 
 const PlannerConfig& Planner::config() const noexcept { return ws_->cfg; }
+Precision Planner::precision() const noexcept { return ws_->precision; }
 const Cloud& Planner::processed_cloud() const noexcept { return ws_->cloud; }
 const CandidateBatch& Planner::candidates() const noexcept { return ws_->cands; }
 

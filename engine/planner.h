@@ -41,11 +41,11 @@ inline constexpr EnumEntry<Mode> kModeNames[] = {{"gpd", Mode::kGpd}, {"improved
 struct ModelConfig {
   std::string path;                      ///< tongs weight file (.tnn); empty: the embedded default model
   std::string gpd_params_dir;            ///< alternatively GPD's params directory (8 .bin files)
-  /// Scoring arithmetic. int8_full (AVX-512 VNNI, ~3x fp32's images/s) ranks real candidates like
-  /// the fp32 reference (tests/engine/precision_agreement_test.cc, nn/README.md): the default.
-  /// Integer sums are exact, so results are also bit-identical on every SIMD target. fp32 is the
-  /// reference (GPD conformance); choose it on a CPU without VNNI, where int8 runs a portable loop.
-  Precision precision = Precision::kInt8Full;
+  /// Scoring arithmetic. auto = int8_full where the CPU runs AVX-512 VNNI (~3x fp32's images/s,
+  /// ranks real candidates like fp32: tests/engine/precision_agreement_test.cc, nn/README.md), fp32
+  /// elsewhere (int8 would run a portable loop ~45x slower). fp32 is the reference (GPD
+  /// conformance). For results bit-identical across hosts, name fp32 or int8_full explicitly.
+  Precision precision = Precision::kAuto;
   template <class V>
   void VisitFields(V& v) {
     v("path", path);
@@ -150,6 +150,8 @@ class Planner {
   const Result& plan(const Observation& obs, Deadline deadline = Deadline::Never());
 
   const PlannerConfig& config() const noexcept;
+  /// The scoring precision this planner runs (model.precision with auto resolved for this CPU).
+  Precision precision() const noexcept;
   /// The preprocessed cloud of the last call (base frame, with normals), e.g. for drawing.
   const Cloud& processed_cloud() const noexcept;
   /// The scored candidates of the last call (valid ones, with S_cnn).

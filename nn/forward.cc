@@ -241,6 +241,7 @@ HWY_EXPORT(ForwardChunk);
 HWY_EXPORT(RunLayer);
 
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps) {
+  precision = ResolvePrecision(precision);
   ws.Reserve(1, 1);
   HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
                                  precision != Precision::kFp32 && CpuHasVnni() ? 1 : 0, reps);
@@ -318,6 +319,11 @@ const LeNetWeights& LeNet::weights() const noexcept { return packed_->w; }
 
 bool Int8HasVnni() { return nn_internal::CpuHasVnni(); }
 
+Precision ResolvePrecision(Precision p) {
+  if (p != Precision::kAuto) return p;
+  return nn_internal::CpuHasVnni() ? Precision::kInt8Full : Precision::kFp32;
+}
+
 LeNetWorkspace::LeNetWorkspace() : impl_(std::make_unique<Impl>()) {}
 LeNetWorkspace::~LeNetWorkspace() = default;
 LeNetWorkspace::LeNetWorkspace(LeNetWorkspace&&) noexcept = default;
@@ -343,6 +349,7 @@ void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::s
                   float* scores, float* logits, LeNetWorkspace& ws, const Executor& exec,
                   Precision precision) {
   if (n == 0) return;
+  precision = ResolvePrecision(precision);
   ws.Reserve(n, exec.threads());
   LeNetWorkspace::Impl& impl = ws.impl();
   const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
@@ -366,6 +373,7 @@ void ForwardBatch(const LeNet& net, const ImageBatch& images, std::span<float> s
 
 void ForwardActivations(const LeNet& net, const uint8_t* image, LeNetActivations& out,
                         Precision precision) {
+  precision = ResolvePrecision(precision);
   Slot s;
   s.Allocate();
   float score;

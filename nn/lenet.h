@@ -88,12 +88,15 @@ void SaveWeightFile(const LeNetWeights& weights, const std::string& path);
 std::vector<uint8_t> SerializeWeights(const LeNetWeights& weights);
 LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name);
 
-/// kFp32: the reference precision (the nn/ API default; the Planner defaults to kInt8Full). kInt8: conv1 + conv2 in int8, ip1/ip2 fp32.
-/// kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
-enum class Precision { kFp32, kInt8, kInt8Full };
+/// kFp32: the reference precision (the nn/ API default). kInt8: conv1 + conv2 in int8, ip1/ip2
+/// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
+/// kAuto (the Planner's default): kInt8Full where the CPU runs AVX-512 VNNI, else kFp32 (without
+/// VNNI the int8 paths run a portable integer loop, ~45x slower than fp32; bench/RESULTS_nn.md).
+enum class Precision { kFp32, kInt8, kInt8Full, kAuto };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
                                                            {"int8", Precision::kInt8},
-                                                           {"int8_full", Precision::kInt8Full}};
+                                                           {"int8_full", Precision::kInt8Full},
+                                                           {"auto", Precision::kAuto}};
 
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
 struct LeNetConfig {
@@ -129,6 +132,9 @@ class LeNet {
 /// True if this CPU runs the int8 convolutions with AVX-512 VNNI (otherwise kInt8 uses a portable
 /// integer loop with identical results, much slower).
 bool Int8HasVnni();
+
+/// The precision `p` runs as on this CPU: kAuto resolved (see Precision), the others unchanged.
+Precision ResolvePrecision(Precision p);
 
 /// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.4 MB per thread,
 /// at most 64). Reserve once for the largest batch and thread count; ForwardBatch then performs

@@ -168,7 +168,7 @@ struct EvalRunOptions {
   int shard_index = 0;     ///< keep rounds r with r % shard_count == shard_index
   int shard_count = 1;
   std::string model_path;  ///< tongs weight file for every variant; empty: the embedded model
-  Precision precision = Precision::kInt8Full;  ///< scoring arithmetic of every variant: the planner's default
+  Precision precision = Precision::kAuto;  ///< scoring arithmetic of every variant: the planner's default
   AttemptFn on_attempt;
   EvalProgressFn on_progress;
 };

@@ -91,6 +91,7 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
     nlohmann::json j;
     j["input"] = in.name;
     j["mode"] = mode;
+    j["precision"] = std::string(EnumName(kPrecisionNames, planner.precision()));
     j["threads"] = threads;
     j["samples"] = cfg.candidates.sampler.num_samples;
     j["runs"] = b.runs;
@@ -105,7 +106,8 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
     std::printf("%s\n", j.dump().c_str());
     return 0;
   }
-  std::printf("tongs bench: %s, mode %s, %d samples, threads %d, %d runs (+%d warm-up)\n", in.name.c_str(), mode,
+  std::printf("tongs bench: %s, mode %s (%s scoring), %d samples, threads %d, %d runs (+%d warm-up)\n",
+              in.name.c_str(), mode, EnumName(kPrecisionNames, planner.precision()).data(),
               cfg.candidates.sampler.num_samples, threads, b.runs, b.warmup);
   std::printf("  %-16s %9s %9s %9s %9s\n", "stage [ms]", "p50", "p90", "p99", "max");
   for (std::size_t s = 0; s < kS; ++s)

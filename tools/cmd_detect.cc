@@ -38,6 +38,7 @@ int RunDetect(const CommonFlags& f, const DetectFlags& d) {
     nlohmann::json j;
     j["input"] = in.name;
     j["mode"] = std::string(EnumName(kModeNames, cfg.mode));
+    j["precision"] = std::string(EnumName(kPrecisionNames, planner.precision()));
     j["grasps"] = r.grasps.size();
     j["partial"] = r.partial;
     j["best_score"] = r.grasps.empty() ? 0.0f : r.grasps[0].score;
@@ -47,8 +48,8 @@ int RunDetect(const CommonFlags& f, const DetectFlags& d) {
     std::printf("%s\n", j.dump().c_str());
     return 0;
   }
-  std::printf("tongs detect: %s, mode %s, %zu points -> %zu after preprocessing%s\n", in.name.c_str(),
-              EnumName(kModeNames, cfg.mode).data(), r.stats.points_in, r.stats.points_kept,
+  std::printf("tongs detect: %s, mode %s (%s scoring), %zu points -> %zu after preprocessing%s\n", in.name.c_str(),
+              EnumName(kModeNames, cfg.mode).data(), EnumName(kPrecisionNames, planner.precision()).data(), r.stats.points_in, r.stats.points_kept,
               r.stats.plane_removed ? " (support plane removed)" : r.stats.plane_found ? " (support plane found)" : "");
   std::printf("  %zu samples, %zu candidates (%zu projected), %zu scored (+%zu in selection), %.1f ms%s\n",
               r.stats.samples, r.stats.candidates, r.stats.projected, r.stats.scored, r.stats.extra_scored,

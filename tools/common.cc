@@ -57,6 +57,7 @@ PlannerConfig ConfigFromFlags(const CommonFlags& f) {
   if (f.samples) cfg.candidates.sampler.num_samples = *f.samples;
   if (f.threads) cfg.threads = *f.threads;
   if (f.seed) cfg.seed = *f.seed;
+  if (f.precision) cfg.model.precision = *EnumFromName(kPrecisionNames, *f.precision);  // CLI11 checked it
   cfg.Validate();
   return cfg;
 }

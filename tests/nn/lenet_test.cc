@@ -207,6 +207,21 @@ TEST(LeNetInt8, VnniMatchesPortableIntegerPath) {
   }
 }
 
+// auto: int8_full with VNNI, fp32 without (where int8 would run the slow portable loop); the
+// named precisions are never changed. Scoring with kAuto equals scoring with what it resolves to.
+TEST(LeNetInt8, AutoResolvesByTheCpu) {
+  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Int8HasVnni() ? Precision::kInt8Full : Precision::kFp32);
+  nn_internal::ForcePortableInt8ForTest(true);
+  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Precision::kFp32);
+  nn_internal::ForcePortableInt8ForTest(false);
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full}) EXPECT_EQ(ResolvePrecision(p), p);
+  const Conformance& c = Conformance::Get();
+  LeNetActivations a, b;
+  ForwardActivations(Net(), c.images.image(0), a, Precision::kAuto);
+  ForwardActivations(Net(), c.images.image(0), b, ResolvePrecision(Precision::kAuto));
+  EXPECT_EQ(a.score, b.score);
+}
+
 // Accuracy cost of int8 on the 64 conformance images (measured numbers are printed; the bounds
 // are what nn/README.md states).
 TEST(LeNetInt8, AccuracyCostAgainstFp32) {
