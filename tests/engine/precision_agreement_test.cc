@@ -6,7 +6,7 @@
 // grasps each planner finally returns (selection's extra candidates depend on the ranking).
 //
 // The table is printed (docs: nn/README.md "Accuracy on real candidates"); the assertions are
-// the bounds under which int8_full is the planner's default.
+// the bounds under which the planner's default (auto) runs int8_full on a CPU with VNNI.
 #include <gtest/gtest.h>
 
 #include <algorithm>
