@@ -194,6 +194,7 @@ struct Planner::Workspace final : NeighbourScorer {
   SupportPlane plane;
   Vec3f viewpoint = Vec3f::Zero();
   Precision precision = Precision::kFp32;  ///< cfg.model.precision resolved for this CPU
+  uint64_t seed = 0;                       ///< of the current plan() call (its own or cfg.seed)
   Deadline deadline = Deadline::Never();  ///< of the current plan() call (CheckAndScore stops at it)
   bool extras_cut = false;                 ///< CheckAndScore left generated candidates unscored
   Result result;
@@ -265,7 +266,7 @@ void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
   std::size_t ns = 0;
   {
     ScopedStage t(r.times, Stage::kSample);
-    ns = SampleIndices(cfg.candidates.sampler, cloud.view(), plane, cfg.seed, sampler,
+    ns = SampleIndices(cfg.candidates.sampler, cloud.view(), plane, seed, sampler,
                        std::span<uint32_t>(samples.data(), samples.size()));
     r.stats.samples = ns;
   }
@@ -465,8 +466,11 @@ Precision Planner::precision() const noexcept { return ws_->precision; }
 const Cloud& Planner::processed_cloud() const noexcept { return ws_->cloud; }
 const CandidateBatch& Planner::candidates() const noexcept { return ws_->cands; }
 
-const Result& Planner::plan(const Observation& obs, Deadline deadline) {
+const Result& Planner::plan(const Observation& obs, Deadline deadline) { return plan(obs, ws_->cfg.seed, deadline); }
+
+const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline deadline) {
   Workspace& w = *ws_;
+  w.seed = seed;
   Result& r = w.result;
   r.times.Reset();
   r.times.call_start = Clock::now();

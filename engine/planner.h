@@ -148,6 +148,10 @@ class Planner {
   /// too many points, no finite point, non-finite viewpoint); a cloud with nothing graspable is a
   /// valid, empty result. The returned reference stays valid until the next plan().
   const Result& plan(const Observation& obs, Deadline deadline = Deadline::Never());
+  /// The same with this call's own seed for its random draws (sampling) instead of the config's
+  /// `seed`: a caller that re-plans an unchanged scene (a retry after a failed grasp) passes a new
+  /// one per frame, and one planner serves every frame.
+  const Result& plan(const Observation& obs, uint64_t seed, Deadline deadline = Deadline::Never());
 
   const PlannerConfig& config() const noexcept;
   /// The scoring precision this planner runs (model.precision with auto resolved for this CPU).

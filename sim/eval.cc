@@ -231,6 +231,7 @@ RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, 
   const Camera camera = MakeCamera(c.camera);
   const int cap = c.protocol == Protocol::kIsolated ? 1 : c.attempts_cap();
   int failures_in_row = 0;
+  Planner planner(v.planner);  // one per round: each attempt passes its own frame seed
   for (int attempt = 0; attempt < cap; ++attempt) {
     if (scene.objects.empty()) {
       rr.end = RoundEnd::kCleared;
@@ -242,16 +243,14 @@ RoundOut RunRound(const EvalConfig& c, const Scene& start, const VariantRun& v, 
       rr.end = RoundEnd::kEmptyCloud;
       break;
     }
-    Observation obs{view.cloud.view(), view.T_base_camera.translation().cast<float>()};
     // A fresh frame seed per attempt, as a robot re-running detection draws new samples: with
     // one seed, a scene a failed attempt left unchanged would give the same grasp again.
-    PlannerConfig pc = v.planner;
-    pc.seed = RandomBits(c.seed, static_cast<uint64_t>(round) * 1000 + attempt, kDrawPlanner);
-    Planner planner(pc);
+    const Observation obs{view.cloud.view(), view.T_base_camera.translation().cast<float>()};
+    const uint64_t frame_seed = RandomBits(c.seed, static_cast<uint64_t>(round) * 1000 + attempt, kDrawPlanner);
     const auto t0 = std::chrono::steady_clock::now();
     std::vector<Grasp> grasps;
     try {
-      grasps = planner.plan(obs).grasps;
+      grasps = planner.plan(obs, frame_seed).grasps;
     } catch (const Error& e) {
       // A view the planner rejects (e.g. nothing left inside the workspace) ends the round.
       if (e.code() != ErrorCode::kInvalidInput) throw;

@@ -113,6 +113,22 @@ TEST(Planner, ResultIsBitIdenticalWithOneAndTwoThreads) {
   }
 }
 
+// plan(obs, seed) is a planner configured with that seed; plan(obs) keeps the config's seed.
+TEST(Planner, PerCallSeedEqualsAConfiguredSeed) {
+  const Cloud c = DemoCloud(2);
+  PlannerConfig cfg = TestConfig(Mode::kImproved, 10, 2);
+  Planner planner(cfg);
+  cfg.seed = 99;
+  Planner seeded(cfg);
+  const Result by_call = planner.plan(ObservationOf(c), 99);
+  ExpectIdentical(by_call, seeded.plan(ObservationOf(c)));
+  const Result own = planner.plan(ObservationOf(c));
+  cfg.seed = TestConfig(Mode::kImproved).seed;
+  Planner plain(cfg);
+  ExpectIdentical(own, plain.plan(ObservationOf(c)));
+  EXPECT_NE(own.grasps[0].score, by_call.grasps[0].score);  // the seed does change the draws
+}
+
 TEST(Planner, ShortDeadlineGivesAValidPartialResult) {
   const Cloud c = DemoCloud(3);
   PlannerConfig cfg = TestConfig(Mode::kImproved, 200, 2);
