@@ -339,7 +339,7 @@ class PyPlanner {
   explicit PyPlanner(const PlannerConfig& cfg) : planner_(cfg) {}
 
   PyResult Plan(const py::handle& points, const py::handle& normals, const py::handle& T, const py::handle& viewpoint,
-                const py::handle& deadline_ms) {
+                const py::handle& deadline_ms, const py::handle& seed) {
     const PointsArg p = ParsePoints(points);
     std::optional<FloatArray> n;
     if (!normals.is_none()) n = FloatArg(normals, "normals", static_cast<py::ssize_t>(p.n), 3);
@@ -355,6 +355,8 @@ class PyPlanner {
       ms = deadline_ms.cast<double>();
       if (!std::isfinite(*ms) || *ms < 0) throw py::value_error("deadline_ms must be finite and >= 0, got " + std::to_string(*ms));
     }
+    std::optional<uint64_t> call_seed;
+    if (!seed.is_none()) call_seed = seed.cast<uint64_t>();
 
     PyResult out;
     {
@@ -366,7 +368,7 @@ class PyPlanner {
       // Normals are not used by the planner (it estimates its own, HCR'18 §3.1); they are checked
       // above so a malformed array is still an error, and are not copied.
       const Deadline dl = ms ? Deadline::In(*ms) : Deadline::Never();
-      const Result& r = planner_.plan(obs, dl);
+      const Result& r = call_seed ? planner_.plan(obs, *call_seed, dl) : planner_.plan(obs, dl);
       out.grasps = r.grasps;
       out.times = r.times;
       out.stats = r.stats;
@@ -541,10 +543,12 @@ PYBIND11_MODULE(tongs, m) {
            "config: None (defaults), a dict (same keys as the YAML file) or a path to a YAML file.")
       .def("plan", &PyPlanner::Plan, py::arg("points"), py::arg("normals") = py::none(),
            py::arg("T_base_camera") = py::none(), py::arg("viewpoint") = py::none(), py::arg("deadline_ms") = py::none(),
+           py::arg("seed") = py::none(),
            "points: (N, 3) float32 C-contiguous, or (x, y, z) of (N,) float32 arrays (zero copy), or a tongs.Cloud;\n"
            "in the base frame, or in the camera frame when T_base_camera (4, 4) is given. viewpoint: camera origin in\n"
            "the base frame (default: T_base_camera's translation, a Cloud's viewpoint, else 0). normals are checked\n"
-           "and ignored (the planner estimates its own). The GIL is released while planning.")
+           "and ignored (the planner estimates its own). seed: this call's random draws (default: the config's seed).\n"
+           "The GIL is released while planning.")
       .def("processed_cloud", &PyPlanner::ProcessedCloud, "the preprocessed cloud of the last call (with normals)")
       .def_property_readonly("config_yaml", &PyPlanner::ConfigYaml, "the effective config as YAML")
       .def_property_readonly("mode", [](const PyPlanner& p) { return std::string(EnumName(kModeNames, p.config().mode)); });

@@ -352,3 +352,16 @@ def test_demo_and_draw(planner, tmp_path):
 def test_deadline_zero_is_partial(planner, krylon):
     r = planner.plan(krylon.points, viewpoint=krylon.viewpoint, deadline_ms=0)
     assert r.partial
+
+
+def test_seed_per_call_equals_configured_seed(model_config, krylon):
+    cfg = small_config(model_config)
+    seeded = tongs.Planner(dict(cfg, seed=12345))
+    p = tongs.Planner(cfg)
+    a = p.plan(krylon.points, viewpoint=krylon.viewpoint, seed=12345)
+    b = seeded.plan(krylon.points, viewpoint=krylon.viewpoint)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.scores, b.scores)
+    c = p.plan(krylon.points, viewpoint=krylon.viewpoint)  # back to the config's seed
+    d = tongs.Planner(cfg).plan(krylon.points, viewpoint=krylon.viewpoint)
+    np.testing.assert_array_equal(c.poses, d.poses)
