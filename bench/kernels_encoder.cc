@@ -6,10 +6,14 @@
 #include <benchmark/benchmark.h>
 
 #include <map>
+#include <memory>
 #include <string>
 
 #include "geometry/exec.h"
+#include "geometry/spatial_index.h"
+#include "kernels/candidates.h"
 #include "kernels/image_encoder.h"
+#include "tests/kernels/candidate_fixtures.h"
 #include "tests/kernels/encoder_npy.h"
 #include "tests/kernels/encoder_synthetic.h"
 
@@ -70,6 +74,73 @@ BENCHMARK(BM_EncodeSynthetic)
     ->ArgsProduct({{1}, {1}, {1}})
     ->ArgsProduct({{64}, {1, 8, 16}, {1, 2}})
     ->UseRealTime()
+    ->Unit(benchmark::kMicrosecond);
+
+// Planner-like candidates: a real cloud (test-only preprocessing, 3 mm voxels, plane removed),
+// improved mode's candidate generation (3D grid: 5 tilts x 8 rotations, ~20 valid hands per
+// sample), valid candidates kept in sample order, GPD's 0.10 m neighbour lists (nearest first)
+// per sample, as engine/planner.cc builds them. Only the encoder is timed.
+struct PlannerLikeInputs {
+  Cloud cloud;
+  std::vector<uint32_t> nn_offsets, nn_indices;
+  std::vector<HandPose> poses;
+  EncoderInputs inputs() const {
+    EncoderInputs in;
+    in.cloud = cloud.view();
+    in.neighbours = {nn_offsets, nn_indices};
+    in.viewpoint = Vec3::Zero();  // the real clouds are in the camera frame
+    return in;
+  }
+};
+
+const PlannerLikeInputs& PlannerLike(int samples) {
+  static std::map<int, std::unique_ptr<PlannerLikeInputs>> cache;
+  auto& slot = cache[samples];
+  if (slot) return *slot;
+  slot = std::make_unique<PlannerLikeInputs>();
+  test::Scene scene = test::LoadRealScene("table_mug.pcd", 0.003f);
+  slot->cloud = std::move(scene.cloud);
+  CandidateConfig cc = CandidateConfigFor(CandidateMode::kImproved);
+  cc.sampler.num_samples = samples;
+  CandidateWorkspace cws;
+  cws.Reserve(cc, slot->cloud.size(), 1);
+  CandidateBatch cands;
+  cands.Reserve(cc.max_candidates());
+  GenerateCandidates(cc, slot->cloud.view(), scene.plane, 1, Executor(Backend::kSerial, 1), cws, cands);
+  SpatialIndex index;
+  index.Build(slot->cloud.view(), 0.01f);
+  std::vector<uint32_t> nb;
+  const std::size_t rows = cws.samples().size();
+  slot->nn_offsets.assign(1, 0);
+  for (std::size_t row = 0; row < rows; ++row) {
+    std::size_t first = cands.size;
+    for (std::size_t i = 0; i < cands.size && first == cands.size; ++i)
+      if (cands.valid(i) && cands.sample_index[i] == row) first = i;
+    if (first < cands.size) {
+      nb.clear();
+      index.RadiusSearch(Vec3f(cands.sx[first], cands.sy[first], cands.sz[first]), 0.10f, nb, true);
+      slot->nn_indices.insert(slot->nn_indices.end(), nb.begin(), nb.end());
+    }
+    slot->nn_offsets.push_back(static_cast<uint32_t>(slot->nn_indices.size()));
+  }
+  for (std::size_t i = 0; i < cands.size; ++i)
+    if (cands.valid(i)) slot->poses.push_back(HandPoseFromBatch(cands, i));
+  return *slot;
+}
+
+// args: samples, threads (generated shadow). Process CPU time: with 2 threads it is the total work.
+void BM_EncodePlannerLike(benchmark::State& state) {
+  const auto& d = PlannerLike(static_cast<int>(state.range(0)));
+  Run(state, d.inputs(), d.poses, ShadowMode::kGenerate, static_cast<int>(state.range(1)));
+  state.SetLabel("table_mug improved, " + std::to_string(d.poses.size()) + " hands, " +
+                 std::to_string(d.nn_indices.size() / std::max<std::size_t>(d.nn_offsets.size() - 1, 1)) +
+                 " nb/sample");
+}
+BENCHMARK(BM_EncodePlannerLike)
+    ->ArgNames({"samples", "threads"})
+    ->ArgsProduct({{30}, {1, 2}})
+    ->UseRealTime()
+    ->MeasureProcessCPUTime()
     ->Unit(benchmark::kMicrosecond);
 
 // The plain reference (full shadow in a sorted set), one thread, for scale.
