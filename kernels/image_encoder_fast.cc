@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #if defined(__x86_64__)
 #include <immintrin.h>
 #endif
@@ -107,7 +108,6 @@ inline void AccumulateShadow(EncoderWorkspace::Impl::Slot& s, const double u[3])
     const int pix = v * kPlane + (kSize - 1 - vi[v]) * kSize + hi[v];
     float& cnt = s.scount[pix];
     float& avg = s.savg[pix];
-    if (cnt == 0) s.occ[(1 + v) * kSize + (kSize - 1 - vi[v])] |= uint64_t{1} << hi[v];
     cnt = static_cast<float>(static_cast<double>(cnt) + 1.0);
     const int ic = static_cast<int>(cnt);
     const double inv = ic < static_cast<int>(s.inv_count.size()) ? s.inv_count[ic] : 1.0 / static_cast<double>(cnt);
@@ -386,11 +386,188 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
   return true;
 }
 
+// Running means of the buffered in-box shadow points, view by view, in point order (GPD's
+// float32 count and mean per cell, as AccumulateShadow).
+void FlushShadowList(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
+  float* scnt = s.scount.data();
+  float* savg = s.savg.data();
+  const double* inv_count = s.inv_count.data();
+  const int n_inv = static_cast<int>(s.inv_count.size());
+  for (int v = 0; v < 3; ++v) {
+    const uint16_t* pix = s.list_pix[v].data();
+    const double* z = s.list_z[v].data();
+    for (std::size_t k = 0; k < n; ++k) {
+      const int p = pix[k];
+      const float cnt = static_cast<float>(static_cast<double>(scnt[p]) + 1.0);
+      scnt[p] = cnt;
+      const int ic = static_cast<int>(cnt);
+      const double inv = ic < n_inv ? inv_count[ic] : 1.0 / static_cast<double>(cnt);
+      const double a = savg[p];
+      savg[p] = static_cast<float>(Fma(z[k] - a, inv, a));
+    }
+  }
+}
+
+// The hand's shadow from the region's jittered points (JitterRegion), in their order.
+//  - Blocks of kVoxelBlock points are culled four at a time: a block is skipped when its AABB,
+//    taken to the hand frame (centre R^T (c - s), half extents |R|^T e), misses the box by more
+//    than a rounding margin. Conservative: the exact strict test decides for every point of the
+//    other blocks (the same IEEE operations as FlushShadow: fma chain, strict compares).
+//  - In-box points get their unit coordinates (exact divisions) and cells (Cell's rule: floor
+//    of u * 60 unless within 1e-9 of an integer, then the exact division decides) in lanes, and
+//    are buffered as (pixel, depth) per view; the running means then run view by view.
+void ShadowFromRegion(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double sp[3] = {h.pose->sample[0], h.pose->sample[1], h.pose->sample[2]};
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  uint16_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  // Appends point j of a lane group (unit coordinates u, cells c) to the list.
+  auto push = [&](double u0, double u1, double u2, int c0, int c1, int c2) {
+    lp[0][n_list] = static_cast<uint16_t>((kSize - 1 - c0) * kSize + c1);
+    lp[1][n_list] = static_cast<uint16_t>(kPlane + (kSize - 1 - c2) * kSize + c1);
+    lp[2][n_list] = static_cast<uint16_t>(2 * kPlane + (kSize - 1 - c2) * kSize + c0);
+    lz[0][n_list] = u2;
+    lz[1][n_list] = u0;
+    lz[2][n_list] = u1;
+    if (++n_list == EncoderWorkspace::Impl::kShadowList) {
+      FlushShadowList(s, n_list);
+      n_list = 0;
+    }
+  };
+#if defined(TONGS_ENC_X86)
+  const __m256d s0 = _mm256_set1_pd(sp[0]), s1 = _mm256_set1_pd(sp[1]), s2 = _mm256_set1_pd(sp[2]);
+  __m256d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm256_set1_pd(h.R[r][c]);
+      A[r][c] = _mm256_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d margin = _mm256_set1_pd(1e-9);
+  const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
+                          _mm256_set1_pd(h.box.zlo - 1e-9)};
+  const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
+                          _mm256_set1_pd(h.box.zhi + 1e-9)};
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+    // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
+    const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
+    const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
+    const __m256d c2 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[2].data() + b4), s2);
+    const __m256d e0 = _mm256_loadu_pd(s.block_e[0].data() + b4);
+    const __m256d e1 = _mm256_loadu_pd(s.block_e[1].data() + b4);
+    const __m256d e2 = _mm256_loadu_pd(s.block_e[2].data() + b4);
+    __m256d hit = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int i = 0; i < 3; ++i) {
+      const __m256d hc = _mm256_fmadd_pd(R[2][i], c2, _mm256_fmadd_pd(R[1][i], c1, _mm256_mul_pd(R[0][i], c0)));
+      const __m256d he = _mm256_add_pd(
+          _mm256_fmadd_pd(A[2][i], e2, _mm256_fmadd_pd(A[1][i], e1, _mm256_mul_pd(A[0][i], e0))), margin);
+      hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
+                                             _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
+    }
+    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
+      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 4) {
+        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+        __m256d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+        int m = _mm256_movemask_pd(in);
+        if (!m) continue;
+        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
+                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+        alignas(32) double ua[3][4];
+        alignas(16) int32_t ca[3][4];
+        int near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m256d t = _mm256_mul_pd(u[q], k60);
+          const __m256d f = _mm256_floor_pd(t);
+          const __m256d fr = _mm256_sub_pd(t, f);
+          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
+              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
+          _mm256_store_pd(ua[q], u[q]);
+          _mm_store_si128(reinterpret_cast<__m128i*>(ca[q]), _mm_min_epi32(_mm256_cvttpd_epi32(f), k59));
+        }
+        while (m) {
+          const int l = __builtin_ctz(static_cast<unsigned>(m));
+          m &= m - 1;
+          if (near_edge >> l & 1) {
+            push(ua[0][l], ua[1][l], ua[2][l], Cell(ua[0][l]), Cell(ua[1][l]), Cell(ua[2][l]));
+          } else {
+            push(ua[0][l], ua[1][l], ua[2][l], ca[0][l], ca[1][l], ca[2][l]);
+          }
+        }
+      }
+    }
+  }
+#else
+  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+    bool miss = false;
+    for (int i = 0; i < 3 && !miss; ++i) {
+      double hc = 0, he = 1e-9;
+      for (int w = 0; w < 3; ++w) {
+        hc += h.R[w][i] * (s.block_c[w][blk] - sp[w]);
+        he += std::fabs(h.R[w][i]) * s.block_e[w][blk];
+      }
+      const double lo = i == 0 ? h.box.bottom : i == 1 ? h.box.ylo : h.box.zlo;
+      const double hi = i == 0 ? h.box.top : i == 1 ? h.box.yhi : h.box.zhi;
+      miss = !(hc + he > lo - 1e-9 && hc - he < hi + 1e-9);
+    }
+    if (miss) continue;
+    for (std::size_t i = blk * kBlk; i < (blk + 1) * kBlk; ++i) {
+      const double d0 = X[i] - sp[0], d1 = Y[i] - sp[1], d2 = Z[i] - sp[2];
+      double hp[3];
+      for (int q = 0; q < 3; ++q) hp[q] = Fma(h.R[2][q], d2, Fma(h.R[1][q], d1, h.R[0][q] * d0));
+      if (!h.box.Inside(hp[0], hp[1], hp[2])) continue;
+      const double u0 = (hp[0] - h.box.bottom) / h.box.depth;
+      const double u1 = (hp[1] - h.box.ylo) / h.box.outer;
+      const double u2 = (hp[2] + h.box.height) / h.box.double_height;
+      push(u0, u1, u2, Cell(u0), Cell(u1), Cell(u2));
+    }
+  }
+#endif
+  FlushShadowList(s, n_list);
+}
+
+// Shadow occupancy row masks of one view from its counts (bit c of row r: cell (r, c) holds a
+// point): 8 lanes at a time, the lanes past a row's 60 cells masked off.
+void ShadowOccupancy(const float* scnt, uint64_t* occ) {
+  constexpr uint64_t kFull = (uint64_t{1} << kSize) - 1;
+  for (int r = 0; r < kSize; ++r) {
+    uint64_t m = 0;
+    const float* row = scnt + r * kSize;
+#if defined(TONGS_ENC_X86)
+    for (int c = 0; c < kSize; c += 8)
+      m |= static_cast<uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(row + c), _mm256_setzero_ps(), _CMP_GT_OQ)))
+           << c;
+#else
+    for (int c = 0; c < kSize; ++c) m |= static_cast<uint64_t>(row[c] > 0) << c;
+#endif
+    occ[r] = m & kFull;
+  }
+}
+
 bool g_force_float_finalise = false;
 
 void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
-                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, const IBox* region,
-                const IBox* hand_box, const DrawStream* jitter, uint8_t* img) {
+                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
   HandCtx h{&pose, Box(pose, cfg.geometry), {}};
   for (int r = 0; r < 3; ++r)
     for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
@@ -489,73 +666,8 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     for (uint32_t k = sp.offsets[j]; k < sp.offsets[j + 1]; ++k)
       PushShadow(s, h, buf, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
     FlushShadow(s, h, buf);
-  } else if (sc.mode == ShadowMode::kGenerate && region != nullptr) {
-    // In the hand frame the jitter moves a corner by g * sigma * R^T (1, 1, 1): per hand axis i
-    // by at most clamp * sigma * |sum_w R(w, i)| (<= sqrt 3).
-    double reach[3];
-    for (int i = 0; i < 3; ++i)
-      reach[i] = sc.jitter_clamp * sc.jitter_sigma_m * std::fabs(h.R[0][i] + h.R[1][i] + h.R[2][i]) * (1 + 1e-6) + 1e-9;
-    const double blo = h.box.bottom - reach[0], bhi = h.box.top + reach[0];
-    const double ylo = h.box.ylo - reach[1], yhi = h.box.yhi + reach[1];
-    const double zlo = h.box.zlo - reach[2], zhi = h.box.zhi + reach[2];
-    const int ny = region->hi[1] - region->lo[1] + 1;
-    const int words = (region->hi[2] - region->lo[2] + 1 + 63) / 64;
-    const double voxel = sc.voxel_m;
-    const ZigTables& zig = ZigTablesInstance();
-    ShadowBuffer sbuf;
-    for (int ix = hand_box->lo[0]; ix <= hand_box->hi[0]; ++ix) {
-      const double cx = static_cast<double>(ix) * voxel;
-      for (int iy = hand_box->lo[1]; iy <= hand_box->hi[1]; ++iy) {
-        const double cy = static_cast<double>(iy) * voxel;
-        const uint64_t* row = s.bitmap.data() +
-                              (static_cast<std::size_t>(ix - region->lo[0]) * ny + (iy - region->lo[1])) * words;
-        // iz range whose corners can lie in the grown box: h(iz) = base + iz * g per hand axis.
-        int zlo_i = hand_box->lo[2], zhi_i = hand_box->hi[2];
-        {
-          const double dx = cx - s0, dy = cy - s1;
-          const double lo3[3] = {blo, ylo, zlo}, hi3[3] = {bhi, yhi, zhi};
-          double tlo = -1e300, thi = 1e300;
-          for (int a = 0; a < 3; ++a) {
-            const double base = h.R[0][a] * dx + h.R[1][a] * dy - h.R[2][a] * s2;
-            const double g = h.R[2][a] * voxel;
-            if (std::fabs(g) < 1e-15) {
-              if (!(base > lo3[a] - 1e-9 && base < hi3[a] + 1e-9)) tlo = 1e300;
-              continue;
-            }
-            double t0 = (lo3[a] - base) / g, t1 = (hi3[a] - base) / g;
-            if (t0 > t1) std::swap(t0, t1);
-            tlo = std::max(tlo, t0);
-            thi = std::min(thi, t1);
-          }
-          if (!(tlo <= thi)) continue;
-          zlo_i = std::max(zlo_i, static_cast<int>(std::max(std::floor(tlo), -1e9)) - 1);
-          zhi_i = std::min(zhi_i, static_cast<int>(std::min(std::ceil(thi), 1e9)) + 1);
-          if (zlo_i > zhi_i) continue;
-        }
-        const int zb = zlo_i - region->lo[2], ze = zhi_i - region->lo[2];
-        for (int w = zb >> 6; w <= (ze >> 6); ++w) {
-          uint64_t bits = row[w];
-          if (w == (zb >> 6)) bits &= ~uint64_t{0} << (zb & 63);
-          if (w == (ze >> 6) && (ze & 63) != 63) bits &= (uint64_t{1} << ((ze & 63) + 1)) - 1;
-          while (bits) {
-            const int iz = region->lo[2] + w * 64 + __builtin_ctzll(bits);
-            bits &= bits - 1;
-            const double cz = static_cast<double>(iz) * voxel;
-            // Conservative: the corner must lie within the jitter reach of the box.
-            const double d0 = cx - s0, d1 = cy - s1, d2 = cz - s2;
-            const double x = h.R[0][0] * d0 + h.R[1][0] * d1 + h.R[2][0] * d2;
-            if (!(x > blo && x < bhi)) continue;
-            const double y = h.R[0][1] * d0 + h.R[1][1] * d1 + h.R[2][1] * d2;
-            if (!(y > ylo && y < yhi)) continue;
-            const double z = h.R[0][2] * d0 + h.R[1][2] * d1 + h.R[2][2] * d2;
-            if (!(z > zlo && z < zhi)) continue;
-            const double off = ZigguratNormalFast(zig, *jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
-            PushShadow(s, h, sbuf, cx + off, cy + off, cz + off);
-          }
-        }
-      }
-    }
-    FlushShadow(s, h, sbuf);
+  } else if (sc.mode == ShadowMode::kGenerate && shadow_ready) {
+    ShadowFromRegion(s, h);
   }
 
   // 4. Per view: neighbour cell state, then dilation, normalisation, bytes.
@@ -668,6 +780,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     uint8_t* bt = s.bytes.data() + 64 + kPlane + 128;
     const bool sparse_ok = !g_force_float_finalise;
     const bool empty_nd = sparse_ok && HasEmptyWindow(s.occ.data());
+    ShadowOccupancy(scnt, s.occ.data() + (1 + view) * kSize);
     const bool empty_s = sparse_ok && HasEmptyWindow(s.occ.data() + (1 + view) * kSize);
     float* normals[3] = {N0, N1, N2};
     if (!FinaliseSparse(normals, 3, /*rtype_is_32f=*/false, empty_nd, o, bg, bt)) {
@@ -771,6 +884,62 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
   }
 }
 
+// Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
+// one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
+// in lexicographic (ix, iy, iz) order: the order of the reference's sorted set, which every
+// hand keeps when it filters the list (the running means depend on it). Then the AABB of every
+// block of kVoxelBlock consecutive points (consecutive voxels are neighbours in a row, so the
+// boxes are small and a hand can skip most of them).
+void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const IBox& region,
+                  const DrawStream& jitter) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int words = (region.hi[2] - region.lo[2] + 1 + 63) / 64;
+  const ZigTables& zig = ZigTablesInstance();
+  const double voxel = sc.voxel_m;
+  std::size_t k = 0;
+  double* X = s.vx.data();
+  double* Y = s.vy.data();
+  double* Z = s.vz.data();
+  for (int rx = 0; rx < nx; ++rx)
+    for (int ry = 0; ry < ny; ++ry) {
+      const uint64_t* row = s.bitmap.data() + (static_cast<std::size_t>(rx) * ny + ry) * words;
+      const int ix = region.lo[0] + rx, iy = region.lo[1] + ry;
+      const double cx = static_cast<double>(ix) * voxel, cy = static_cast<double>(iy) * voxel;
+      for (int w = 0; w < words; ++w)
+        for (uint64_t bits = row[w]; bits; bits &= bits - 1) {
+          const int iz = region.lo[2] + w * 64 + __builtin_ctzll(bits);
+          const double off =
+              ZigguratNormalFast(zig, jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
+          X[k] = cx + off;
+          Y[k] = cy + off;
+          Z[k] = static_cast<double>(iz) * voxel + off;
+          ++k;
+        }
+    }
+  s.n_vox = k;
+  for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+    const std::size_t b0 = blk * kBlk, e = std::min(s.n_vox, b0 + kBlk);
+    const double* P[3] = {X, Y, Z};
+    for (int a = 0; a < 3; ++a) {
+      double lo = P[a][b0], hi = P[a][b0];
+      for (std::size_t i = b0 + 1; i < e; ++i) {
+        lo = std::min(lo, P[a][i]);
+        hi = std::max(hi, P[a][i]);
+      }
+      s.block_c[a][blk] = 0.5 * (lo + hi);
+      s.block_e[a][blk] = 0.5 * (hi - lo);
+    }
+  }
+  for (std::size_t blk = n_blocks; blk % 4 != 0; ++blk)  // whole vectors of blocks; never hit
+    for (int a = 0; a < 3; ++a) {
+      s.block_c[a][blk] = std::numeric_limits<double>::quiet_NaN();
+      s.block_e[a][blk] = 0.0;
+    }
+}
+
 void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const uint32_t* members,
                  std::size_t n_members, const ImageEncoderConfig& cfg, EncoderWorkspace::Impl& ws,
                  EncoderWorkspace::Impl::Slot& s, ImageBatch& out) {
@@ -803,22 +972,20 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     }
     shared_region = true;
     for (int w = 0; w < 3; ++w) shared_region &= region.hi[w] - region.lo[w] + 1 <= ws.bitmap_axis;
-    if (shared_region) BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+    if (shared_region) {
+      BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+      JitterRegion(sc, s, region, jitter);
+    }
   }
   for (std::size_t m = 0; m < n_members; ++m) {
     const uint32_t i = members[m];
     const HandPose& pose = poses[i];
-    IBox hb{};
-    const IBox* reg = nullptr;
-    if (generate) {
-      hb = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
-      if (!shared_region) {  // hands of this sample spread too far: one region per hand
-        BuildShadowBitmap(sc, s, n_nn, vec, hb, j);
-        region = hb;
-      }
-      reg = &region;
+    if (generate && !shared_region) {  // hands of this sample spread too far: one region per hand
+      region = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
+      BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+      JitterRegion(sc, s, region, jitter);
     }
-    EncodeHand(in, pose, cfg, s, n_nn, reg, &hb, &jitter, out.image(i));
+    EncodeHand(in, pose, cfg, s, n_nn, generate, out.image(i));
   }
 }
 
@@ -902,6 +1069,9 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
   max_neighbours = config.max_neighbours;
   bitmap_axis = 2 * encoder_detail::HandRegionAxis(config.geometry, config.shadow);
   bitmap_words = (bitmap_axis + 63) / 64;
+  max_voxels = std::min(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words * 64,
+                        static_cast<std::size_t>(max_neighbours) * static_cast<std::size_t>(config.shadow.steps));
+  max_voxels = (max_voxels + kVoxelBlock - 1) / kVoxelBlock * kVoxelBlock;
   voxel_m = config.shadow.voxel_m;
   geometry = config.geometry;
   jitter_reach_m = config.shadow.jitter_clamp * config.shadow.jitter_sigma_m * (1 + 1e-6) + 1e-9;  // per world axis
@@ -922,7 +1092,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.nstate.assign(kGuard + 3 * kPitch, 0.0f);
     s.dcount.assign(kPlane, 0.0f);
     s.davg.assign(kPlane, 0.0f);
-    s.scount.assign(3 * kPlane, 0.0f);
+    s.scount.assign(3 * kPlane + 16, 0.0f);  // + 16: the occupancy scan reads a row's last 8 lanes whole
     s.savg.assign(3 * kPlane, 0.0f);
     s.planes.assign(kGuard + 5 * kPitch, 0.0f);
     s.tmp.assign(kGuard + kPitch, 0.0f);
@@ -930,6 +1100,13 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.inv_count[0] = 0.0;
     for (int k = 1; k < kInvCount; ++k) s.inv_count[k] = 1.0 / static_cast<double>(k);  // exact 1.0 / count
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
+    for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
+    for (int a = 0; a < 3; ++a) {
+      s.block_c[a].assign(max_voxels / kVoxelBlock + 4, 0.0);
+      s.block_e[a].assign(max_voxels / kVoxelBlock + 4, 0.0);
+      s.list_pix[a].assign(kShadowList + kVoxelBlock, 0);
+      s.list_z[a].assign(kShadowList + kVoxelBlock, 0.0);
+    }
   }
   free_mask.store(n_slots == 64 ? ~uint64_t{0} : (uint64_t{1} << n_slots) - 1);
 }

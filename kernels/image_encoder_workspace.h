@@ -13,6 +13,8 @@
 namespace tongs {
 
 struct EncoderWorkspace::Impl {
+  static constexpr std::size_t kVoxelBlock = 16;  ///< jittered shadow points per culling block
+  static constexpr std::size_t kShadowList = 1024;  ///< in-box shadow points buffered per flush
   /// Scratch of one running task; slots are handed out through a lock-free bit mask.
   struct Slot {
     // Neighbourhood of the current sample, gathered once per group (double, SoA).
@@ -38,6 +40,17 @@ struct EncoderWorkspace::Impl {
     AlignedVec<float> planes, tmp;   // 5 guarded dilated planes, 1 guarded scratch plane
     // Shadow voxel bitmap over a region of the world voxel grid: rows of (ix, iy), words along iz.
     AlignedVec<uint64_t> bitmap;
+    // The bitmap's voxels as jittered points, built once per region (the jitter is keyed by the
+    // sample and the voxel, so every hand of the set shares them): lexicographic (ix, iy, iz)
+    // order, SoA, padded with NaN to a whole block; per block of kVoxelBlock points the world
+    // AABB of its points, so that a hand skips blocks that cannot reach its box.
+    AlignedVec<double> vx, vy, vz;
+    AlignedVec<double> block_c[3], block_e[3];  // per block: AABB centre and half extent [m]
+    std::size_t n_vox = 0;
+    // In-box shadow points of the current hand, in order, before their running-mean updates:
+    // per view the pixel (view plane offset included) and the depth coordinate.
+    AlignedVec<uint16_t> list_pix[3];
+    AlignedVec<double> list_z[3];
   };
 
   std::vector<Slot> slots;
@@ -51,6 +64,7 @@ struct EncoderWorkspace::Impl {
   int max_neighbours = 0;
   int bitmap_axis = 0;   // voxels per region axis the bitmap holds
   int bitmap_words = 0;  // 64-bit words per (ix, iy) row
+  std::size_t max_voxels = 0;  // capacity of vox_iz / vox_off: at most one voxel per draw or per bit
   double voxel_m = 0;
   ImageGeometry geometry;
   double jitter_reach_m = 0;
