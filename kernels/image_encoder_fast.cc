@@ -394,7 +394,7 @@ void FlushShadowList(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
   const double* inv_count = s.inv_count.data();
   const int n_inv = static_cast<int>(s.inv_count.size());
   for (int v = 0; v < 3; ++v) {
-    const uint16_t* pix = s.list_pix[v].data();
+    const int32_t* pix = s.list_pix[v].data();
     const double* z = s.list_z[v].data();
     for (std::size_t k = 0; k < n; ++k) {
       const int p = pix[k];
@@ -424,13 +424,13 @@ void ShadowFromRegion(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   const double* Z = s.vz.data();
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
   std::size_t n_list = 0;
-  uint16_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
   double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
   // Appends point j of a lane group (unit coordinates u, cells c) to the list.
   auto push = [&](double u0, double u1, double u2, int c0, int c1, int c2) {
-    lp[0][n_list] = static_cast<uint16_t>((kSize - 1 - c0) * kSize + c1);
-    lp[1][n_list] = static_cast<uint16_t>(kPlane + (kSize - 1 - c2) * kSize + c1);
-    lp[2][n_list] = static_cast<uint16_t>(2 * kPlane + (kSize - 1 - c2) * kSize + c0);
+    lp[0][n_list] = (kSize - 1 - c0) * kSize + c1;
+    lp[1][n_list] = kPlane + (kSize - 1 - c2) * kSize + c1;
+    lp[2][n_list] = 2 * kPlane + (kSize - 1 - c2) * kSize + c0;
     lz[0][n_list] = u2;
     lz[1][n_list] = u0;
     lz[2][n_list] = u1;
@@ -544,6 +544,133 @@ void ShadowFromRegion(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   }
 #endif
   FlushShadowList(s, n_list);
+}
+
+#if defined(TONGS_ENC_X86)
+// ShadowFromRegion in AVX-512 (8 doubles per vector, mask registers, compress): the same IEEE
+// operations lane by lane, so the same bytes; chosen once per call when the CPU has it
+// (STYLE.md §6). Compress goes register to register then a plain store (memory-destination
+// compress is microcoded on Zen 4); the lists have kVoxelBlock slots of slack for the tail.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void ShadowFromRegion512(
+    EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m512d s0 = _mm512_set1_pd(h.pose->sample[0]), s1 = _mm512_set1_pd(h.pose->sample[1]),
+                s2 = _mm512_set1_pd(h.pose->sample[2]);
+  __m512d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm512_set1_pd(h.R[r][c]);
+      A[r][c] = _mm512_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m512d bot = _mm512_set1_pd(h.box.bottom), top = _mm512_set1_pd(h.box.top);
+  const __m512d ylo = _mm512_set1_pd(h.box.ylo), yhi = _mm512_set1_pd(h.box.yhi);
+  const __m512d zlo = _mm512_set1_pd(h.box.zlo), zhi = _mm512_set1_pd(h.box.zhi);
+  const __m512d dep = _mm512_set1_pd(h.box.depth), out = _mm512_set1_pd(h.box.outer);
+  const __m512d hgt = _mm512_set1_pd(h.box.height), dh = _mm512_set1_pd(h.box.double_height);
+  const __m512d margin = _mm512_set1_pd(1e-9);
+  const __m512d lo3[3] = {_mm512_set1_pd(h.box.bottom - 1e-9), _mm512_set1_pd(h.box.ylo - 1e-9),
+                          _mm512_set1_pd(h.box.zlo - 1e-9)};
+  const __m512d hi3[3] = {_mm512_set1_pd(h.box.top + 1e-9), _mm512_set1_pd(h.box.yhi + 1e-9),
+                          _mm512_set1_pd(h.box.zhi + 1e-9)};
+  const __m512d k60 = _mm512_set1_pd(static_cast<double>(kSize)), eps = _mm512_set1_pd(1e-9),
+                one_eps = _mm512_set1_pd(1.0 - 1e-9);
+  const __m256i k59 = _mm256_set1_epi32(kSize - 1), k60i = _mm256_set1_epi32(kSize);
+  const __m512d zero = _mm512_setzero_pd();
+  const __m256i plane1 = _mm256_set1_epi32(kPlane), plane2 = _mm256_set1_epi32(2 * kPlane);
+  for (std::size_t b8 = 0; b8 < n_blocks; b8 += 8) {
+    const __m512d c0 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[0].data() + b8), s0);
+    const __m512d c1 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[1].data() + b8), s1);
+    const __m512d c2 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[2].data() + b8), s2);
+    const __m512d e0 = _mm512_loadu_pd(s.block_e[0].data() + b8);
+    const __m512d e1 = _mm512_loadu_pd(s.block_e[1].data() + b8);
+    const __m512d e2 = _mm512_loadu_pd(s.block_e[2].data() + b8);
+    __mmask8 hit = 0xFF;
+    for (int i = 0; i < 3; ++i) {
+      const __m512d hc = _mm512_fmadd_pd(R[2][i], c2, _mm512_fmadd_pd(R[1][i], c1, _mm512_mul_pd(R[0][i], c0)));
+      const __m512d he = _mm512_add_pd(
+          _mm512_fmadd_pd(A[2][i], e2, _mm512_fmadd_pd(A[1][i], e1, _mm512_mul_pd(A[0][i], e0))), margin);
+      hit = _mm512_mask_cmp_pd_mask(hit, _mm512_add_pd(hc, he), lo3[i], _CMP_GT_OQ);
+      hit = _mm512_mask_cmp_pd_mask(hit, _mm512_sub_pd(hc, he), hi3[i], _CMP_LT_OQ);
+    }
+    for (unsigned bm = hit; bm; bm &= bm - 1) {
+      const std::size_t b0 = (b8 + static_cast<std::size_t>(__builtin_ctz(bm))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 8) {
+        const __m512d d0 = _mm512_sub_pd(_mm512_load_pd(X + b0 + i), s0);
+        const __m512d d1 = _mm512_sub_pd(_mm512_load_pd(Y + b0 + i), s1);
+        const __m512d d2 = _mm512_sub_pd(_mm512_load_pd(Z + b0 + i), s2);
+        __m512d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm512_fmadd_pd(R[2][q], d2, _mm512_fmadd_pd(R[1][q], d1, _mm512_mul_pd(R[0][q], d0)));
+        __mmask8 in = _mm512_cmp_pd_mask(hp[0], bot, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[0], top, _CMP_LT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[1], ylo, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[1], yhi, _CMP_LT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[2], zlo, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[2], zhi, _CMP_LT_OQ);
+        if (!in) continue;
+        const __m512d u[3] = {_mm512_div_pd(_mm512_sub_pd(hp[0], bot), dep),
+                              _mm512_div_pd(_mm512_sub_pd(hp[1], ylo), out),
+                              _mm512_div_pd(_mm512_add_pd(hp[2], hgt), dh)};
+        __m256i c[3];
+        __mmask8 near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m512d t = _mm512_mul_pd(u[q], k60);
+          // Masked forms with an explicit source: GCC 12 flags the unmasked ones' undefined source.
+          const __m512d f = _mm512_mask_roundscale_pd(zero, 0xFF, t, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+          const __m512d fr = _mm512_sub_pd(t, f);
+          const __mmask8 ok = _mm512_mask_cmp_pd_mask(_mm512_cmp_pd_mask(fr, eps, _CMP_GT_OQ), fr, one_eps, _CMP_LT_OQ);
+          near_edge |= static_cast<__mmask8>(in & ~ok);
+          c[q] = _mm256_min_epi32(_mm512_mask_cvttpd_epi32(_mm256_setzero_si256(), 0xFF, f), k59);
+        }
+        if (near_edge) {  // rare: the exact division decides (Cell)
+          alignas(64) double ua[8];
+          alignas(32) int32_t ca[8];
+          for (int q = 0; q < 3; ++q) {
+            _mm512_store_pd(ua, u[q]);
+            _mm256_store_si256(reinterpret_cast<__m256i*>(ca), c[q]);
+            for (unsigned m = near_edge; m; m &= m - 1) ca[__builtin_ctz(m)] = Cell(ua[__builtin_ctz(m)]);
+            c[q] = _mm256_load_si256(reinterpret_cast<const __m256i*>(ca));
+          }
+        }
+        const __m256i r0 = _mm256_mullo_epi32(_mm256_sub_epi32(k59, c[0]), k60i);
+        const __m256i r2 = _mm256_mullo_epi32(_mm256_sub_epi32(k59, c[2]), k60i);
+        const __m256i p0 = _mm256_add_epi32(r0, c[1]);
+        const __m256i p1 = _mm256_add_epi32(_mm256_add_epi32(r2, c[1]), plane1);
+        const __m256i p2 = _mm256_add_epi32(_mm256_add_epi32(r2, c[0]), plane2);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[0] + n_list), _mm256_maskz_compress_epi32(in, p0));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[1] + n_list), _mm256_maskz_compress_epi32(in, p1));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[2] + n_list), _mm256_maskz_compress_epi32(in, p2));
+        _mm512_storeu_pd(lz[0] + n_list, _mm512_maskz_compress_pd(in, u[2]));
+        _mm512_storeu_pd(lz[1] + n_list, _mm512_maskz_compress_pd(in, u[0]));
+        _mm512_storeu_pd(lz[2] + n_list, _mm512_maskz_compress_pd(in, u[1]));
+        n_list += static_cast<std::size_t>(__builtin_popcount(in));
+        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+          FlushShadowList(s, n_list);
+          n_list = 0;
+        }
+      }
+    }
+  }
+  FlushShadowList(s, n_list);
+}
+#endif
+
+bool g_force_no_avx512 = false;
+bool CpuHasAvx512() {
+#if defined(TONGS_ENC_X86)
+  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw");
+  return ok;
+#else
+  return false;
+#endif
 }
 
 // Shadow occupancy row masks of one view from its counts (bit c of row r: cell (r, c) holds a
@@ -667,7 +794,15 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       PushShadow(s, h, buf, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
     FlushShadow(s, h, buf);
   } else if (sc.mode == ShadowMode::kGenerate && shadow_ready) {
+#if defined(TONGS_ENC_X86)
+    if (CpuHasAvx512() && !g_force_no_avx512) {
+      ShadowFromRegion512(s, h);
+    } else {
+      ShadowFromRegion(s, h);
+    }
+#else
     ShadowFromRegion(s, h);
+#endif
   }
 
   // 4. Per view: neighbour cell state, then dilation, normalisation, bytes.
@@ -933,7 +1068,7 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
       s.block_e[a][blk] = 0.5 * (hi - lo);
     }
   }
-  for (std::size_t blk = n_blocks; blk % 4 != 0; ++blk)  // whole vectors of blocks; never hit
+  for (std::size_t blk = n_blocks; blk % 8 != 0; ++blk)  // whole vectors of blocks; never hit
     for (int a = 0; a < 3; ++a) {
       s.block_c[a][blk] = std::numeric_limits<double>::quiet_NaN();
       s.block_e[a][blk] = 0.0;
@@ -992,6 +1127,8 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
 }  // namespace
 
 void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
+void ForceNoAvx512(bool on) { g_force_no_avx512 = on; }
+bool UsesAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
 
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
@@ -1102,8 +1239,8 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     for (int a = 0; a < 3; ++a) {
-      s.block_c[a].assign(max_voxels / kVoxelBlock + 4, 0.0);
-      s.block_e[a].assign(max_voxels / kVoxelBlock + 4, 0.0);
+      s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
+      s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.list_pix[a].assign(kShadowList + kVoxelBlock, 0);
       s.list_z[a].assign(kShadowList + kVoxelBlock, 0.0);
     }

@@ -49,7 +49,7 @@ struct EncoderWorkspace::Impl {
     std::size_t n_vox = 0;
     // In-box shadow points of the current hand, in order, before their running-mean updates:
     // per view the pixel (view plane offset included) and the depth coordinate.
-    AlignedVec<uint16_t> list_pix[3];
+    AlignedVec<int32_t> list_pix[3];
     AlignedVec<double> list_z[3];
   };
 
@@ -88,6 +88,10 @@ void EncodeFast(const EncoderInputs& in, std::span<const HandPose> poses,
 bool CpuHasFma();
 /// Test hook: always take the float dilation path (the byte path must give the same bytes).
 void ForceFloatFinalise(bool on);
+/// Test hook: never take the AVX-512 kernels (the AVX2 ones must give the same bytes).
+void ForceNoAvx512(bool on);
+/// True when the fast path runs its AVX-512 kernels on this CPU (and they are not disabled).
+bool UsesAvx512();
 /// Voxels per axis a single hand's shadow region can span (sizes the bitmap).
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s);
 }  // namespace encoder_detail

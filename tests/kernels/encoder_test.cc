@@ -89,6 +89,26 @@ TEST(Encoder, ByteDilationPathEqualsFloatPath) {
   EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
 }
 
+// Every SIMD target the fast path dispatches to gives the same bytes (DESIGN.md: determinism):
+// the AVX2 kernels, forced, against the default ones (AVX-512 where the CPU has it; those are
+// held to the reference by the tests above), in the generated-shadow mode on GPD's hands and on
+// the synthetic scene with several hands per sample.
+TEST(Encoder, Avx2KernelsEqualAvx512Kernels) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  const auto s = test::MakeSyntheticEncoderScene(8, 12, 23);
+  ImageEncoderConfig cfg;
+  const ImageBatch a = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
+  const ImageBatch c = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  encoder_detail::ForceNoAvx512(true);
+  EXPECT_FALSE(encoder_detail::UsesAvx512());
+  const ImageBatch b = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
+  const ImageBatch e = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  encoder_detail::ForceNoAvx512(false);
+  EXPECT_EQ(DifferingBytes(a, b, d.hands), 0u);
+  EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
+  if (!encoder_detail::UsesAvx512()) GTEST_SKIP() << "CPU without AVX-512: only the AVX2 kernels ran";
+}
+
 // Hands of one sample spread so far apart that their union region exceeds the bitmap: the
 // per-hand fallback must give the same bytes.
 TEST(Encoder, WideSpreadFallsBackPerHandAndStaysExact) {
