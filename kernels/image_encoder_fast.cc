@@ -957,7 +957,7 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
   const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
   const int nzv = region.hi[2] - region.lo[2] + 1;
   const int words = (nzv + 63) / 64;
-  std::memset(s.bitmap.data(), 0, sizeof(uint64_t) * static_cast<std::size_t>(nx) * ny * words);
+  // No memset: the bitmap is all zero between regions (JitterRegion clears every word it reads).
   const double inv_voxel = 1.0 / sc.voxel_m;
   const DrawStream draws(sc.seed, sample);
   const int wpp = WordsPerPoint(sc.steps);
@@ -1019,6 +1019,92 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
   }
 }
 
+#if defined(TONGS_ENC_X86)
+// BuildShadowBitmap in AVX-512: the 64-bit words of one neighbour eight at a time (the
+// counter-based hash in 64-bit lanes: vpmullq), their four 15-bit draws as four vectors of eight,
+// each through VoxelOf's IEEE operations (r * v, + p, * 1 / voxel, truncation) and the unsigned
+// range test; only the bit sets of draws inside the region stay scalar. Same bits as the AVX2
+// version (the bitmap is an OR: order-free).
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void BuildShadowBitmap512(
+    const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, const Vec3& vec, const IBox& region,
+    uint32_t sample) {
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int nzv = region.hi[2] - region.lo[2] + 1;
+  const int words = (nzv + 63) / 64;
+  const double inv_voxel = 1.0 / sc.voxel_m;
+  const DrawStream draws(sc.seed, sample);
+  const int wpp = WordsPerPoint(sc.steps);
+  const double v[3] = {vec.x(), vec.y(), vec.z()};
+  const __m512i base = _mm512_set1_epi64(static_cast<long long>(draws.base));
+  const __m512i kdraw = _mm512_set1_epi64(static_cast<long long>(0xD1B54A32D192ED03ull));
+  const __m512i kgold = _mm512_set1_epi64(static_cast<long long>(0x9E3779B97F4A7C15ull));
+  const __m512i km1 = _mm512_set1_epi64(static_cast<long long>(0xBF58476D1CE4E5B9ull));
+  const __m512i km2 = _mm512_set1_epi64(static_cast<long long>(0x94D049BB133111EBull));
+  const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m512i k15 = _mm512_set1_epi64(0x7FFF);
+  const __m512d scale = _mm512_set1_pd(kRandScale), inv = _mm512_set1_pd(inv_voxel);
+  const __m512d vv[3] = {_mm512_set1_pd(v[0]), _mm512_set1_pd(v[1]), _mm512_set1_pd(v[2])};
+  const int dims[3] = {nx, ny, nzv};
+  __m256i lo[3], lim[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = _mm256_set1_epi32(region.lo[a]);
+    lim[a] = _mm256_set1_epi32(dims[a] - 1);
+  }
+  for (std::size_t k = 0; k < n_nn; ++k) {
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
+    bool hit = true;
+    for (int w = 0; w < 3 && hit; ++w) {
+      const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
+      hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
+    }
+    if (!hit) continue;
+    const __m512d pa[3] = {_mm512_set1_pd(p[0]), _mm512_set1_pd(p[1]), _mm512_set1_pd(p[2])};
+    for (int w0 = 0; w0 < wpp; w0 += 8) {
+      const __m512i idx = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(k * wpp + w0)), lane);
+      // Mix64 (maskz shifts: GCC 12 flags the unmasked forms' undefined source).
+      __m512i z = _mm512_add_epi64(_mm512_xor_si512(base, _mm512_mullo_epi64(idx, kdraw)), kgold);
+      z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 30)), km1);
+      z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 27)), km2);
+      z = _mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 31));
+      for (int j = 0; j < 4; ++j) {
+        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
+        const int n_valid = std::min(8, (sc.steps - j + 3) / 4 - w0);
+        if (n_valid <= 0) continue;
+        __mmask8 ok = static_cast<__mmask8>((1u << n_valid) - 1);
+        const __m512i q = _mm512_and_si512(_mm512_maskz_srli_epi64(0xFF, z, static_cast<unsigned>(16 * j)), k15);
+        const __m512d r = _mm512_mul_pd(_mm512_cvtepi64_pd(q), scale);
+        __m256i rel[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m512d t = _mm512_add_pd(pa[a], _mm512_mul_pd(r, vv[a]));
+          rel[a] = _mm256_sub_epi32(
+              _mm512_mask_cvttpd_epi32(_mm256_setzero_si256(), 0xFF, _mm512_mul_pd(t, inv)), lo[a]);
+          ok = _mm256_mask_cmple_epu32_mask(ok, rel[a], lim[a]);
+        }
+        if (!ok) continue;
+        alignas(32) int32_t rx[8], ry[8], rz[8];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rx), rel[0]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(ry), rel[1]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rz), rel[2]);
+        for (unsigned m = ok; m; m &= m - 1) {
+          const int l = __builtin_ctz(m);
+          const int iz = rz[l];
+          s.bitmap[(static_cast<std::size_t>(rx[l]) * ny + ry[l]) * words + (iz >> 6)] |= uint64_t{1} << (iz & 63);
+        }
+      }
+    }
+  }
+}
+#endif
+
+// Dispatch: the AVX-512 bitmap kernel where the CPU has it, the AVX2 one otherwise.
+void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
+                          const Vec3& vec, const IBox& region, uint32_t sample) {
+#if defined(TONGS_ENC_X86)
+  if (CpuHasAvx512() && !g_force_no_avx512) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
+#endif
+  BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
+}
+
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
 // one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
 // in lexicographic (ix, iy, iz) order: the order of the reference's sorted set, which every
@@ -1038,10 +1124,10 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   double* Z = s.vz.data();
   for (int rx = 0; rx < nx; ++rx)
     for (int ry = 0; ry < ny; ++ry) {
-      const uint64_t* row = s.bitmap.data() + (static_cast<std::size_t>(rx) * ny + ry) * words;
+      uint64_t* row = s.bitmap.data() + (static_cast<std::size_t>(rx) * ny + ry) * words;
       const int ix = region.lo[0] + rx, iy = region.lo[1] + ry;
       const double cx = static_cast<double>(ix) * voxel, cy = static_cast<double>(iy) * voxel;
-      for (int w = 0; w < words; ++w)
+      for (int w = 0; w < words; ++w) {
         for (uint64_t bits = row[w]; bits; bits &= bits - 1) {
           const int iz = region.lo[2] + w * 64 + __builtin_ctzll(bits);
           const double off =
@@ -1051,6 +1137,8 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
           Z[k] = static_cast<double>(iz) * voxel + off;
           ++k;
         }
+        row[w] = 0;  // leaves the bitmap zero for the next region (BuildShadowBitmap relies on it)
+      }
     }
   s.n_vox = k;
   for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
@@ -1108,7 +1196,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     shared_region = true;
     for (int w = 0; w < 3; ++w) shared_region &= region.hi[w] - region.lo[w] + 1 <= ws.bitmap_axis;
     if (shared_region) {
-      BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
       JitterRegion(sc, s, region, jitter);
     }
   }
@@ -1117,7 +1205,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     const HandPose& pose = poses[i];
     if (generate && !shared_region) {  // hands of this sample spread too far: one region per hand
       region = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
-      BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
       JitterRegion(sc, s, region, jitter);
     }
     EncodeHand(in, pose, cfg, s, n_nn, generate, out.image(i));
