@@ -42,6 +42,19 @@
 namespace tongs::encoder_detail {
 namespace {
 
+bool g_force_no_avx512 = false;
+bool CpuHasAvx512() {
+#if defined(TONGS_ENC_X86)
+  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw");
+  return ok;
+#else
+  return false;
+#endif
+}
+// The AVX-512 kernels run when the CPU has them and the test hook does not forbid them.
+inline bool UseAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
+
 inline double Fma(double a, double b, double c) { return __builtin_fma(a, b, c); }
 inline float Fmaf(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
 
@@ -322,6 +335,41 @@ void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
   for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
 }
 
+#if defined(TONGS_ENC_X86)
+// DilateBytes in AVX-512 (64 bytes per vector) straight from the plane, no guarded copy: the
+// loads that would cross the plane's ends are masked (masked lanes read as 0, and max(x, 0) = x
+// for bytes, i.e. "outside ignored"); row borders are fixed from the plane as in DilateBytes.
+// t: byte scratch with >= 64 bytes after kPlane.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void DilateBytes512(uint8_t* p, uint8_t* t) {
+  auto lanes_below = [](int n) -> __mmask64 {  // lanes [0, n), n clamped to [0, 64]
+    return n >= 64 ? ~__mmask64{0} : n <= 0 ? __mmask64{0} : ((__mmask64{1} << n) - 1);
+  };
+  for (int i = 0; i < kPlane; i += 64) {
+    const __mmask64 m = lanes_below(kPlane - i);
+    const __mmask64 ml = i == 0 ? m & ~__mmask64{1} : m;  // p[i - 1] exists for i + lane >= 1
+    const __mmask64 mr = lanes_below(kPlane - i - 1);     // p[i + lane + 1] exists
+    const __m512i c = _mm512_maskz_loadu_epi8(m, p + i);
+    const __m512i l = _mm512_maskz_loadu_epi8(ml, p + i - 1);
+    const __m512i r = _mm512_maskz_loadu_epi8(mr, p + i + 1);
+    _mm512_storeu_si512(t + i, _mm512_max_epu8(_mm512_max_epu8(l, c), r));
+  }
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(p[o], p[o + 1]);
+    t[o + kSize - 1] = std::max(p[o + kSize - 2], p[o + kSize - 1]);
+  }
+  for (int i = 0; i < kPlane; i += 64) {
+    const __mmask64 m = lanes_below(kPlane - i);
+    const __mmask64 mu = m & ~lanes_below(kSize - i);      // t[i + lane - 60] exists
+    const __mmask64 md = lanes_below(kPlane - kSize - i);  // t[i + lane + 60] exists
+    const __m512i c = _mm512_maskz_loadu_epi8(m, t + i);
+    const __m512i u = _mm512_maskz_loadu_epi8(mu, t + i - kSize);
+    const __m512i d = _mm512_maskz_loadu_epi8(md, t + i + kSize);
+    _mm512_mask_storeu_epi8(p + i, m, _mm512_max_epu8(_mm512_max_epu8(u, c), d));
+  }
+}
+#endif
+
 // Finalisation without float dilation. The byte map x -> sat(rne(fma(x, a, b) * 255)) is
 // non-decreasing for a >= 0, so it commutes with the dilation's max: convert, then dilate
 // bytes. NORM_MINMAX needs the min and max of the DILATED floats: the max is the undilated
@@ -381,6 +429,12 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
     }
 #endif
     for (; i < kPlane; ++i) o[i] = ToByte(p[i], a, b);
+#if defined(TONGS_ENC_X86)
+    if (UseAvx512()) {
+      DilateBytes512(o, t);
+      continue;
+    }
+#endif
     DilateBytes(o, g, t);
   }
   return true;
@@ -662,16 +716,6 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
 }
 #endif
 
-bool g_force_no_avx512 = false;
-bool CpuHasAvx512() {
-#if defined(TONGS_ENC_X86)
-  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw");
-  return ok;
-#else
-  return false;
-#endif
-}
 
 // Shadow occupancy row masks of one view from its counts (bit c of row r: cell (r, c) holds a
 // point): 8 lanes at a time, the lanes past a row's 60 cells masked off.
@@ -795,7 +839,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     FlushShadow(s, h, buf);
   } else if (sc.mode == ShadowMode::kGenerate && shadow_ready) {
 #if defined(TONGS_ENC_X86)
-    if (CpuHasAvx512() && !g_force_no_avx512) {
+    if (UseAvx512()) {
       ShadowFromRegion512(s, h);
     } else {
       ShadowFromRegion(s, h);
@@ -1113,7 +1157,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
                           const Vec3& vec, const IBox& region, uint32_t sample) {
 #if defined(TONGS_ENC_X86)
-  if (CpuHasAvx512() && !g_force_no_avx512) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
+  if (UseAvx512()) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
 #endif
   BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
 }
@@ -1229,7 +1273,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
 
 void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
 void ForceNoAvx512(bool on) { g_force_no_avx512 = on; }
-bool UsesAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
+bool UsesAvx512() { return UseAvx512(); }
 
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
