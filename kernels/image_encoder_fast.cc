@@ -1094,9 +1094,6 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
     lo[a] = _mm256_set1_epi32(region.lo[a]);
     lim[a] = _mm256_set1_epi32(dims[a] - 1);
   }
-  const __m256i kny = _mm256_set1_epi32(ny), kwords = _mm256_set1_epi32(words), k63 = _mm256_set1_epi32(63);
-  int cur_word = -1;  // word of the pending bits (region words < 2^31: bitmap_axis^2 * words)
-  uint64_t pending = 0;
   for (std::size_t k = 0; k < n_nn; ++k) {
     const double p[3] = {s.px[k], s.py[k], s.pz[k]};
     bool hit = true;
@@ -1128,28 +1125,18 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
           ok = _mm256_mask_cmple_epu32_mask(ok, rel[a], lim[a]);
         }
         if (!ok) continue;
-        // Word index and bit of each draw in lanes; runs of draws in the same word (a segment
-        // along the camera ray stays in one (ix, iy) row) are OR-ed in a register, so the
-        // read-modify-writes of one word do not chain through memory.
-        const __m256i row = _mm256_add_epi32(_mm256_mullo_epi32(rel[0], kny), rel[1]);
-        const __m256i word_idx = _mm256_add_epi32(_mm256_mullo_epi32(row, kwords), _mm256_srli_epi32(rel[2], 6));
-        const __m256i bit = _mm256_and_si256(rel[2], k63);
-        alignas(32) int32_t wi[8], bi[8];
-        _mm256_store_si256(reinterpret_cast<__m256i*>(wi), word_idx);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(bi), bit);
+        alignas(32) int32_t rx[8], ry[8], rz[8];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rx), rel[0]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(ry), rel[1]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rz), rel[2]);
         for (unsigned m = ok; m; m &= m - 1) {
           const int l = __builtin_ctz(m);
-          if (wi[l] != cur_word) {
-            if (cur_word >= 0) s.bitmap[static_cast<std::size_t>(cur_word)] |= pending;
-            cur_word = wi[l];
-            pending = 0;
-          }
-          pending |= uint64_t{1} << bi[l];
+          const int iz = rz[l];
+          s.bitmap[(static_cast<std::size_t>(rx[l]) * ny + ry[l]) * words + (iz >> 6)] |= uint64_t{1} << (iz & 63);
         }
       }
     }
   }
-  if (cur_word >= 0) s.bitmap[static_cast<std::size_t>(cur_word)] |= pending;
 }
 #endif
 
