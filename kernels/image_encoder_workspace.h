@@ -13,7 +13,7 @@
 namespace tongs {
 
 struct EncoderWorkspace::Impl {
-  static constexpr std::size_t kVoxelBlock = 16;  ///< jittered shadow points per culling block
+  static constexpr std::size_t kVoxelBlock = 8;  ///< jittered shadow points per culling block
   static constexpr std::size_t kShadowList = 1024;  ///< in-box shadow points buffered per flush
   /// Scratch of one running task; slots are handed out through a lock-free bit mask.
   struct Slot {
