@@ -1149,6 +1149,66 @@ void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
 }
 
+#if defined(TONGS_ENC_X86)
+// Pass 2 of JitterRegion in AVX-512 for whole vectors of eight voxels (returns how many it did):
+// VoxelKey, the counter-based hash (vpmullq), the ziggurat's first attempt with its layer tables
+// gathered; the 1.2% of lanes it rejects take the scalar ZigguratNormal, which repeats the same
+// first attempt and goes on. Same IEEE operations as ZigguratNormalFast, so the same offsets.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) std::size_t JitterVoxels512(
+    const ShadowConfig& sc, const DrawStream& jitter, double* X, double* Y, double* Z, std::size_t n) {
+  const ZigTables& zig = ZigTablesInstance();
+  const __m512i base = _mm512_set1_epi64(static_cast<long long>(jitter.base));
+  const __m512i kdraw = _mm512_set1_epi64(static_cast<long long>(0xD1B54A32D192ED03ull));
+  const __m512i kgold = _mm512_set1_epi64(static_cast<long long>(0x9E3779B97F4A7C15ull));
+  const __m512i km1 = _mm512_set1_epi64(static_cast<long long>(0xBF58476D1CE4E5B9ull));
+  const __m512i km2 = _mm512_set1_epi64(static_cast<long long>(0x94D049BB133111EBull));
+  const __m512i m20 = _mm512_set1_epi64((1 << 20) - 1), k127 = _mm512_set1_epi64(127);
+  const __m512d two = _mm512_set1_pd(2.0), one = _mm512_set1_pd(1.0), p53 = _mm512_set1_pd(0x1.0p-53);
+  const __m512d clamp = _mm512_set1_pd(sc.jitter_clamp), nclamp = _mm512_set1_pd(-sc.jitter_clamp);
+  const __m512d sigma = _mm512_set1_pd(sc.jitter_sigma_m), voxel = _mm512_set1_pd(sc.voxel_m);
+  const __m512d sign = _mm512_set1_pd(-0.0);
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m512d fx = _mm512_loadu_pd(X + i), fy = _mm512_loadu_pd(Y + i), fz = _mm512_loadu_pd(Z + i);
+    const __m512i ix = _mm512_cvtpd_epi64(fx), iy = _mm512_cvtpd_epi64(fy), iz = _mm512_cvtpd_epi64(fz);
+    const __m512i key = _mm512_or_si512(
+        _mm512_or_si512(_mm512_maskz_slli_epi64(0xFF, _mm512_and_si512(ix, m20), 40), _mm512_maskz_slli_epi64(0xFF, _mm512_and_si512(iy, m20), 20)),
+        _mm512_and_si512(iz, m20));
+    // Bits(key * 8) = Mix64(base ^ (key * 8 * C)) (maskz shifts: GCC 12 flags the unmasked ones).
+    __m512i z = _mm512_add_epi64(
+        _mm512_xor_si512(base, _mm512_mullo_epi64(_mm512_maskz_slli_epi64(0xFF, key, 3), kdraw)), kgold);
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 30)), km1);
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 27)), km2);
+    z = _mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 31));
+    const __m512i layer = _mm512_and_si512(z, k127);
+    const __m512d u = _mm512_sub_pd(
+        _mm512_mul_pd(two, _mm512_mul_pd(_mm512_cvtepu64_pd(_mm512_maskz_srli_epi64(0xFF, z, 11)), p53)), one);
+    const __m512d xl = _mm512_mask_i64gather_pd(_mm512_setzero_pd(), 0xFF, layer, zig.x, 8);
+    const __m512d rl = _mm512_mask_i64gather_pd(_mm512_setzero_pd(), 0xFF, layer, zig.ratio, 8);
+    const __mmask8 accept = _mm512_cmp_pd_mask(_mm512_andnot_pd(sign, u), rl, _CMP_LT_OQ);
+    __m512d g = _mm512_mul_pd(u, xl);
+    g = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(g, nclamp, _CMP_LT_OQ), g, nclamp);
+    g = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(g, clamp, _CMP_GT_OQ), g, clamp);
+    if (accept != 0xFF) {  // rare: the rejected lanes go through the full ziggurat
+      alignas(64) double ga[8];
+      alignas(64) int64_t ka[8];
+      _mm512_store_pd(ga, g);
+      _mm512_store_si512(ka, key);
+      for (unsigned m = static_cast<__mmask8>(~accept); m; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        ga[l] = ZigguratNormal(jitter, static_cast<uint64_t>(ka[l]), sc.jitter_clamp);
+      }
+      g = _mm512_load_pd(ga);
+    }
+    const __m512d off = _mm512_mul_pd(g, sigma);
+    _mm512_storeu_pd(X + i, _mm512_add_pd(_mm512_mul_pd(fx, voxel), off));
+    _mm512_storeu_pd(Y + i, _mm512_add_pd(_mm512_mul_pd(fy, voxel), off));
+    _mm512_storeu_pd(Z + i, _mm512_add_pd(_mm512_mul_pd(fz, voxel), off));
+  }
+  return i;
+}
+#endif
+
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
 // one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
 // in lexicographic (ix, iy, iz) order: the order of the reference's sorted set, which every
@@ -1166,24 +1226,33 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   double* X = s.vx.data();
   double* Y = s.vy.data();
   double* Z = s.vz.data();
+  // Pass 1: the voxels in order, their integer coordinates parked (exactly) in X, Y, Z.
   for (int rx = 0; rx < nx; ++rx)
     for (int ry = 0; ry < ny; ++ry) {
       uint64_t* row = s.bitmap.data() + (static_cast<std::size_t>(rx) * ny + ry) * words;
-      const int ix = region.lo[0] + rx, iy = region.lo[1] + ry;
-      const double cx = static_cast<double>(ix) * voxel, cy = static_cast<double>(iy) * voxel;
+      const double ix = region.lo[0] + rx, iy = region.lo[1] + ry;
       for (int w = 0; w < words; ++w) {
         for (uint64_t bits = row[w]; bits; bits &= bits - 1) {
-          const int iz = region.lo[2] + w * 64 + __builtin_ctzll(bits);
-          const double off =
-              ZigguratNormalFast(zig, jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
-          X[k] = cx + off;
-          Y[k] = cy + off;
-          Z[k] = static_cast<double>(iz) * voxel + off;
+          X[k] = ix;
+          Y[k] = iy;
+          Z[k] = region.lo[2] + w * 64 + __builtin_ctzll(bits);
           ++k;
         }
         row[w] = 0;  // leaves the bitmap zero for the next region (BuildShadowBitmap relies on it)
       }
     }
+  // Pass 2: jitter, corner + offset (the reference's arithmetic).
+  std::size_t q = 0;
+#if defined(TONGS_ENC_X86)
+  if (UseAvx512()) q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+#endif
+  for (; q < k; ++q) {
+    const int ix = static_cast<int>(X[q]), iy = static_cast<int>(Y[q]), iz = static_cast<int>(Z[q]);
+    const double off = ZigguratNormalFast(zig, jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
+    X[q] = static_cast<double>(ix) * voxel + off;
+    Y[q] = static_cast<double>(iy) * voxel + off;
+    Z[q] = static_cast<double>(iz) * voxel + off;
+  }
   s.n_vox = k;
   for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
