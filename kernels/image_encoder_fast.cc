@@ -976,19 +976,18 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       Dilate(P4, P4, T);
       Normalize(P + 4, 1, true, o + 4);
     }
-    // Back to all-zero state, touching only the cells this view wrote (the neighbours' pixels,
-    // and the shadow's occupancy bits), not 100 KB per view.
+    // Back to all-zero state. The neighbours' cells by their pixel list (a few hundred); the
+    // shadow's two planes whole: with ~10^3 occupied cells per view, two 14 KB vector memsets
+    // cost no more than the walk over the occupancy bits did (2.8% of the encoder's samples).
     for (std::size_t q = 0; q < n_in; ++q) {
       const int pix = pixv[q];
       N0[pix] = N1[pix] = N2[pix] = 0.0f;
       dcnt[pix] = davg[pix] = 0.0f;
     }
+    std::memset(scnt, 0, sizeof(float) * kPlane);
+    std::memset(savg, 0, sizeof(float) * kPlane);
     uint64_t* socc = s.occ.data() + (1 + view) * kSize;
     for (int r = 0; r < kSize; ++r) {
-      for (uint64_t bits = socc[r]; bits; bits &= bits - 1) {
-        const int pix = r * kSize + __builtin_ctzll(bits);
-        scnt[pix] = savg[pix] = 0.0f;
-      }
       socc[r] = 0;
       s.occ[r] = 0;
     }
