@@ -5,6 +5,8 @@
 // Arithmetic: GPD's results depend on FMAs its -mfma build contracts (SPEC (c)), so this file is
 // compiled for AVX2+FMA on x86-64 (one target for the whole batch, STYLE.md §6) with implicit
 // contraction off and every FMA written as __builtin_fma; a CPU without FMA takes the reference.
+// The hottest kernels also exist in AVX-512 (target attributes, chosen once per CPU, UseAvx512):
+// the same IEEE operations lane by lane, so the same bytes (test: Avx2KernelsEqualAvx512Kernels).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
 //  1. per sample (= hand set), the union over its hands of the world-voxel AABB of the image box
@@ -13,10 +15,15 @@
 //  2. a neighbour whose whole segment [p, p + L] truncates to voxels outside that region is
 //     skipped without drawing (truncation is monotone along the segment); the others draw their
 //     `steps` values (4 per 64-bit word, GPD's 15-bit resolution) and set bits of a dense bitmap
-//     over the region: the dedup of GPD's hash set without hashing;
-//  3. per hand, the set bits inside its own AABB are visited in lexicographic (ix, iy, iz) order,
-//     the same order as the reference's sorted set, corner-tested against the grown box, then
-//     jittered and binned exactly like the reference.
+//     over the region: the dedup of GPD's hash set without hashing (BuildShadowBitmap);
+//  3. per sample, every set voxel becomes its jittered point once (the jitter is keyed by sample
+//     and voxel, so all hands of the set share it), in lexicographic (ix, iy, iz) order, the
+//     order of the reference's sorted set, with an AABB per block of 8 points (JitterRegion);
+//  4. per hand, blocks whose AABB misses the box are skipped, the points of the others take the
+//     exact transform and strict box test in lanes, and the survivors, still in order, update
+//     the three views' running means (ShadowFromRegion, FlushShadowList).
+// Measured on improved-mode candidates of table_mug (bench BM_EncodePlannerLike, 609 hands,
+// ~20 per set): 90.8 -> 41.8 ms CPU for the batch, 1 thread (bench/RESULTS_kernels_encoder.md).
 #include <algorithm>
 #include <cmath>
 #include <cstring>
