@@ -96,16 +96,20 @@ TEST(Encoder, ByteDilationPathEqualsFloatPath) {
 TEST(Encoder, Avx2KernelsEqualAvx512Kernels) {
   const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
   const auto s = test::MakeSyntheticEncoderScene(8, 12, 23);
+  const auto w = test::MakeSyntheticEncoderScene(3, 6, 5, false, /*spread_m=*/0.25);  // per-hand regions
   ImageEncoderConfig cfg;
   const ImageBatch a = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
   const ImageBatch c = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  const ImageBatch f = RunFast(w.inputs(), w.poses, cfg, Backend::kSerial, 1);
   encoder_detail::ForceNoAvx512(true);
   EXPECT_FALSE(encoder_detail::UsesAvx512());
   const ImageBatch b = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
   const ImageBatch e = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
+  const ImageBatch g = RunFast(w.inputs(), w.poses, cfg, Backend::kSerial, 1);
   encoder_detail::ForceNoAvx512(false);
   EXPECT_EQ(DifferingBytes(a, b, d.hands), 0u);
   EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
+  EXPECT_EQ(DifferingBytes(f, g, w.poses.size()), 0u);
   if (!encoder_detail::UsesAvx512()) GTEST_SKIP() << "CPU without AVX-512: only the AVX2 kernels ran";
 }
 
