@@ -5,6 +5,8 @@
 // Arithmetic: GPD's results depend on FMAs its -mfma build contracts (SPEC (c)), so this file is
 // compiled for AVX2+FMA on x86-64 (one target for the whole batch, STYLE.md §6) with implicit
 // contraction off and every FMA written as __builtin_fma; a CPU without FMA takes the reference.
+// The hottest kernels also exist in AVX-512 (target attributes, chosen once per CPU, UseAvx512):
+// the same IEEE operations lane by lane, so the same bytes (test: Avx2KernelsEqualAvx512Kernels).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
 //  1. per sample (= hand set), the union over its hands of the world-voxel AABB of the image box
@@ -13,13 +15,19 @@
 //  2. a neighbour whose whole segment [p, p + L] truncates to voxels outside that region is
 //     skipped without drawing (truncation is monotone along the segment); the others draw their
 //     `steps` values (4 per 64-bit word, GPD's 15-bit resolution) and set bits of a dense bitmap
-//     over the region: the dedup of GPD's hash set without hashing;
-//  3. per hand, the set bits inside its own AABB are visited in lexicographic (ix, iy, iz) order,
-//     the same order as the reference's sorted set, corner-tested against the grown box, then
-//     jittered and binned exactly like the reference.
+//     over the region: the dedup of GPD's hash set without hashing (BuildShadowBitmap);
+//  3. per sample, every set voxel becomes its jittered point once (the jitter is keyed by sample
+//     and voxel, so all hands of the set share it), in lexicographic (ix, iy, iz) order, the
+//     order of the reference's sorted set, with an AABB per block of 8 points (JitterRegion);
+//  4. per hand, blocks whose AABB misses the box are skipped, the points of the others take the
+//     exact transform and strict box test in lanes, and the survivors, still in order, update
+//     the three views' running means (ShadowFromRegion, FlushShadowList).
+// Measured on improved-mode candidates of table_mug (bench BM_EncodePlannerLike, 609 hands,
+// ~20 per set): 90.8 -> 41.8 ms CPU for the batch, 1 thread (bench/RESULTS_kernels_encoder.md).
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #if defined(__x86_64__)
 #include <immintrin.h>
 #endif
@@ -40,6 +48,19 @@
 
 namespace tongs::encoder_detail {
 namespace {
+
+bool g_force_no_avx512 = false;
+bool CpuHasAvx512() {
+#if defined(TONGS_ENC_X86)
+  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw");
+  return ok;
+#else
+  return false;
+#endif
+}
+// The AVX-512 kernels run when the CPU has them and the test hook does not forbid them.
+inline bool UseAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
 
 inline double Fma(double a, double b, double c) { return __builtin_fma(a, b, c); }
 inline float Fmaf(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
@@ -107,7 +128,6 @@ inline void AccumulateShadow(EncoderWorkspace::Impl::Slot& s, const double u[3])
     const int pix = v * kPlane + (kSize - 1 - vi[v]) * kSize + hi[v];
     float& cnt = s.scount[pix];
     float& avg = s.savg[pix];
-    if (cnt == 0) s.occ[(1 + v) * kSize + (kSize - 1 - vi[v])] |= uint64_t{1} << hi[v];
     cnt = static_cast<float>(static_cast<double>(cnt) + 1.0);
     const int ic = static_cast<int>(cnt);
     const double inv = ic < static_cast<int>(s.inv_count.size()) ? s.inv_count[ic] : 1.0 / static_cast<double>(cnt);
@@ -322,6 +342,41 @@ void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
   for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
 }
 
+#if defined(TONGS_ENC_X86)
+// DilateBytes in AVX-512 (64 bytes per vector) straight from the plane, no guarded copy: the
+// loads that would cross the plane's ends are masked (masked lanes read as 0, and max(x, 0) = x
+// for bytes, i.e. "outside ignored"); row borders are fixed from the plane as in DilateBytes.
+// t: byte scratch with >= 64 bytes after kPlane.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void DilateBytes512(uint8_t* p, uint8_t* t) {
+  auto lanes_below = [](int n) -> __mmask64 {  // lanes [0, n), n clamped to [0, 64]
+    return n >= 64 ? ~__mmask64{0} : n <= 0 ? __mmask64{0} : ((__mmask64{1} << n) - 1);
+  };
+  for (int i = 0; i < kPlane; i += 64) {
+    const __mmask64 m = lanes_below(kPlane - i);
+    const __mmask64 ml = i == 0 ? m & ~__mmask64{1} : m;  // p[i - 1] exists for i + lane >= 1
+    const __mmask64 mr = lanes_below(kPlane - i - 1);     // p[i + lane + 1] exists
+    const __m512i c = _mm512_maskz_loadu_epi8(m, p + i);
+    const __m512i l = _mm512_maskz_loadu_epi8(ml, p + i - 1);
+    const __m512i r = _mm512_maskz_loadu_epi8(mr, p + i + 1);
+    _mm512_storeu_si512(t + i, _mm512_max_epu8(_mm512_max_epu8(l, c), r));
+  }
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(p[o], p[o + 1]);
+    t[o + kSize - 1] = std::max(p[o + kSize - 2], p[o + kSize - 1]);
+  }
+  for (int i = 0; i < kPlane; i += 64) {
+    const __mmask64 m = lanes_below(kPlane - i);
+    const __mmask64 mu = m & ~lanes_below(kSize - i);      // t[i + lane - 60] exists
+    const __mmask64 md = lanes_below(kPlane - kSize - i);  // t[i + lane + 60] exists
+    const __m512i c = _mm512_maskz_loadu_epi8(m, t + i);
+    const __m512i u = _mm512_maskz_loadu_epi8(mu, t + i - kSize);
+    const __m512i d = _mm512_maskz_loadu_epi8(md, t + i + kSize);
+    _mm512_mask_storeu_epi8(p + i, m, _mm512_max_epu8(_mm512_max_epu8(u, c), d));
+  }
+}
+#endif
+
 // Finalisation without float dilation. The byte map x -> sat(rne(fma(x, a, b) * 255)) is
 // non-decreasing for a >= 0, so it commutes with the dilation's max: convert, then dilate
 // bytes. NORM_MINMAX needs the min and max of the DILATED floats: the max is the undilated
@@ -381,16 +436,316 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
     }
 #endif
     for (; i < kPlane; ++i) o[i] = ToByte(p[i], a, b);
+#if defined(TONGS_ENC_X86)
+    if (UseAvx512()) {
+      DilateBytes512(o, t);
+      continue;
+    }
+#endif
     DilateBytes(o, g, t);
   }
   return true;
 }
 
+// Running means of the buffered in-box shadow points, view by view, in point order (GPD's
+// float32 count and mean per cell, as AccumulateShadow).
+void FlushShadowList(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
+  float* scnt = s.scount.data();
+  float* savg = s.savg.data();
+  const double* inv_count = s.inv_count.data();
+  const int n_inv = static_cast<int>(s.inv_count.size());
+  for (int v = 0; v < 3; ++v) {
+    const int32_t* pix = s.list_pix[v].data();
+    const double* z = s.list_z[v].data();
+    for (std::size_t k = 0; k < n; ++k) {
+      const int p = pix[k];
+      const float cnt = static_cast<float>(static_cast<double>(scnt[p]) + 1.0);
+      scnt[p] = cnt;
+      const int ic = static_cast<int>(cnt);
+      const double inv = ic < n_inv ? inv_count[ic] : 1.0 / static_cast<double>(cnt);
+      const double a = savg[p];
+      savg[p] = static_cast<float>(Fma(z[k] - a, inv, a));
+    }
+  }
+}
+
+// The hand's shadow from the region's jittered points (JitterRegion), in their order.
+//  - Blocks of kVoxelBlock points are culled four at a time: a block is skipped when its AABB,
+//    taken to the hand frame (centre R^T (c - s), half extents |R|^T e), misses the box by more
+//    than a rounding margin. Conservative: the exact strict test decides for every point of the
+//    other blocks (the same IEEE operations as FlushShadow: fma chain, strict compares).
+//  - In-box points get their unit coordinates (exact divisions) and cells (Cell's rule: floor
+//    of u * 60 unless within 1e-9 of an integer, then the exact division decides) in lanes, and
+//    are buffered as (pixel, depth) per view; the running means then run view by view.
+void ShadowFromRegion(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double sp[3] = {h.pose->sample[0], h.pose->sample[1], h.pose->sample[2]};
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  // Appends point j of a lane group (unit coordinates u, cells c) to the list.
+  auto push = [&](double u0, double u1, double u2, int c0, int c1, int c2) {
+    lp[0][n_list] = (kSize - 1 - c0) * kSize + c1;
+    lp[1][n_list] = kPlane + (kSize - 1 - c2) * kSize + c1;
+    lp[2][n_list] = 2 * kPlane + (kSize - 1 - c2) * kSize + c0;
+    lz[0][n_list] = u2;
+    lz[1][n_list] = u0;
+    lz[2][n_list] = u1;
+    if (++n_list == EncoderWorkspace::Impl::kShadowList) {
+      FlushShadowList(s, n_list);
+      n_list = 0;
+    }
+  };
+#if defined(TONGS_ENC_X86)
+  const __m256d s0 = _mm256_set1_pd(sp[0]), s1 = _mm256_set1_pd(sp[1]), s2 = _mm256_set1_pd(sp[2]);
+  __m256d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm256_set1_pd(h.R[r][c]);
+      A[r][c] = _mm256_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d margin = _mm256_set1_pd(1e-9);
+  const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
+                          _mm256_set1_pd(h.box.zlo - 1e-9)};
+  const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
+                          _mm256_set1_pd(h.box.zhi + 1e-9)};
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+    // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
+    const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
+    const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
+    const __m256d c2 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[2].data() + b4), s2);
+    const __m256d e0 = _mm256_loadu_pd(s.block_e[0].data() + b4);
+    const __m256d e1 = _mm256_loadu_pd(s.block_e[1].data() + b4);
+    const __m256d e2 = _mm256_loadu_pd(s.block_e[2].data() + b4);
+    __m256d hit = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int i = 0; i < 3; ++i) {
+      const __m256d hc = _mm256_fmadd_pd(R[2][i], c2, _mm256_fmadd_pd(R[1][i], c1, _mm256_mul_pd(R[0][i], c0)));
+      const __m256d he = _mm256_add_pd(
+          _mm256_fmadd_pd(A[2][i], e2, _mm256_fmadd_pd(A[1][i], e1, _mm256_mul_pd(A[0][i], e0))), margin);
+      hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
+                                             _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
+    }
+    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
+      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 4) {
+        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+        __m256d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+        int m = _mm256_movemask_pd(in);
+        if (!m) continue;
+        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
+                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+        alignas(32) double ua[3][4];
+        alignas(16) int32_t ca[3][4];
+        int near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m256d t = _mm256_mul_pd(u[q], k60);
+          const __m256d f = _mm256_floor_pd(t);
+          const __m256d fr = _mm256_sub_pd(t, f);
+          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
+              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
+          _mm256_store_pd(ua[q], u[q]);
+          _mm_store_si128(reinterpret_cast<__m128i*>(ca[q]), _mm_min_epi32(_mm256_cvttpd_epi32(f), k59));
+        }
+        while (m) {
+          const int l = __builtin_ctz(static_cast<unsigned>(m));
+          m &= m - 1;
+          if (near_edge >> l & 1) {
+            push(ua[0][l], ua[1][l], ua[2][l], Cell(ua[0][l]), Cell(ua[1][l]), Cell(ua[2][l]));
+          } else {
+            push(ua[0][l], ua[1][l], ua[2][l], ca[0][l], ca[1][l], ca[2][l]);
+          }
+        }
+      }
+    }
+  }
+#else
+  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+    bool miss = false;
+    for (int i = 0; i < 3 && !miss; ++i) {
+      double hc = 0, he = 1e-9;
+      for (int w = 0; w < 3; ++w) {
+        hc += h.R[w][i] * (s.block_c[w][blk] - sp[w]);
+        he += std::fabs(h.R[w][i]) * s.block_e[w][blk];
+      }
+      const double lo = i == 0 ? h.box.bottom : i == 1 ? h.box.ylo : h.box.zlo;
+      const double hi = i == 0 ? h.box.top : i == 1 ? h.box.yhi : h.box.zhi;
+      miss = !(hc + he > lo - 1e-9 && hc - he < hi + 1e-9);
+    }
+    if (miss) continue;
+    for (std::size_t i = blk * kBlk; i < (blk + 1) * kBlk; ++i) {
+      const double d0 = X[i] - sp[0], d1 = Y[i] - sp[1], d2 = Z[i] - sp[2];
+      double hp[3];
+      for (int q = 0; q < 3; ++q) hp[q] = Fma(h.R[2][q], d2, Fma(h.R[1][q], d1, h.R[0][q] * d0));
+      if (!h.box.Inside(hp[0], hp[1], hp[2])) continue;
+      const double u0 = (hp[0] - h.box.bottom) / h.box.depth;
+      const double u1 = (hp[1] - h.box.ylo) / h.box.outer;
+      const double u2 = (hp[2] + h.box.height) / h.box.double_height;
+      push(u0, u1, u2, Cell(u0), Cell(u1), Cell(u2));
+    }
+  }
+#endif
+  FlushShadowList(s, n_list);
+}
+
+#if defined(TONGS_ENC_X86)
+// ShadowFromRegion in AVX-512 (8 doubles per vector, mask registers, compress): the same IEEE
+// operations lane by lane, so the same bytes; chosen once per call when the CPU has it
+// (STYLE.md §6). Compress goes register to register then a plain store (memory-destination
+// compress is microcoded on Zen 4); the lists have kVoxelBlock slots of slack for the tail.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void ShadowFromRegion512(
+    EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m512d s0 = _mm512_set1_pd(h.pose->sample[0]), s1 = _mm512_set1_pd(h.pose->sample[1]),
+                s2 = _mm512_set1_pd(h.pose->sample[2]);
+  __m512d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm512_set1_pd(h.R[r][c]);
+      A[r][c] = _mm512_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m512d bot = _mm512_set1_pd(h.box.bottom), top = _mm512_set1_pd(h.box.top);
+  const __m512d ylo = _mm512_set1_pd(h.box.ylo), yhi = _mm512_set1_pd(h.box.yhi);
+  const __m512d zlo = _mm512_set1_pd(h.box.zlo), zhi = _mm512_set1_pd(h.box.zhi);
+  const __m512d dep = _mm512_set1_pd(h.box.depth), out = _mm512_set1_pd(h.box.outer);
+  const __m512d hgt = _mm512_set1_pd(h.box.height), dh = _mm512_set1_pd(h.box.double_height);
+  const __m512d margin = _mm512_set1_pd(1e-9);
+  const __m512d lo3[3] = {_mm512_set1_pd(h.box.bottom - 1e-9), _mm512_set1_pd(h.box.ylo - 1e-9),
+                          _mm512_set1_pd(h.box.zlo - 1e-9)};
+  const __m512d hi3[3] = {_mm512_set1_pd(h.box.top + 1e-9), _mm512_set1_pd(h.box.yhi + 1e-9),
+                          _mm512_set1_pd(h.box.zhi + 1e-9)};
+  const __m512d k60 = _mm512_set1_pd(static_cast<double>(kSize)), eps = _mm512_set1_pd(1e-9),
+                one_eps = _mm512_set1_pd(1.0 - 1e-9);
+  const __m256i k59 = _mm256_set1_epi32(kSize - 1), k60i = _mm256_set1_epi32(kSize);
+  const __m512d zero = _mm512_setzero_pd();
+  const __m256i plane1 = _mm256_set1_epi32(kPlane), plane2 = _mm256_set1_epi32(2 * kPlane);
+  for (std::size_t b8 = 0; b8 < n_blocks; b8 += 8) {
+    const __m512d c0 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[0].data() + b8), s0);
+    const __m512d c1 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[1].data() + b8), s1);
+    const __m512d c2 = _mm512_sub_pd(_mm512_loadu_pd(s.block_c[2].data() + b8), s2);
+    const __m512d e0 = _mm512_loadu_pd(s.block_e[0].data() + b8);
+    const __m512d e1 = _mm512_loadu_pd(s.block_e[1].data() + b8);
+    const __m512d e2 = _mm512_loadu_pd(s.block_e[2].data() + b8);
+    __mmask8 hit = 0xFF;
+    for (int i = 0; i < 3; ++i) {
+      const __m512d hc = _mm512_fmadd_pd(R[2][i], c2, _mm512_fmadd_pd(R[1][i], c1, _mm512_mul_pd(R[0][i], c0)));
+      const __m512d he = _mm512_add_pd(
+          _mm512_fmadd_pd(A[2][i], e2, _mm512_fmadd_pd(A[1][i], e1, _mm512_mul_pd(A[0][i], e0))), margin);
+      hit = _mm512_mask_cmp_pd_mask(hit, _mm512_add_pd(hc, he), lo3[i], _CMP_GT_OQ);
+      hit = _mm512_mask_cmp_pd_mask(hit, _mm512_sub_pd(hc, he), hi3[i], _CMP_LT_OQ);
+    }
+    for (unsigned bm = hit; bm; bm &= bm - 1) {
+      const std::size_t b0 = (b8 + static_cast<std::size_t>(__builtin_ctz(bm))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 8) {
+        const __m512d d0 = _mm512_sub_pd(_mm512_load_pd(X + b0 + i), s0);
+        const __m512d d1 = _mm512_sub_pd(_mm512_load_pd(Y + b0 + i), s1);
+        const __m512d d2 = _mm512_sub_pd(_mm512_load_pd(Z + b0 + i), s2);
+        __m512d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm512_fmadd_pd(R[2][q], d2, _mm512_fmadd_pd(R[1][q], d1, _mm512_mul_pd(R[0][q], d0)));
+        __mmask8 in = _mm512_cmp_pd_mask(hp[0], bot, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[0], top, _CMP_LT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[1], ylo, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[1], yhi, _CMP_LT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[2], zlo, _CMP_GT_OQ);
+        in = _mm512_mask_cmp_pd_mask(in, hp[2], zhi, _CMP_LT_OQ);
+        if (!in) continue;
+        const __m512d u[3] = {_mm512_div_pd(_mm512_sub_pd(hp[0], bot), dep),
+                              _mm512_div_pd(_mm512_sub_pd(hp[1], ylo), out),
+                              _mm512_div_pd(_mm512_add_pd(hp[2], hgt), dh)};
+        __m256i c[3];
+        __mmask8 near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m512d t = _mm512_mul_pd(u[q], k60);
+          // Masked forms with an explicit source: GCC 12 flags the unmasked ones' undefined source.
+          const __m512d f = _mm512_mask_roundscale_pd(zero, 0xFF, t, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+          const __m512d fr = _mm512_sub_pd(t, f);
+          const __mmask8 ok = _mm512_mask_cmp_pd_mask(_mm512_cmp_pd_mask(fr, eps, _CMP_GT_OQ), fr, one_eps, _CMP_LT_OQ);
+          near_edge |= static_cast<__mmask8>(in & ~ok);
+          c[q] = _mm256_min_epi32(_mm512_mask_cvttpd_epi32(_mm256_setzero_si256(), 0xFF, f), k59);
+        }
+        if (near_edge) {  // rare: the exact division decides (Cell)
+          alignas(64) double ua[8];
+          alignas(32) int32_t ca[8];
+          for (int q = 0; q < 3; ++q) {
+            _mm512_store_pd(ua, u[q]);
+            _mm256_store_si256(reinterpret_cast<__m256i*>(ca), c[q]);
+            for (unsigned m = near_edge; m; m &= m - 1) ca[__builtin_ctz(m)] = Cell(ua[__builtin_ctz(m)]);
+            c[q] = _mm256_load_si256(reinterpret_cast<const __m256i*>(ca));
+          }
+        }
+        const __m256i r0 = _mm256_mullo_epi32(_mm256_sub_epi32(k59, c[0]), k60i);
+        const __m256i r2 = _mm256_mullo_epi32(_mm256_sub_epi32(k59, c[2]), k60i);
+        const __m256i p0 = _mm256_add_epi32(r0, c[1]);
+        const __m256i p1 = _mm256_add_epi32(_mm256_add_epi32(r2, c[1]), plane1);
+        const __m256i p2 = _mm256_add_epi32(_mm256_add_epi32(r2, c[0]), plane2);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[0] + n_list), _mm256_maskz_compress_epi32(in, p0));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[1] + n_list), _mm256_maskz_compress_epi32(in, p1));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(lp[2] + n_list), _mm256_maskz_compress_epi32(in, p2));
+        _mm512_storeu_pd(lz[0] + n_list, _mm512_maskz_compress_pd(in, u[2]));
+        _mm512_storeu_pd(lz[1] + n_list, _mm512_maskz_compress_pd(in, u[0]));
+        _mm512_storeu_pd(lz[2] + n_list, _mm512_maskz_compress_pd(in, u[1]));
+        n_list += static_cast<std::size_t>(__builtin_popcount(in));
+        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+          FlushShadowList(s, n_list);
+          n_list = 0;
+        }
+      }
+    }
+  }
+  FlushShadowList(s, n_list);
+}
+#endif
+
+
+// Shadow occupancy row masks of one view from its counts (bit c of row r: cell (r, c) holds a
+// point): 8 lanes at a time, the lanes past a row's 60 cells masked off.
+void ShadowOccupancy(const float* scnt, uint64_t* occ) {
+  constexpr uint64_t kFull = (uint64_t{1} << kSize) - 1;
+  for (int r = 0; r < kSize; ++r) {
+    uint64_t m = 0;
+    const float* row = scnt + r * kSize;
+#if defined(TONGS_ENC_X86)
+    for (int c = 0; c < kSize; c += 8)
+      m |= static_cast<uint64_t>(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(row + c), _mm256_setzero_ps(), _CMP_GT_OQ)))
+           << c;
+#else
+    for (int c = 0; c < kSize; ++c) m |= static_cast<uint64_t>(row[c] > 0) << c;
+#endif
+    occ[r] = m & kFull;
+  }
+}
+
 bool g_force_float_finalise = false;
 
 void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
-                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, const IBox* region,
-                const IBox* hand_box, const DrawStream* jitter, uint8_t* img) {
+                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
   HandCtx h{&pose, Box(pose, cfg.geometry), {}};
   for (int r = 0; r < 3; ++r)
     for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
@@ -489,73 +844,16 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     for (uint32_t k = sp.offsets[j]; k < sp.offsets[j + 1]; ++k)
       PushShadow(s, h, buf, sp.xyz[3 * k], sp.xyz[3 * k + 1], sp.xyz[3 * k + 2]);
     FlushShadow(s, h, buf);
-  } else if (sc.mode == ShadowMode::kGenerate && region != nullptr) {
-    // In the hand frame the jitter moves a corner by g * sigma * R^T (1, 1, 1): per hand axis i
-    // by at most clamp * sigma * |sum_w R(w, i)| (<= sqrt 3).
-    double reach[3];
-    for (int i = 0; i < 3; ++i)
-      reach[i] = sc.jitter_clamp * sc.jitter_sigma_m * std::fabs(h.R[0][i] + h.R[1][i] + h.R[2][i]) * (1 + 1e-6) + 1e-9;
-    const double blo = h.box.bottom - reach[0], bhi = h.box.top + reach[0];
-    const double ylo = h.box.ylo - reach[1], yhi = h.box.yhi + reach[1];
-    const double zlo = h.box.zlo - reach[2], zhi = h.box.zhi + reach[2];
-    const int ny = region->hi[1] - region->lo[1] + 1;
-    const int words = (region->hi[2] - region->lo[2] + 1 + 63) / 64;
-    const double voxel = sc.voxel_m;
-    const ZigTables& zig = ZigTablesInstance();
-    ShadowBuffer sbuf;
-    for (int ix = hand_box->lo[0]; ix <= hand_box->hi[0]; ++ix) {
-      const double cx = static_cast<double>(ix) * voxel;
-      for (int iy = hand_box->lo[1]; iy <= hand_box->hi[1]; ++iy) {
-        const double cy = static_cast<double>(iy) * voxel;
-        const uint64_t* row = s.bitmap.data() +
-                              (static_cast<std::size_t>(ix - region->lo[0]) * ny + (iy - region->lo[1])) * words;
-        // iz range whose corners can lie in the grown box: h(iz) = base + iz * g per hand axis.
-        int zlo_i = hand_box->lo[2], zhi_i = hand_box->hi[2];
-        {
-          const double dx = cx - s0, dy = cy - s1;
-          const double lo3[3] = {blo, ylo, zlo}, hi3[3] = {bhi, yhi, zhi};
-          double tlo = -1e300, thi = 1e300;
-          for (int a = 0; a < 3; ++a) {
-            const double base = h.R[0][a] * dx + h.R[1][a] * dy - h.R[2][a] * s2;
-            const double g = h.R[2][a] * voxel;
-            if (std::fabs(g) < 1e-15) {
-              if (!(base > lo3[a] - 1e-9 && base < hi3[a] + 1e-9)) tlo = 1e300;
-              continue;
-            }
-            double t0 = (lo3[a] - base) / g, t1 = (hi3[a] - base) / g;
-            if (t0 > t1) std::swap(t0, t1);
-            tlo = std::max(tlo, t0);
-            thi = std::min(thi, t1);
-          }
-          if (!(tlo <= thi)) continue;
-          zlo_i = std::max(zlo_i, static_cast<int>(std::max(std::floor(tlo), -1e9)) - 1);
-          zhi_i = std::min(zhi_i, static_cast<int>(std::min(std::ceil(thi), 1e9)) + 1);
-          if (zlo_i > zhi_i) continue;
-        }
-        const int zb = zlo_i - region->lo[2], ze = zhi_i - region->lo[2];
-        for (int w = zb >> 6; w <= (ze >> 6); ++w) {
-          uint64_t bits = row[w];
-          if (w == (zb >> 6)) bits &= ~uint64_t{0} << (zb & 63);
-          if (w == (ze >> 6) && (ze & 63) != 63) bits &= (uint64_t{1} << ((ze & 63) + 1)) - 1;
-          while (bits) {
-            const int iz = region->lo[2] + w * 64 + __builtin_ctzll(bits);
-            bits &= bits - 1;
-            const double cz = static_cast<double>(iz) * voxel;
-            // Conservative: the corner must lie within the jitter reach of the box.
-            const double d0 = cx - s0, d1 = cy - s1, d2 = cz - s2;
-            const double x = h.R[0][0] * d0 + h.R[1][0] * d1 + h.R[2][0] * d2;
-            if (!(x > blo && x < bhi)) continue;
-            const double y = h.R[0][1] * d0 + h.R[1][1] * d1 + h.R[2][1] * d2;
-            if (!(y > ylo && y < yhi)) continue;
-            const double z = h.R[0][2] * d0 + h.R[1][2] * d1 + h.R[2][2] * d2;
-            if (!(z > zlo && z < zhi)) continue;
-            const double off = ZigguratNormalFast(zig, *jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
-            PushShadow(s, h, sbuf, cx + off, cy + off, cz + off);
-          }
-        }
-      }
+  } else if (sc.mode == ShadowMode::kGenerate && shadow_ready) {
+#if defined(TONGS_ENC_X86)
+    if (UseAvx512()) {
+      ShadowFromRegion512(s, h);
+    } else {
+      ShadowFromRegion(s, h);
     }
-    FlushShadow(s, h, sbuf);
+#else
+    ShadowFromRegion(s, h);
+#endif
   }
 
   // 4. Per view: neighbour cell state, then dilation, normalisation, bytes.
@@ -668,6 +966,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     uint8_t* bt = s.bytes.data() + 64 + kPlane + 128;
     const bool sparse_ok = !g_force_float_finalise;
     const bool empty_nd = sparse_ok && HasEmptyWindow(s.occ.data());
+    ShadowOccupancy(scnt, s.occ.data() + (1 + view) * kSize);
     const bool empty_s = sparse_ok && HasEmptyWindow(s.occ.data() + (1 + view) * kSize);
     float* normals[3] = {N0, N1, N2};
     if (!FinaliseSparse(normals, 3, /*rtype_is_32f=*/false, empty_nd, o, bg, bt)) {
@@ -684,19 +983,18 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       Dilate(P4, P4, T);
       Normalize(P + 4, 1, true, o + 4);
     }
-    // Back to all-zero state, touching only the cells this view wrote (the neighbours' pixels,
-    // and the shadow's occupancy bits), not 100 KB per view.
+    // Back to all-zero state. The neighbours' cells by their pixel list (a few hundred); the
+    // shadow's two planes whole: with ~10^3 occupied cells per view, two 14 KB vector memsets
+    // cost no more than the walk over the occupancy bits did (2.8% of the encoder's samples).
     for (std::size_t q = 0; q < n_in; ++q) {
       const int pix = pixv[q];
       N0[pix] = N1[pix] = N2[pix] = 0.0f;
       dcnt[pix] = davg[pix] = 0.0f;
     }
+    std::memset(scnt, 0, sizeof(float) * kPlane);
+    std::memset(savg, 0, sizeof(float) * kPlane);
     uint64_t* socc = s.occ.data() + (1 + view) * kSize;
     for (int r = 0; r < kSize; ++r) {
-      for (uint64_t bits = socc[r]; bits; bits &= bits - 1) {
-        const int pix = r * kSize + __builtin_ctzll(bits);
-        scnt[pix] = savg[pix] = 0.0f;
-      }
       socc[r] = 0;
       s.occ[r] = 0;
     }
@@ -709,7 +1007,7 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
   const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
   const int nzv = region.hi[2] - region.lo[2] + 1;
   const int words = (nzv + 63) / 64;
-  std::memset(s.bitmap.data(), 0, sizeof(uint64_t) * static_cast<std::size_t>(nx) * ny * words);
+  // No memset: the bitmap is all zero between regions (JitterRegion clears every word it reads).
   const double inv_voxel = 1.0 / sc.voxel_m;
   const DrawStream draws(sc.seed, sample);
   const int wpp = WordsPerPoint(sc.steps);
@@ -771,6 +1069,219 @@ void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, 
   }
 }
 
+#if defined(TONGS_ENC_X86)
+// BuildShadowBitmap in AVX-512: the 64-bit words of one neighbour eight at a time (the
+// counter-based hash in 64-bit lanes: vpmullq), their four 15-bit draws as four vectors of eight,
+// each through VoxelOf's IEEE operations (r * v, + p, * 1 / voxel, truncation) and the unsigned
+// range test; only the bit sets of draws inside the region stay scalar. Same bits as the AVX2
+// version (the bitmap is an OR: order-free).
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void BuildShadowBitmap512(
+    const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, const Vec3& vec, const IBox& region,
+    uint32_t sample) {
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int nzv = region.hi[2] - region.lo[2] + 1;
+  const int words = (nzv + 63) / 64;
+  const double inv_voxel = 1.0 / sc.voxel_m;
+  const DrawStream draws(sc.seed, sample);
+  const int wpp = WordsPerPoint(sc.steps);
+  const double v[3] = {vec.x(), vec.y(), vec.z()};
+  const __m512i base = _mm512_set1_epi64(static_cast<long long>(draws.base));
+  const __m512i kdraw = _mm512_set1_epi64(static_cast<long long>(0xD1B54A32D192ED03ull));
+  const __m512i kgold = _mm512_set1_epi64(static_cast<long long>(0x9E3779B97F4A7C15ull));
+  const __m512i km1 = _mm512_set1_epi64(static_cast<long long>(0xBF58476D1CE4E5B9ull));
+  const __m512i km2 = _mm512_set1_epi64(static_cast<long long>(0x94D049BB133111EBull));
+  const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m512i k15 = _mm512_set1_epi64(0x7FFF);
+  const __m512d scale = _mm512_set1_pd(kRandScale), inv = _mm512_set1_pd(inv_voxel);
+  const __m512d vv[3] = {_mm512_set1_pd(v[0]), _mm512_set1_pd(v[1]), _mm512_set1_pd(v[2])};
+  const int dims[3] = {nx, ny, nzv};
+  __m256i lo[3], lim[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = _mm256_set1_epi32(region.lo[a]);
+    lim[a] = _mm256_set1_epi32(dims[a] - 1);
+  }
+  for (std::size_t k = 0; k < n_nn; ++k) {
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
+    bool hit = true;
+    for (int w = 0; w < 3 && hit; ++w) {
+      const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
+      hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
+    }
+    if (!hit) continue;
+    const __m512d pa[3] = {_mm512_set1_pd(p[0]), _mm512_set1_pd(p[1]), _mm512_set1_pd(p[2])};
+    for (int w0 = 0; w0 < wpp; w0 += 8) {
+      const __m512i idx = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(k * wpp + w0)), lane);
+      // Mix64 (maskz shifts: GCC 12 flags the unmasked forms' undefined source).
+      __m512i z = _mm512_add_epi64(_mm512_xor_si512(base, _mm512_mullo_epi64(idx, kdraw)), kgold);
+      z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 30)), km1);
+      z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 27)), km2);
+      z = _mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 31));
+      for (int j = 0; j < 4; ++j) {
+        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
+        const int n_valid = std::min(8, (sc.steps - j + 3) / 4 - w0);
+        if (n_valid <= 0) continue;
+        __mmask8 ok = static_cast<__mmask8>((1u << n_valid) - 1);
+        const __m512i q = _mm512_and_si512(_mm512_maskz_srli_epi64(0xFF, z, static_cast<unsigned>(16 * j)), k15);
+        const __m512d r = _mm512_mul_pd(_mm512_cvtepi64_pd(q), scale);
+        __m256i rel[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m512d t = _mm512_add_pd(pa[a], _mm512_mul_pd(r, vv[a]));
+          rel[a] = _mm256_sub_epi32(
+              _mm512_mask_cvttpd_epi32(_mm256_setzero_si256(), 0xFF, _mm512_mul_pd(t, inv)), lo[a]);
+          ok = _mm256_mask_cmple_epu32_mask(ok, rel[a], lim[a]);
+        }
+        if (!ok) continue;
+        alignas(32) int32_t rx[8], ry[8], rz[8];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rx), rel[0]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(ry), rel[1]);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(rz), rel[2]);
+        for (unsigned m = ok; m; m &= m - 1) {
+          const int l = __builtin_ctz(m);
+          const int iz = rz[l];
+          s.bitmap[(static_cast<std::size_t>(rx[l]) * ny + ry[l]) * words + (iz >> 6)] |= uint64_t{1} << (iz & 63);
+        }
+      }
+    }
+  }
+}
+#endif
+
+// Dispatch: the AVX-512 bitmap kernel where the CPU has it, the AVX2 one otherwise.
+void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
+                          const Vec3& vec, const IBox& region, uint32_t sample) {
+#if defined(TONGS_ENC_X86)
+  if (UseAvx512()) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
+#endif
+  BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
+}
+
+#if defined(TONGS_ENC_X86)
+// Pass 2 of JitterRegion in AVX-512 for whole vectors of eight voxels (returns how many it did):
+// VoxelKey, the counter-based hash (vpmullq), the ziggurat's first attempt with its layer tables
+// gathered; the 1.2% of lanes it rejects take the scalar ZigguratNormal, which repeats the same
+// first attempt and goes on. Same IEEE operations as ZigguratNormalFast, so the same offsets.
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) std::size_t JitterVoxels512(
+    const ShadowConfig& sc, const DrawStream& jitter, double* X, double* Y, double* Z, std::size_t n) {
+  const ZigTables& zig = ZigTablesInstance();
+  const __m512i base = _mm512_set1_epi64(static_cast<long long>(jitter.base));
+  const __m512i kdraw = _mm512_set1_epi64(static_cast<long long>(0xD1B54A32D192ED03ull));
+  const __m512i kgold = _mm512_set1_epi64(static_cast<long long>(0x9E3779B97F4A7C15ull));
+  const __m512i km1 = _mm512_set1_epi64(static_cast<long long>(0xBF58476D1CE4E5B9ull));
+  const __m512i km2 = _mm512_set1_epi64(static_cast<long long>(0x94D049BB133111EBull));
+  const __m512i m20 = _mm512_set1_epi64((1 << 20) - 1), k127 = _mm512_set1_epi64(127);
+  const __m512d two = _mm512_set1_pd(2.0), one = _mm512_set1_pd(1.0), p53 = _mm512_set1_pd(0x1.0p-53);
+  const __m512d clamp = _mm512_set1_pd(sc.jitter_clamp), nclamp = _mm512_set1_pd(-sc.jitter_clamp);
+  const __m512d sigma = _mm512_set1_pd(sc.jitter_sigma_m), voxel = _mm512_set1_pd(sc.voxel_m);
+  const __m512d sign = _mm512_set1_pd(-0.0);
+  std::size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    const __m512d fx = _mm512_loadu_pd(X + i), fy = _mm512_loadu_pd(Y + i), fz = _mm512_loadu_pd(Z + i);
+    const __m512i ix = _mm512_cvtpd_epi64(fx), iy = _mm512_cvtpd_epi64(fy), iz = _mm512_cvtpd_epi64(fz);
+    const __m512i key = _mm512_or_si512(
+        _mm512_or_si512(_mm512_maskz_slli_epi64(0xFF, _mm512_and_si512(ix, m20), 40), _mm512_maskz_slli_epi64(0xFF, _mm512_and_si512(iy, m20), 20)),
+        _mm512_and_si512(iz, m20));
+    // Bits(key * 8) = Mix64(base ^ (key * 8 * C)) (maskz shifts: GCC 12 flags the unmasked ones).
+    __m512i z = _mm512_add_epi64(
+        _mm512_xor_si512(base, _mm512_mullo_epi64(_mm512_maskz_slli_epi64(0xFF, key, 3), kdraw)), kgold);
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 30)), km1);
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 27)), km2);
+    z = _mm512_xor_si512(z, _mm512_maskz_srli_epi64(0xFF, z, 31));
+    const __m512i layer = _mm512_and_si512(z, k127);
+    const __m512d u = _mm512_sub_pd(
+        _mm512_mul_pd(two, _mm512_mul_pd(_mm512_cvtepu64_pd(_mm512_maskz_srli_epi64(0xFF, z, 11)), p53)), one);
+    const __m512d xl = _mm512_mask_i64gather_pd(_mm512_setzero_pd(), 0xFF, layer, zig.x, 8);
+    const __m512d rl = _mm512_mask_i64gather_pd(_mm512_setzero_pd(), 0xFF, layer, zig.ratio, 8);
+    const __mmask8 accept = _mm512_cmp_pd_mask(_mm512_andnot_pd(sign, u), rl, _CMP_LT_OQ);
+    __m512d g = _mm512_mul_pd(u, xl);
+    g = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(g, nclamp, _CMP_LT_OQ), g, nclamp);
+    g = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(g, clamp, _CMP_GT_OQ), g, clamp);
+    if (accept != 0xFF) {  // rare: the rejected lanes go through the full ziggurat
+      alignas(64) double ga[8];
+      alignas(64) int64_t ka[8];
+      _mm512_store_pd(ga, g);
+      _mm512_store_si512(ka, key);
+      for (unsigned m = static_cast<__mmask8>(~accept); m; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        ga[l] = ZigguratNormal(jitter, static_cast<uint64_t>(ka[l]), sc.jitter_clamp);
+      }
+      g = _mm512_load_pd(ga);
+    }
+    const __m512d off = _mm512_mul_pd(g, sigma);
+    _mm512_storeu_pd(X + i, _mm512_add_pd(_mm512_mul_pd(fx, voxel), off));
+    _mm512_storeu_pd(Y + i, _mm512_add_pd(_mm512_mul_pd(fy, voxel), off));
+    _mm512_storeu_pd(Z + i, _mm512_add_pd(_mm512_mul_pd(fz, voxel), off));
+  }
+  return i;
+}
+#endif
+
+// Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
+// one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
+// in lexicographic (ix, iy, iz) order: the order of the reference's sorted set, which every
+// hand keeps when it filters the list (the running means depend on it). Then the AABB of every
+// block of kVoxelBlock consecutive points (consecutive voxels are neighbours in a row, so the
+// boxes are small and a hand can skip most of them).
+void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const IBox& region,
+                  const DrawStream& jitter) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int words = (region.hi[2] - region.lo[2] + 1 + 63) / 64;
+  const ZigTables& zig = ZigTablesInstance();
+  const double voxel = sc.voxel_m;
+  std::size_t k = 0;
+  double* X = s.vx.data();
+  double* Y = s.vy.data();
+  double* Z = s.vz.data();
+  // Pass 1: the voxels in order, their integer coordinates parked (exactly) in X, Y, Z.
+  for (int rx = 0; rx < nx; ++rx)
+    for (int ry = 0; ry < ny; ++ry) {
+      uint64_t* row = s.bitmap.data() + (static_cast<std::size_t>(rx) * ny + ry) * words;
+      const double ix = region.lo[0] + rx, iy = region.lo[1] + ry;
+      for (int w = 0; w < words; ++w) {
+        for (uint64_t bits = row[w]; bits; bits &= bits - 1) {
+          X[k] = ix;
+          Y[k] = iy;
+          Z[k] = region.lo[2] + w * 64 + __builtin_ctzll(bits);
+          ++k;
+        }
+        row[w] = 0;  // leaves the bitmap zero for the next region (BuildShadowBitmap relies on it)
+      }
+    }
+  // Pass 2: jitter, corner + offset (the reference's arithmetic).
+  std::size_t q = 0;
+#if defined(TONGS_ENC_X86)
+  if (UseAvx512()) q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+#endif
+  for (; q < k; ++q) {
+    const int ix = static_cast<int>(X[q]), iy = static_cast<int>(Y[q]), iz = static_cast<int>(Z[q]);
+    const double off = ZigguratNormalFast(zig, jitter, VoxelKey(ix, iy, iz), sc.jitter_clamp) * sc.jitter_sigma_m;
+    X[q] = static_cast<double>(ix) * voxel + off;
+    Y[q] = static_cast<double>(iy) * voxel + off;
+    Z[q] = static_cast<double>(iz) * voxel + off;
+  }
+  s.n_vox = k;
+  for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+    const std::size_t b0 = blk * kBlk, e = std::min(s.n_vox, b0 + kBlk);
+    const double* P[3] = {X, Y, Z};
+    for (int a = 0; a < 3; ++a) {
+      double lo = P[a][b0], hi = P[a][b0];
+      for (std::size_t i = b0 + 1; i < e; ++i) {
+        lo = std::min(lo, P[a][i]);
+        hi = std::max(hi, P[a][i]);
+      }
+      s.block_c[a][blk] = 0.5 * (lo + hi);
+      s.block_e[a][blk] = 0.5 * (hi - lo);
+    }
+  }
+  for (std::size_t blk = n_blocks; blk % 8 != 0; ++blk)  // whole vectors of blocks; never hit
+    for (int a = 0; a < 3; ++a) {
+      s.block_c[a][blk] = std::numeric_limits<double>::quiet_NaN();
+      s.block_e[a][blk] = 0.0;
+    }
+}
+
 void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const uint32_t* members,
                  std::size_t n_members, const ImageEncoderConfig& cfg, EncoderWorkspace::Impl& ws,
                  EncoderWorkspace::Impl::Slot& s, ImageBatch& out) {
@@ -803,28 +1314,28 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     }
     shared_region = true;
     for (int w = 0; w < 3; ++w) shared_region &= region.hi[w] - region.lo[w] + 1 <= ws.bitmap_axis;
-    if (shared_region) BuildShadowBitmap(sc, s, n_nn, vec, region, j);
+    if (shared_region) {
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
+      JitterRegion(sc, s, region, jitter);
+    }
   }
   for (std::size_t m = 0; m < n_members; ++m) {
     const uint32_t i = members[m];
     const HandPose& pose = poses[i];
-    IBox hb{};
-    const IBox* reg = nullptr;
-    if (generate) {
-      hb = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
-      if (!shared_region) {  // hands of this sample spread too far: one region per hand
-        BuildShadowBitmap(sc, s, n_nn, vec, hb, j);
-        region = hb;
-      }
-      reg = &region;
+    if (generate && !shared_region) {  // hands of this sample spread too far: one region per hand
+      region = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
+      JitterRegion(sc, s, region, jitter);
     }
-    EncodeHand(in, pose, cfg, s, n_nn, reg, &hb, &jitter, out.image(i));
+    EncodeHand(in, pose, cfg, s, n_nn, generate, out.image(i));
   }
 }
 
 }  // namespace
 
 void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
+void ForceNoAvx512(bool on) { g_force_no_avx512 = on; }
+bool UsesAvx512() { return UseAvx512(); }
 
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
@@ -902,6 +1413,9 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
   max_neighbours = config.max_neighbours;
   bitmap_axis = 2 * encoder_detail::HandRegionAxis(config.geometry, config.shadow);
   bitmap_words = (bitmap_axis + 63) / 64;
+  max_voxels = std::min(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words * 64,
+                        static_cast<std::size_t>(max_neighbours) * static_cast<std::size_t>(config.shadow.steps));
+  max_voxels = (max_voxels + kVoxelBlock - 1) / kVoxelBlock * kVoxelBlock;
   voxel_m = config.shadow.voxel_m;
   geometry = config.geometry;
   jitter_reach_m = config.shadow.jitter_clamp * config.shadow.jitter_sigma_m * (1 + 1e-6) + 1e-9;  // per world axis
@@ -922,7 +1436,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.nstate.assign(kGuard + 3 * kPitch, 0.0f);
     s.dcount.assign(kPlane, 0.0f);
     s.davg.assign(kPlane, 0.0f);
-    s.scount.assign(3 * kPlane, 0.0f);
+    s.scount.assign(3 * kPlane + 16, 0.0f);  // + 16: the occupancy scan reads a row's last 8 lanes whole
     s.savg.assign(3 * kPlane, 0.0f);
     s.planes.assign(kGuard + 5 * kPitch, 0.0f);
     s.tmp.assign(kGuard + kPitch, 0.0f);
@@ -930,6 +1444,13 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.inv_count[0] = 0.0;
     for (int k = 1; k < kInvCount; ++k) s.inv_count[k] = 1.0 / static_cast<double>(k);  // exact 1.0 / count
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
+    for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
+    for (int a = 0; a < 3; ++a) {
+      s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
+      s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
+      s.list_pix[a].assign(kShadowList + kVoxelBlock, 0);
+      s.list_z[a].assign(kShadowList + kVoxelBlock, 0.0);
+    }
   }
   free_mask.store(n_slots == 64 ? ~uint64_t{0} : (uint64_t{1} << n_slots) - 1);
 }
