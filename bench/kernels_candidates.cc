@@ -123,6 +123,14 @@ void BM_Candidates(benchmark::State& state) {
       static_cast<double>(st.samples), benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
+// The same with the portable collision passes forced (no AVX-512: the avx2/SSE2 clones), to
+// compare both paths in one binary and one run.
+void BM_CandidatesPortable(benchmark::State& state) {
+  ForcePortableCollisionForTest(true);
+  BM_Candidates(state);
+  ForcePortableCollisionForTest(false);
+}
+
 void CandidateArgs(benchmark::internal::Benchmark* b) {
   for (int scene : {0, 1, 2, 3, 4})
     for (int mode : {0, 1})
@@ -134,6 +142,12 @@ BENCHMARK(BM_SampleAndFrames)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->
 // Process CPU time (all threads): with 2 threads it shows the total work, i.e. the parallel
 // efficiency, which the wall time on this shared, oversubscribed machine cannot.
 BENCHMARK(BM_Candidates)->Apply(CandidateArgs)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(0.2);
+BENCHMARK(BM_CandidatesPortable)
+    ->ArgsProduct({{0, 4}, {0, 1}, {1}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MeasureProcessCPUTime()
+    ->MinTime(0.2);
 
 }  // namespace
 }  // namespace tongs

@@ -59,10 +59,11 @@ struct Worker {
   AlignedVec<float> z, x, y, cx, label[6];
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
-    n = PadToBlock(std::max<std::size_t>(n, 1));
+    // kSimdPad of room past the last point: vector compaction stores whole blocks (collision.h).
+    n = PadToBlock(std::max<std::size_t>(n, 1)) + kSimdPad;
     if (n <= cap) return;
     cap = n;
-    idx.reserve(n); lrf.reserve(n); cidx.resize(n); d2.reserve(n); slab_idx.resize(n); pslab_idx.resize(n);
+    idx.resize(n); lrf.resize(n); cidx.resize(n); d2.resize(n); slab_idx.resize(n); pslab_idx.resize(n);
     for (int k = 0; k < 3; ++k) {
       col[k].resize(n); slab[k].resize(n); pslab[k].resize(n);
     }
@@ -200,51 +201,55 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
   const Vec3f s(cloud.x[sample], cloud.y[sample], cloud.z[sample]);
   const float reach = hp.reach_m;
 
-  // Neighbourhood within reach (exact predicate, any backend gives the same set).
+  // Neighbourhood within reach (exact predicate, any backend gives the same set), and within it
+  // the local-frame ball. The grid hands over contiguous runs of its sorted columns, gathered
+  // with vector compaction (GatherBallRun); the other backends call back once per point.
   float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
-  w.idx.clear();
-  w.d2.clear();
-  auto push = [&](uint32_t i, float d2) {
-    w.idx.push_back(i);
-    w.d2.push_back(d2);
-  };
-  switch (cfg.collision.backend) {
-    case NeighbourBackend::kGrid:
-      ws.grid.ForEachInRadius(s, reach, push);
-      break;
-    case NeighbourBackend::kEmbree:
+  uint32_t* idx = w.idx.data();
+  uint32_t* lrf = w.lrf.data();
+  const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
+  std::size_t n = 0, nl = 0;
+  if (cfg.collision.backend == NeighbourBackend::kGrid) {
+    const uint32_t* sidx = ws.grid.sorted_index().data();
+    const float r2 = reach * reach;
+    ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+      n = GatherBallRun(hp, px, py, pz, sidx, b, e, s, r2, nn_r2, dx, dy, dz, idx, n, lrf, &nl);
+    });
+  } else {
+    float* d2 = w.d2.data();
+    auto push = [&](uint32_t i, float dd) {
+      idx[n] = i;
+      d2[n] = dd;
+      ++n;
+    };
+    if (cfg.collision.backend == NeighbourBackend::kEmbree) {
       ws.scene->ForEachInRadius(s, reach, push);
-      break;
-    case NeighbourBackend::kBruteForce: {
+    } else {
       const float r2 = reach * reach;
       for (std::size_t i = 0; i < cloud.n; ++i) {
-        const float d2 = SquaredDistance(cloud.x[i], cloud.y[i], cloud.z[i], s.x(), s.y(), s.z());
-        if (d2 <= r2) push(static_cast<uint32_t>(i), d2);
+        const float dd = SquaredDistance(cloud.x[i], cloud.y[i], cloud.z[i], s.x(), s.y(), s.z());
+        if (dd <= r2) push(static_cast<uint32_t>(i), dd);
       }
-      break;
+    }
+    for (std::size_t q = 0; q < n; ++q) {
+      const uint32_t i = idx[q];
+      dx[q] = cloud.x[i] - s.x();
+      dy[q] = cloud.y[i] - s.y();
+      dz[q] = cloud.z[i] - s.z();
+      if (d2[q] <= nn_r2) lrf[nl++] = i;
     }
   }
-  const std::size_t n = w.idx.size();
   ws.sample_nb[si] = static_cast<uint32_t>(n);
-  const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
-  w.lrf.clear();
-  for (std::size_t q = 0; q < n; ++q) {
-    const uint32_t i = w.idx[q];
-    dx[q] = cloud.x[i] - s.x();
-    dy[q] = cloud.y[i] - s.y();
-    dz[q] = cloud.z[i] - s.z();
-    if (w.d2[q] <= nn_r2) w.lrf.push_back(i);
-  }
   // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
-  std::sort(w.lrf.begin(), w.lrf.end());
+  std::sort(lrf, lrf + nl);
   Mat3 F;
-  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, w.lrf.data(), w.lrf.size(), F);
+  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf, nl, F);
   ws.sample_ok[si] = ok ? 1 : 0;
   if (!ok) {
     for (int c = 0; c < cells; ++c) WriteEmpty(slots, base + static_cast<std::size_t>(c), static_cast<uint32_t>(si), 0);
     return;
   }
-  const Neighbourhood nb{dx, dy, dz, w.idx.data(), n};
+  const Neighbourhood nb{dx, dy, dz, idx, n};
   HandScratch sc{w.x.data(), w.y.data(), w.cx.data(), w.cidx.data(),
                  {w.label[0].data(), w.label[1].data(), w.label[2].data(), w.label[3].data(), w.label[4].data(),
                   w.label[5].data()}};

@@ -1,6 +1,7 @@
 #include "kernels/collision.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -8,9 +9,26 @@
 
 #include "geometry/error.h"
 #include "kernels/candidate_batch.h"
+#include "kernels/collision_internal.h"
 #include "kernels/sampler.h"
 
 namespace tongs {
+
+namespace {
+std::atomic<bool> g_force_portable{false};
+}  // namespace
+
+void ForcePortableCollisionForTest(bool portable) { g_force_portable.store(portable); }
+
+bool detail::CpuHasAvx512Collision() {
+  if (g_force_portable.load(std::memory_order_relaxed)) return false;
+#if defined(__x86_64__)
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("popcnt");
+  return has;
+#else
+  return false;
+#endif
+}
 
 void CollisionConfig::Validate(std::string_view prefix) const {
   TONGS_CHECK(depth_step_m > 0 && std::isfinite(depth_step_m), prefix, "depth_step_m must be > 0, got ",
@@ -113,6 +131,7 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
     p.lut_inv_w = static_cast<float>(1.0 / w);
     p.lut_n = nb;
   }
+  p.avx512 = detail::CpuHasAvx512Collision();
   return p;
 }
 
@@ -138,40 +157,10 @@ HandPlane MakeHandPlane(const HandSearchParams& p, const SupportPlane& plane, co
   return hp;
 }
 
-namespace {
-
-// Hand-frame coordinate of d along axis e: the ONE float expression every path uses.
-inline float Dot(const float e[3], float dx, float dy, float dz) { return e[0] * dx + e[1] * dy + e[2] * dz; }
-
-// Lowest point of a closed box [lo, hi] (hand frame) above the plane, separably per axis.
-inline bool PlaneHitsBox(const HandPlane& hp, float clearance, float x0, float x1, float y0, float y1, float z0,
-                         float z1) {
-  const float m = hp.h0 + std::min(hp.g[0] * x0, hp.g[0] * x1) + std::min(hp.g[1] * y0, hp.g[1] * y1) +
-                  std::min(hp.g[2] * z0, hp.g[2] * z1);
-  return m < clearance;
-}
-
-// Physical boxes of placement j at depth step k (fingers over [bottom, top], palm body behind).
-inline bool PlaneHitsHand(const HandSearchParams& p, const HandPlane& hp, int j, int k) {
-  if (!hp.active) return false;
-  const float h = p.half_height_m, t = p.top[k], b = p.bottom[k];
-  const float palm_lo = static_cast<float>(p.top_d[k] - p.hand.depth_m - p.hand.palm_thickness_m);
-  const float c = p.plane_clearance_m;
-  return PlaneHitsBox(hp, c, b, t, p.left_lo[j], p.left_hi[j], -h, h) ||
-         PlaneHitsBox(hp, c, b, t, p.right_lo[j], p.right_hi[j], -h, h) ||
-         PlaneHitsBox(hp, c, palm_lo, b, p.left_lo[j], p.right_hi[j], -h, h);
-}
-
-inline int MiddleOf(const int* list, int count) { return list[(count + 1) / 2 - 1]; }  // ceil(c/2.0) - 1
-
-// Antipodal flags from an AntipodalLabel.
-inline uint8_t AntipodalFlags(AntipodalLabel l) {
-  if (l == AntipodalLabel::kFull) return cand::kAntipodal | cand::kHalfAntipodal;
-  if (l == AntipodalLabel::kHalf) return cand::kHalfAntipodal;
-  return 0;
-}
-
-}  // namespace
+using detail::AntipodalFlags;
+using detail::Dot;
+using detail::MiddleOf;
+using detail::PlaneHitsHand;
 
 // Vector loops (GCC vector extensions: SSE2 pairs on the baseline target, AVX2 in the avx2 clone).
 // They evaluate exactly the scalar expressions lane by lane (no FMA: the clones do not enable it),
@@ -230,8 +219,35 @@ __attribute__((target_clones("avx2", "default"))) float HandCoords(const float* 
 }  // namespace
 // (No pop: GCC reports -Wpsabi for the clones at the end of the translation unit.)
 
+std::size_t GatherBallRun(const HandSearchParams& p, const float* px, const float* py, const float* pz,
+                          const uint32_t* pidx, std::size_t b, std::size_t e, const Vec3f& s, float r2, float lrf_r2,
+                          float* dx, float* dy, float* dz, uint32_t* idx, std::size_t m, uint32_t* lrf,
+                          std::size_t* nl) {
+  const float sv[3] = {s.x(), s.y(), s.z()};
+#if defined(__x86_64__)
+  if (p.avx512) return detail::GatherBallRunAvx512(px, py, pz, pidx, b, e, sv, r2, lrf_r2, dx, dy, dz, idx, m, lrf, nl);
+#endif
+  std::size_t l = *nl;
+  for (std::size_t j = b; j < e; ++j) {  // branch-free compaction
+    const float ex = px[j] - sv[0], ey = py[j] - sv[1], ez = pz[j] - sv[2];
+    const float d2 = ex * ex + ey * ey + ez * ez;  // SquaredDistance(p_j, s)
+    dx[m] = ex;
+    dy[m] = ey;
+    dz[m] = ez;
+    idx[m] = pidx[j];
+    lrf[l] = pidx[j];
+    l += (d2 <= r2) & (d2 <= lrf_r2);
+    m += d2 <= r2;
+  }
+  *nl = l;
+  return m;
+}
+
 std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* z, float* sdx,
                        float* sdy, float* sdz, uint32_t* sidx) {
+#if defined(__x86_64__)
+  if (p.avx512) return detail::CropToSlabAvx512(p, c, nb, sdx, sdy, sdz, sidx);
+#endif
   const float h = p.half_height_m, nh = -p.half_height_m;
   AxisCoords(c, nb.dx, nb.dy, nb.dz, nb.n, z);
   std::size_t m = 0;
@@ -247,6 +263,9 @@ std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighb
 
 HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab, const float* cnx,
                         const float* cny, const float* cnz, const HandPlane& plane, const HandScratch& sc) {
+#if defined(__x86_64__)
+  if (p.avx512) return detail::EvaluateHandAvx512(p, R, slab, cnx, cny, cnz, plane, sc);
+#endif
   HandResult res;
   const std::size_t n = slab.n;
   if (n == 0) return res;

@@ -104,6 +104,9 @@ struct HandSearchParams {
   int lut_n = 0;
   float lut_e[2][kLutBins + 1];
   int8_t lut_a[2][kLutBins + 1], lut_b[2][kLutBins + 1];
+  /// Run the AVX-512 passes (collision_avx512.cc) instead of the portable ones: set by
+  /// MakeHandSearchParams from the CPU, once per batch. Same results either way.
+  bool avx512 = false;
 };
 
 /// Validates nothing (configs are validated by CandidateConfig::Validate).
@@ -150,6 +153,17 @@ struct HandScratch {
   float* label[6];  ///< closing-region points and normals (hand frame) for the antipodal label
 };
 
+/// Ball gather over one contiguous run [b, e) of point columns (px, py, pz) with point indices
+/// pidx (SpatialIndex::ForEachRun): for every j with SquaredDistance(p_j, s) <= r2 (the index's
+/// own predicate and float expression), appends d = p_j - s to (dx, dy, dz) and pidx[j] to idx at
+/// position m, and pidx[j] to lrf at *nl when also d2 <= lrf_r2 (the local-frame ball). Returns
+/// the new m (and advances *nl). Order is run order. Every output needs kSimdPad entries of room
+/// past its final size (vector stores).
+std::size_t GatherBallRun(const HandSearchParams& p, const float* px, const float* py, const float* pz,
+                          const uint32_t* pidx, std::size_t b, std::size_t e, const Vec3f& s, float r2, float lrf_r2,
+                          float* dx, float* dy, float* dz, uint32_t* idx, std::size_t m, uint32_t* lrf,
+                          std::size_t* nl);
+
 /// Crops `nb` to the slab |c . d| < half_height into (sdx, sdy, sdz, sidx) (capacity nb.n, padded);
 /// returns the count. Shared by all orientations with the same hand axis. `z` is scratch (nb.n).
 std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* z, float* sdx,
@@ -164,6 +178,10 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
 /// the support plane), at every placement and depth step. s = sample [m]; normals from the cloud.
 HandResult EvaluateHandReference(const HandSearchParams& p, const HandAxes& R, const Vec3f& s,
                                  const CloudView& cloud, const HandPlane& plane);
+
+/// Tests only: true makes MakeHandSearchParams choose the portable path on every CPU (the
+/// AVX-512 path is otherwise used where the CPU has AVX-512F).
+void ForcePortableCollisionForTest(bool portable);
 
 /// The support plane seen from one hand frame (inactive when !check_plane or !valid).
 struct SupportPlane;

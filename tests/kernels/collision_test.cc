@@ -118,5 +118,23 @@ TEST(Collision, SerialAndTwoThreadsBitIdentical) {
   }
 }
 
+// The AVX-512 passes (collision_avx512.cc, chosen where the CPU has AVX-512F) against the
+// portable ones (ForcePortableCollisionForTest): bitwise, both modes, every backend's gather.
+TEST(Collision, Avx512AndPortablePathsBitIdentical) {
+  std::printf("[collision] AVX-512 path on this CPU: %s\n",
+              MakeHandSearchParams({}, {}, {}, {}).avx512 ? "yes" : "no (portable only)");
+  for (const Case& c : Cases()) {
+    for (NeighbourBackend backend : {NeighbourBackend::kGrid, NeighbourBackend::kBruteForce}) {
+      CandidateBatch fast, portable;
+      RunCase(c, backend, SerialExecutor(), fast);
+      ForcePortableCollisionForTest(true);
+      RunCase(c, backend, SerialExecutor(), portable);
+      ForcePortableCollisionForTest(false);
+      EXPECT_EQ(test::DiffBatches(fast, portable), "") << c.name << " backend " << static_cast<int>(backend);
+      EXPECT_GT(fast.size, 0u);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace tongs

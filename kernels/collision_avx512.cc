@@ -1,0 +1,303 @@
+// AVX-512 path of the collision kernels (collision.h): the ball gather, the slab crop and the
+// per-orientation hand evaluation, 16 lanes at a time. Chosen once per batch
+// (HandSearchParams::avx512, from CpuHasAvx512Collision()); the portable path in collision.cc
+// stays the reference for every CPU without AVX-512.
+//
+// Formulation. Every decision is a strict/non-strict float comparison, a min/max or a count, so
+// the vector passes reproduce the scalar ones exactly as long as the coordinates are the same
+// floats: the hand-frame coordinates use Dot()'s rounding sequence ((e0 d0 + e1 d1) + e2 d2,
+// mul/add, no FMA: this TU compiles with -ffp-contract=off although AVX-512F implies FMA), and
+// SquaredDistance()'s (dx dx + dy dy) + dz dz. Compaction is order-preserving (compress +
+// popcount) and every reduction is order-independent (min, max, count), so nothing depends on
+// the lane count.
+//
+// EvaluateHand in five passes over the slab of one orientation (~700 points for GPD's hand):
+//   1. x = a.d, y = b.d; any x < bottom[0] collides the palm at the initial bite: return at the
+//      first block that has one (GPD rejects the orientation, whatever the rest). Points with
+//      x >= top[num_steps-1] lie beyond the fingertips at every depth step and can never touch a
+//      finger or the closing region: only x < x_cut is kept (compress-store of x, y, slab index).
+//   2. fingers: per placement j, a masked min of x over the points strictly inside its left or
+//      right finger interval (4 compares into mask registers): the same minima as the lookup
+//      pass of the portable path, with no table and no store-to-load chain.
+//   3. closing interval of the chosen placement: in-place compaction of (x, y, index).
+//   4. depth steps: counts of the closing interval inside (bottom_k, top_k) (popcounts).
+//   5. final closing region: width (masked min/max of y), points for the antipodal label.
+// Measured (bench/RESULTS_kernels_candidates.md): see there.
+#include "kernels/collision_internal.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+
+#include <limits>
+
+#pragma GCC diagnostic ignored "-Wpsabi"  // __m512 helpers are internal and inlined
+
+#define TONGS_AVX512 __attribute__((target("avx512f,popcnt")))
+
+namespace tongs::detail {
+namespace {
+
+TONGS_AVX512 inline __mmask16 Live(std::size_t i, std::size_t n) {  // lanes i .. min(i + 16, n)
+  return n - i >= 16 ? static_cast<__mmask16>(0xFFFF) : static_cast<__mmask16>((1u << (n - i)) - 1u);
+}
+TONGS_AVX512 inline std::size_t Count(__mmask16 k) { return static_cast<std::size_t>(_mm_popcnt_u32(k)); }
+
+// Horizontal min / max (exact in any order). Through memory: GCC 12's _mm512_reduce_min_ps
+// trips -Wmaybe-uninitialized (_mm256_undefined_pd); once per pass, so the cost is nil.
+TONGS_AVX512 inline float ReduceMin(__m512 v) {
+  alignas(64) float t[16];
+  _mm512_store_ps(t, v);
+  float m = t[0];
+  for (int i = 1; i < 16; ++i) m = t[i] < m ? t[i] : m;
+  return m;
+}
+TONGS_AVX512 inline float ReduceMax(__m512 v) {
+  alignas(64) float t[16];
+  _mm512_store_ps(t, v);
+  float m = t[0];
+  for (int i = 1; i < 16; ++i) m = t[i] > m ? t[i] : m;
+  return m;
+}
+
+// e . d with Dot()'s rounding sequence.
+TONGS_AVX512 inline __m512 Dot16(__m512 e0, __m512 e1, __m512 e2, __m512 x, __m512 y, __m512 z) {
+  return _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(e0, x), _mm512_mul_ps(e1, y)), _mm512_mul_ps(e2, z));
+}
+
+// Appends the lanes of v selected by k at out + m. Register compress + one full store (the
+// memory form of vcompressps is slow on Zen 4): up to 16 lanes past the new end are written,
+// which every buffer has room for (its capacity is padded; in-place compaction writes at or
+// before the block just read).
+TONGS_AVX512 inline void Append(float* out, std::size_t m, __mmask16 k, __m512 v) {
+  _mm512_storeu_ps(out + m, _mm512_maskz_compress_ps(k, v));
+}
+TONGS_AVX512 inline void Append(uint32_t* out, std::size_t m, __mmask16 k, __m512i v) {
+  _mm512_storeu_si512(out + m, _mm512_maskz_compress_epi32(k, v));
+}
+
+// Points of x[0, m) strictly inside (b, t).
+TONGS_AVX512 std::size_t CountInside(const float* x, std::size_t m, float b, float t) {
+  const __m512 vb = _mm512_set1_ps(b), vt = _mm512_set1_ps(t);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 16) {
+    const __mmask16 live = Live(q, m);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    __mmask16 k = _mm512_mask_cmp_ps_mask(live, vx, vb, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, vx, vt, _CMP_LT_OQ);
+    c += Count(k);
+  }
+  return c;
+}
+
+// Lowest x of the points of (x, y)[0, m) strictly inside (llo, lhi) or (rlo, rhi) along y.
+TONGS_AVX512 float FingerMin(const float* x, const float* y, std::size_t m, float llo, float lhi, float rlo,
+                             float rhi) {
+  const __m512 vll = _mm512_set1_ps(llo), vlh = _mm512_set1_ps(lhi);
+  const __m512 vrl = _mm512_set1_ps(rlo), vrh = _mm512_set1_ps(rhi);
+  __m512 acc = _mm512_set1_ps(std::numeric_limits<float>::infinity());
+  for (std::size_t q = 0; q < m; q += 16) {
+    const __mmask16 live = Live(q, m);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    __mmask16 kl = _mm512_mask_cmp_ps_mask(live, vy, vll, _CMP_GT_OQ);
+    kl = _mm512_mask_cmp_ps_mask(kl, vy, vlh, _CMP_LT_OQ);
+    __mmask16 kr = _mm512_mask_cmp_ps_mask(live, vy, vrl, _CMP_GT_OQ);
+    kr = _mm512_mask_cmp_ps_mask(kr, vy, vrh, _CMP_LT_OQ);
+    acc = _mm512_mask_min_ps(acc, static_cast<__mmask16>(kl | kr), vx, acc);
+  }
+  return ReduceMin(acc);
+}
+
+}  // namespace
+
+TONGS_AVX512 std::size_t GatherBallRunAvx512(const float* px, const float* py, const float* pz, const uint32_t* pidx,
+                                             std::size_t b, std::size_t e, const float s[3], float r2, float lrf_r2,
+                                             float* dx, float* dy, float* dz, uint32_t* idx, std::size_t m,
+                                             uint32_t* lrf, std::size_t* nl) {
+  const __m512 sx = _mm512_set1_ps(s[0]), sy = _mm512_set1_ps(s[1]), sz = _mm512_set1_ps(s[2]);
+  const __m512 vr2 = _mm512_set1_ps(r2), vl2 = _mm512_set1_ps(lrf_r2);
+  std::size_t l = *nl;
+  for (std::size_t j = b; j < e; j += 16) {
+    const __mmask16 live = Live(j, e);
+    const __m512 ex = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, px + j), sx);
+    const __m512 ey = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, py + j), sy);
+    const __m512 ez = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pz + j), sz);
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(ex, ex), _mm512_mul_ps(ey, ey)), _mm512_mul_ps(ez, ez));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(live, d2, vr2, _CMP_LE_OQ);
+    if (!in) continue;
+    const __m512i id = _mm512_maskz_loadu_epi32(live, pidx + j);
+    Append(dx, m, in, ex);
+    Append(dy, m, in, ey);
+    Append(dz, m, in, ez);
+    Append(idx, m, in, id);
+    m += Count(in);
+    const __mmask16 near = _mm512_mask_cmp_ps_mask(in, d2, vl2, _CMP_LE_OQ);
+    if (near) {
+      Append(lrf, l, near, id);
+      l += Count(near);
+    }
+  }
+  *nl = l;
+  return m;
+}
+
+TONGS_AVX512 std::size_t CropToSlabAvx512(const HandSearchParams& p, const float c[3], const Neighbourhood& nb,
+                                          float* sdx, float* sdy, float* sdz, uint32_t* sidx) {
+  const __m512 c0 = _mm512_set1_ps(c[0]), c1 = _mm512_set1_ps(c[1]), c2 = _mm512_set1_ps(c[2]);
+  const __m512 vh = _mm512_set1_ps(p.half_height_m), vnh = _mm512_set1_ps(-p.half_height_m);
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < nb.n; i += 16) {
+    const __mmask16 live = Live(i, nb.n);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, nb.dx + i);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, nb.dy + i);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, nb.dz + i);
+    const __m512 z = Dot16(c0, c1, c2, vx, vy, vz);
+    __mmask16 k = _mm512_mask_cmp_ps_mask(live, z, vnh, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, z, vh, _CMP_LT_OQ);
+    Append(sdx, m, k, vx);
+    Append(sdy, m, k, vy);
+    Append(sdz, m, k, vz);
+    Append(sidx, m, k, _mm512_maskz_loadu_epi32(live, nb.idx + i));
+    m += Count(k);
+  }
+  return m;
+}
+
+TONGS_AVX512 HandResult EvaluateHandAvx512(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
+                                           const float* cnx, const float* cny, const float* cnz,
+                                           const HandPlane& plane, const HandScratch& sc) {
+  HandResult res;
+  const std::size_t n = slab.n;
+  if (n == 0) return res;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  float* __restrict x = sc.x;
+  float* __restrict y = sc.y;
+  uint32_t* __restrict ci = sc.cidx;
+  const float t0 = p.top[0], x_cut = p.top[p.num_steps - 1];
+
+  // Pass 1: hand-frame coordinates, palm test at the initial bite, the lowest x, and the points
+  // below x_cut.
+  std::size_t m1 = 0;
+  float min_x;
+  {
+    const __m512 a0 = _mm512_set1_ps(R.a[0]), a1 = _mm512_set1_ps(R.a[1]), a2 = _mm512_set1_ps(R.a[2]);
+    const __m512 b0 = _mm512_set1_ps(R.b[0]), b1 = _mm512_set1_ps(R.b[1]), b2 = _mm512_set1_ps(R.b[2]);
+    const __m512 vbot = _mm512_set1_ps(p.bottom[0]), vcut = _mm512_set1_ps(x_cut);
+    const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    __m512 mn = _mm512_set1_ps(kInf);
+    for (std::size_t i = 0; i < n; i += 16) {
+      const __mmask16 live = Live(i, n);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, slab.dx + i);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, slab.dy + i);
+      const __m512 vz = _mm512_maskz_loadu_ps(live, slab.dz + i);
+      const __m512 xi = Dot16(a0, a1, a2, vx, vy, vz);
+      if (_mm512_mask_cmp_ps_mask(live, xi, vbot, _CMP_LT_OQ)) {  // palm collides at the initial bite
+        res.flags = cand::kCollides;
+        return res;
+      }
+      mn = _mm512_mask_min_ps(mn, live, xi, mn);
+      const __m512 yi = Dot16(b0, b1, b2, vx, vy, vz);
+      const __mmask16 keep = _mm512_mask_cmp_ps_mask(live, xi, vcut, _CMP_LT_OQ);
+      Append(x, m1, keep, xi);
+      Append(y, m1, keep, yi);
+      Append(ci, m1, keep, _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(i)), lane));
+      m1 += Count(keep);
+    }
+    min_x = ReduceMin(mn);
+  }
+  if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
+
+  // Pass 2: per placement, the lowest x inside either finger.
+  const int nf = p.num_fingers;
+  int feasible[HandSearchParams::kMaxFingers];
+  int count = 0;
+  float fmin[HandSearchParams::kMaxFingers];
+  for (int j = 0; j < nf; ++j) {
+    fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
+    if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+  }
+  if (count == 0) {
+    res.flags = cand::kCollides;
+    return res;
+  }
+  const int jm = MiddleOf(feasible, count);
+
+  // Pass 3: the closing interval (y strictly between the fingers), compacted in place.
+  std::size_t m2 = 0;
+  {
+    const __m512 vlo = _mm512_set1_ps(p.close_lo[jm]), vhi = _mm512_set1_ps(p.close_hi[jm]);
+    for (std::size_t q = 0; q < m1; q += 16) {
+      const __mmask16 live = Live(q, m1);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+      const __m512i vi = _mm512_maskz_loadu_epi32(live, ci + q);
+      __mmask16 k = _mm512_mask_cmp_ps_mask(live, vy, vlo, _CMP_GT_OQ);
+      k = _mm512_mask_cmp_ps_mask(k, vy, vhi, _CMP_LT_OQ);
+      Append(x, m2, k, vx);
+      Append(y, m2, k, vy);
+      Append(ci, m2, k, vi);
+      m2 += Count(k);
+    }
+  }
+
+  // Pass 4: approach depth (as the portable path: GPD deepens while the placement stays free;
+  // HCR'18 §3.2.4 also stops when a step brings no new point into the closing region).
+  int k = 0;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (min_x < p.bottom[kk] || fmin[jm] < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (conservative) {
+      const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+
+  // Pass 5: the closing region at the final depth, compacted in place; its width along y.
+  std::size_t c = 0;
+  {
+    const __m512 vb = _mm512_set1_ps(p.bottom[k]), vt = _mm512_set1_ps(p.top[k]);
+    __m512 ymn = _mm512_set1_ps(kInf), ymx = _mm512_set1_ps(-kInf);
+    for (std::size_t q = 0; q < m2; q += 16) {
+      const __mmask16 live = Live(q, m2);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+      const __m512i vi = _mm512_maskz_loadu_epi32(live, ci + q);
+      __mmask16 kin = _mm512_mask_cmp_ps_mask(live, vx, vb, _CMP_GT_OQ);
+      kin = _mm512_mask_cmp_ps_mask(kin, vx, vt, _CMP_LT_OQ);
+      ymn = _mm512_mask_min_ps(ymn, kin, vy, ymn);
+      ymx = _mm512_mask_max_ps(ymx, kin, vy, ymx);
+      Append(x, c, kin, vx);
+      Append(y, c, kin, vy);
+      Append(ci, c, kin, vi);
+      c += Count(kin);
+    }
+    res.closing_count = static_cast<uint32_t>(c);
+    if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+    res.width_m = ReduceMax(ymx) - ReduceMin(ymn);
+  }
+  res.flags = cand::kValid;
+
+  // Antipodal label over the closing region (x, y compacted above; z and normals per point).
+  float *lz = sc.label[2], *lnx = sc.label[3], *lny = sc.label[4], *lnz = sc.label[5];
+  for (std::size_t q = 0; q < c; ++q) {
+    const uint32_t i = ci[q];
+    lz[q] = Dot(R.c, slab.dx[i], slab.dy[i], slab.dz[i]);
+    const uint32_t cj = slab.idx[i];
+    lnx[q] = Dot(R.a, cnx[cj], cny[cj], cnz[cj]);
+    lny[q] = Dot(R.b, cnx[cj], cny[cj], cnz[cj]);
+    lnz[q] = Dot(R.c, cnx[cj], cny[cj], cnz[cj]);
+  }
+  res.flags |= AntipodalFlags(AntipodalGrasp(p.antipodal, x, y, lz, lnx, lny, lnz, c));
+  return res;
+}
+
+}  // namespace tongs::detail
+#endif  // __x86_64__
