@@ -132,6 +132,10 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
     p.lut_n = nb;
   }
   p.avx512 = detail::CpuHasAvx512Collision();
+  // Same expression as AntipodalGrasp's cos_f.
+  const double cos_f = std::cos(antipodal.friction_angle_deg * 3.14159265358979323846 / 180.0);
+  p.label_ny_left = detail::FloatAbove(-cos_f);
+  p.label_ny_right = detail::FloatBelow(cos_f);
   return p;
 }
 

@@ -107,6 +107,9 @@ struct HandSearchParams {
   /// Run the AVX-512 passes (collision_avx512.cc) instead of the portable ones: set by
   /// MakeHandSearchParams from the CPU, once per batch. Same results either way.
   bool avx512 = false;
+  /// Exact float forms of AntipodalGrasp's double normal tests (collision_avx512.cc Label):
+  /// -n_y > cos(friction) iff n_y < label_ny_left; n_y > cos(friction) iff n_y > label_ny_right.
+  float label_ny_left = 0, label_ny_right = 0;
 };
 
 /// Validates nothing (configs are validated by CandidateConfig::Validate).

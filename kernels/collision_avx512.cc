@@ -108,6 +108,91 @@ TONGS_AVX512 float FingerMin(const float* x, const float* y, std::size_t m, floa
   return ReduceMin(acc);
 }
 
+// GPD's antipodal label (antipodal.h AntipodalGrasp, the reference) of the c closing-region
+// points (x, y, slab index ci; no sample copies), vectorised. AntipodalGrasp compares floats
+// against double thresholds; for a float v and a double t, v < t iff v < (the least float >= t)
+// and v > t iff v > (the greatest float <= t), so each threshold becomes one float (FloatAbove /
+// FloatBelow) and the test stays exact:
+//   left  viable: y < min_y + extremal and -n_y > cos(friction), i.e. n_y < -cos(friction);
+//   right viable: y > max_y - extremal and  n_y > cos(friction).
+// min_y / max_y are the float extremes of y (pass 5); the viable sets' x / z extremes are floats,
+// so the overlap box and its inclusive tests are float too. z = c.d and n_y = b.n (Dot()'s
+// rounding) come from gathers; the two scratch columns keep them for the overlap pass.
+TONGS_AVX512 AntipodalLabel Label(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
+                                  const float* cnx, const float* cny, const float* cnz, const float* x,
+                                  const float* y, const uint32_t* ci, std::size_t c, float* z_s, float* ny_s,
+                                  float ymin, float ymax) {
+  const double ext = p.antipodal.extremal_m;
+  const __m512 vl = _mm512_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
+  const __m512 vr = _mm512_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
+  const __m512 vnl = _mm512_set1_ps(p.label_ny_left), vnr = _mm512_set1_ps(p.label_ny_right);
+  const __m512 c0 = _mm512_set1_ps(R.c[0]), c1 = _mm512_set1_ps(R.c[1]), c2 = _mm512_set1_ps(R.c[2]);
+  const __m512 b0 = _mm512_set1_ps(R.b[0]), b1 = _mm512_set1_ps(R.b[1]), b2 = _mm512_set1_ps(R.b[2]);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m512 lx0 = _mm512_set1_ps(kInf), lx1 = _mm512_set1_ps(-kInf), lz0 = lx0, lz1 = lx1;
+  __m512 rx0 = lx0, rx1 = lx1, rz0 = lx0, rz1 = lx1;
+  const __m512 zero = _mm512_setzero_ps();
+  std::size_t nl = 0, nr = 0;
+  for (std::size_t q = 0; q < c; q += 16) {
+    const __mmask16 live = Live(q, c);
+    const __m512i vi = _mm512_maskz_loadu_epi32(live, ci + q);
+    const __m512 dx = _mm512_mask_i32gather_ps(zero, live, vi, slab.dx, 4);
+    const __m512 dy = _mm512_mask_i32gather_ps(zero, live, vi, slab.dy, 4);
+    const __m512 dz = _mm512_mask_i32gather_ps(zero, live, vi, slab.dz, 4);
+    const __m512i vc = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, vi, slab.idx, 4);
+    const __m512 nx = _mm512_mask_i32gather_ps(zero, live, vc, cnx, 4);
+    const __m512 ny = _mm512_mask_i32gather_ps(zero, live, vc, cny, 4);
+    const __m512 nz = _mm512_mask_i32gather_ps(zero, live, vc, cnz, 4);
+    const __m512 vz = Dot16(c0, c1, c2, dx, dy, dz);
+    const __m512 vny = Dot16(b0, b1, b2, nx, ny, nz);
+    _mm512_storeu_ps(z_s + q, vz);
+    _mm512_storeu_ps(ny_s + q, vny);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+    __mmask16 kl = _mm512_mask_cmp_ps_mask(live, vy, vl, _CMP_LT_OQ);
+    kl = _mm512_mask_cmp_ps_mask(kl, vny, vnl, _CMP_LT_OQ);
+    __mmask16 kr = _mm512_mask_cmp_ps_mask(live, vy, vr, _CMP_GT_OQ);
+    kr = _mm512_mask_cmp_ps_mask(kr, vny, vnr, _CMP_GT_OQ);
+    nl += Count(kl);
+    nr += Count(kr);
+    lx0 = _mm512_mask_min_ps(lx0, kl, vx, lx0);
+    lx1 = _mm512_mask_max_ps(lx1, kl, vx, lx1);
+    lz0 = _mm512_mask_min_ps(lz0, kl, vz, lz0);
+    lz1 = _mm512_mask_max_ps(lz1, kl, vz, lz1);
+    rx0 = _mm512_mask_min_ps(rx0, kr, vx, rx0);
+    rx1 = _mm512_mask_max_ps(rx1, kr, vx, rx1);
+    rz0 = _mm512_mask_min_ps(rz0, kr, vz, rz0);
+    rz1 = _mm512_mask_max_ps(rz1, kr, vz, rz1);
+  }
+  if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
+  if (nl == 0 || nr == 0) return AntipodalLabel::kHalf;
+  // Overlap box of the two viable sets in (approach, axis); both sides' counts inside (inclusive).
+  const __m512 bx = _mm512_set1_ps(std::max(ReduceMin(lx0), ReduceMin(rx0)));
+  const __m512 tx = _mm512_set1_ps(std::min(ReduceMax(lx1), ReduceMax(rx1)));
+  const __m512 bz = _mm512_set1_ps(std::max(ReduceMin(lz0), ReduceMin(rz0)));
+  const __m512 tz = _mm512_set1_ps(std::min(ReduceMax(lz1), ReduceMax(rz1)));
+  std::size_t cl = 0, cr = 0;
+  for (std::size_t q = 0; q < c; q += 16) {
+    const __mmask16 live = Live(q, c);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, z_s + q);
+    const __m512 vny = _mm512_maskz_loadu_ps(live, ny_s + q);
+    __mmask16 in = _mm512_mask_cmp_ps_mask(live, vx, bx, _CMP_GE_OQ);
+    in = _mm512_mask_cmp_ps_mask(in, vx, tx, _CMP_LE_OQ);
+    in = _mm512_mask_cmp_ps_mask(in, vz, bz, _CMP_GE_OQ);
+    in = _mm512_mask_cmp_ps_mask(in, vz, tz, _CMP_LE_OQ);
+    __mmask16 kl = _mm512_mask_cmp_ps_mask(in, vy, vl, _CMP_LT_OQ);
+    kl = _mm512_mask_cmp_ps_mask(kl, vny, vnl, _CMP_LT_OQ);
+    __mmask16 kr = _mm512_mask_cmp_ps_mask(in, vy, vr, _CMP_GT_OQ);
+    kr = _mm512_mask_cmp_ps_mask(kr, vny, vnr, _CMP_GT_OQ);
+    cl += Count(kl);
+    cr += Count(kr);
+  }
+  const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
+  return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
+}
+
 }  // namespace
 
 TONGS_AVX512 std::size_t GatherBallRunAvx512(const float* px, const float* py, const float* pz, const uint32_t* pidx,
@@ -262,6 +347,7 @@ TONGS_AVX512 HandResult EvaluateHandAvx512(const HandSearchParams& p, const Hand
 
   // Pass 5: the closing region at the final depth, compacted in place; its width along y.
   std::size_t c = 0;
+  float ymin, ymax;
   {
     const __m512 vb = _mm512_set1_ps(p.bottom[k]), vt = _mm512_set1_ps(p.top[k]);
     __m512 ymn = _mm512_set1_ps(kInf), ymx = _mm512_set1_ps(-kInf);
@@ -281,21 +367,14 @@ TONGS_AVX512 HandResult EvaluateHandAvx512(const HandSearchParams& p, const Hand
     }
     res.closing_count = static_cast<uint32_t>(c);
     if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
-    res.width_m = ReduceMax(ymx) - ReduceMin(ymn);
+    ymin = ReduceMin(ymn);
+    ymax = ReduceMax(ymx);
+    res.width_m = ymax - ymin;
   }
   res.flags = cand::kValid;
 
-  // Antipodal label over the closing region (x, y compacted above; z and normals per point).
-  float *lz = sc.label[2], *lnx = sc.label[3], *lny = sc.label[4], *lnz = sc.label[5];
-  for (std::size_t q = 0; q < c; ++q) {
-    const uint32_t i = ci[q];
-    lz[q] = Dot(R.c, slab.dx[i], slab.dy[i], slab.dz[i]);
-    const uint32_t cj = slab.idx[i];
-    lnx[q] = Dot(R.a, cnx[cj], cny[cj], cnz[cj]);
-    lny[q] = Dot(R.b, cnx[cj], cny[cj], cnz[cj]);
-    lnz[q] = Dot(R.c, cnx[cj], cny[cj], cnz[cj]);
-  }
-  res.flags |= AntipodalFlags(AntipodalGrasp(p.antipodal, x, y, lz, lnx, lny, lnz, c));
+  // Antipodal label over the closing region (x, y compacted above; z and n_y gathered).
+  res.flags |= AntipodalFlags(Label(p, R, slab, cnx, cny, cnz, x, y, ci, c, sc.label[2], sc.label[4], ymin, ymax));
   return res;
 }
 

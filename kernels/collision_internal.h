@@ -3,8 +3,10 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 
 #include "kernels/candidate_batch.h"
 #include "kernels/collision.h"
@@ -42,6 +44,18 @@ inline uint8_t AntipodalFlags(AntipodalLabel l) {
   if (l == AntipodalLabel::kFull) return cand::kAntipodal | cand::kHalfAntipodal;
   if (l == AntipodalLabel::kHalf) return cand::kHalfAntipodal;
   return 0;
+}
+
+/// The least float >= v and the greatest float <= v (exact float forms of double thresholds).
+inline float FloatAbove(double v) {
+  float f = static_cast<float>(v);
+  if (static_cast<double>(f) < v) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+  return f;
+}
+inline float FloatBelow(double v) {
+  float f = static_cast<float>(v);
+  if (static_cast<double>(f) > v) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  return f;
 }
 
 /// True when this CPU runs the AVX-512 path (AVX-512F) and no test forced the portable one.
