@@ -10,6 +10,7 @@
 #include "geometry/embree_scene.h"
 #include "geometry/error.h"
 #include "geometry/spatial_index.h"
+#include "kernels/collision_internal.h"
 
 namespace tongs {
 
@@ -57,6 +58,8 @@ struct Worker {
   AlignedVec<float> slab[3];   // hand slab of the current hand axis
   AlignedVec<float> pslab[3];  // slab of a projected frame
   AlignedVec<float> z, x, y, cx, label[6];
+  AlignedVec<float> ncol[3];   // normals of the neighbourhood (AVX-512 pipeline)
+  AlignedVec<float> slab_z, slab_n[3];  // z = c.d and normals of the slab (AVX-512 pipeline)
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
     // kSimdPad of room past the last point: vector compaction stores whole blocks (collision.h).
@@ -65,8 +68,9 @@ struct Worker {
     cap = n;
     idx.resize(n); lrf.resize(n); cidx.resize(n); d2.resize(n); slab_idx.resize(n); pslab_idx.resize(n);
     for (int k = 0; k < 3; ++k) {
-      col[k].resize(n); slab[k].resize(n); pslab[k].resize(n);
+      col[k].resize(n); slab[k].resize(n); pslab[k].resize(n); ncol[k].resize(n); slab_n[k].resize(n);
     }
+    slab_z.resize(n);
     for (int k = 0; k < 6; ++k) label[k].resize(n);
     z.resize(n); x.resize(n); y.resize(n); cx.resize(n);
   }
@@ -81,6 +85,7 @@ struct CandidateWorkspace::Impl {
   std::unique_ptr<EmbreeDevice> device;
   std::unique_ptr<EmbreePointScene> scene;
   SpatialIndex grid;
+  AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (AVX-512 pipeline)
   CandidateBatch slots;
   std::vector<uint8_t> sample_ok;
   std::vector<uint32_t> sample_nb;
@@ -191,6 +196,12 @@ inline bool Keep(const CandidateConfig& c, uint8_t flags, bool sample_ok) {
   return (flags & cand::kValid) || (c.collision.keep_invalid && sample_ok);
 }
 
+#if defined(__x86_64__)
+constexpr bool kHaveAvx512 = true;  // the AVX-512 pipeline is compiled (used where the CPU has it)
+#else
+constexpr bool kHaveAvx512 = false;
+#endif
+
 // One sample: neighbourhood, LRF, every grid cell into slots [si * cells, (si + 1) * cells).
 void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
                    const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
@@ -203,18 +214,32 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
 
   // Neighbourhood within reach (exact predicate, any backend gives the same set), and within it
   // the local-frame ball. The grid hands over contiguous runs of its sorted columns, gathered
-  // with vector compaction (GatherBallRun); the other backends call back once per point.
+  // with vector compaction (GatherBallRun); the other backends call back once per point. The
+  // AVX-512 pipeline also carries the normals (collision_avx512.cc).
   float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
+  float *bnx = w.ncol[0].data(), *bny = w.ncol[1].data(), *bnz = w.ncol[2].data();
   uint32_t* idx = w.idx.data();
   uint32_t* lrf = w.lrf.data();
   const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
+  const bool avx512 = kHaveAvx512 && hp.avx512;
   std::size_t n = 0, nl = 0;
   if (cfg.collision.backend == NeighbourBackend::kGrid) {
     const uint32_t* sidx = ws.grid.sorted_index().data();
     const float r2 = reach * reach;
-    ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
-      n = GatherBallRun(hp, px, py, pz, sidx, b, e, s, r2, nn_r2, dx, dy, dz, idx, n, lrf, &nl);
-    });
+    if (avx512) {
+#if defined(__x86_64__)
+      const float sv[3] = {s.x(), s.y(), s.z()};
+      const detail::BallColumns out{dx, dy, dz, bnx, bny, bnz, idx};
+      ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+        const detail::PointColumns pts{px, py, pz, ws.grid_n[0].data(), ws.grid_n[1].data(), ws.grid_n[2].data(), sidx};
+        n = detail::GatherBallRunNormalsAvx512(pts, b, e, sv, r2, nn_r2, out, n, lrf, &nl);
+      });
+#endif
+    } else {
+      ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+        n = GatherBallRun(hp, px, py, pz, sidx, b, e, s, r2, nn_r2, dx, dy, dz, idx, n, lrf, &nl);
+      });
+    }
   } else {
     float* d2 = w.d2.data();
     auto push = [&](uint32_t i, float dd) {
@@ -236,6 +261,9 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
       dx[q] = cloud.x[i] - s.x();
       dy[q] = cloud.y[i] - s.y();
       dz[q] = cloud.z[i] - s.z();
+      bnx[q] = cloud.nx[i];
+      bny[q] = cloud.ny[i];
+      bnz[q] = cloud.nz[i];
       if (d2[q] <= nn_r2) lrf[nl++] = i;
     }
   }
@@ -267,6 +295,31 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
         continue;
       }
       const HandAxes ax = ToHandAxes(R);
+      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
+#if defined(__x86_64__)
+      if (avx512) {
+        // Projected frames have axes of their own: crop inside the evaluation's first pass.
+        const detail::BallView ball{dx, dy, dz, bnx, bny, bnz, n};
+        HandResult r;
+        if (projected) {
+          r = detail::EvaluateHandNormalsAvx512(hp, ax, ball, nullptr, pl, sc);
+        } else {
+          if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
+            const detail::SlabColumns out{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_z.data(),
+                                          w.slab_n[0].data(), w.slab_n[1].data(), w.slab_n[2].data()};
+            slab_n = detail::CropToSlabNormalsAvx512(hp, ax.c, ball, out);
+            slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
+            slab_valid = true;
+          }
+          const detail::BallView sl{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_n[0].data(),
+                                    w.slab_n[1].data(), w.slab_n[2].data(), slab_n};
+          r = detail::EvaluateHandNormalsAvx512(hp, ax, sl, w.slab_z.data(), pl, sc);
+        }
+        WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
+                       projected ? cand::kProjected : 0);
+        continue;
+      }
+#endif
       Neighbourhood slab;
       if (projected) {
         const std::size_t m = CropToSlab(hp, ax.c, nb, w.z.data(), w.pslab[0].data(), w.pslab[1].data(),
@@ -283,7 +336,6 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
         }
         slab = {w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_idx.data(), slab_n};
       }
-      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
       const HandResult r = EvaluateHand(hp, ax, slab, cloud.nx, cloud.ny, cloud.nz, pl, sc);
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);
@@ -330,7 +382,18 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
 
   const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
   // Per-frame neighbour index over the cloud.
-  if (config.collision.backend == NeighbourBackend::kGrid) ws.grid.Build(cloud, hp.reach_m * 0.5f);
+  if (config.collision.backend == NeighbourBackend::kGrid) {
+    ws.grid.Build(cloud, hp.reach_m * 0.5f);
+    if (hp.avx512) {  // normals beside the sorted positions, so that the ball gather reads runs
+      const std::vector<uint32_t>& order = ws.grid.sorted_index();
+      const float* cn[3] = {cloud.nx, cloud.ny, cloud.nz};
+      for (int k = 0; k < 3; ++k) {
+        if (ws.grid_n[k].size() < order.size()) ws.grid_n[k].resize(std::max(order.size(), ws.max_points));
+        float* sorted_n = ws.grid_n[k].data();
+        for (std::size_t j = 0; j < order.size(); ++j) sorted_n[j] = cn[k][order[j]];
+      }
+    }
+  }
   if (config.collision.backend == NeighbourBackend::kEmbree) ws.scene->Build(cloud);
 
   const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));

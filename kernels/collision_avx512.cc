@@ -108,47 +108,31 @@ TONGS_AVX512 float FingerMin(const float* x, const float* y, std::size_t m, floa
   return ReduceMin(acc);
 }
 
-// GPD's antipodal label (antipodal.h AntipodalGrasp, the reference) of the c closing-region
-// points (x, y, slab index ci; no sample copies), vectorised. AntipodalGrasp compares floats
-// against double thresholds; for a float v and a double t, v < t iff v < (the least float >= t)
-// and v > t iff v > (the greatest float <= t), so each threshold becomes one float (FloatAbove /
-// FloatBelow) and the test stays exact:
+// GPD's antipodal label (antipodal.h AntipodalGrasp, the reference) of c closing-region points
+// (hand frame x, y, z and normal component n_y; no sample copies), vectorised. AntipodalGrasp
+// compares floats against double thresholds; for a float v and a double t, v < t iff v < (the
+// least float >= t) and v > t iff v > (the greatest float <= t), so each threshold becomes one
+// float (FloatAbove / FloatBelow) and the test stays exact:
 //   left  viable: y < min_y + extremal and -n_y > cos(friction), i.e. n_y < -cos(friction);
 //   right viable: y > max_y - extremal and  n_y > cos(friction).
 // min_y / max_y are the float extremes of y (pass 5); the viable sets' x / z extremes are floats,
-// so the overlap box and its inclusive tests are float too. z = c.d and n_y = b.n (Dot()'s
-// rounding) come from gathers; the two scratch columns keep them for the overlap pass.
-TONGS_AVX512 AntipodalLabel Label(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
-                                  const float* cnx, const float* cny, const float* cnz, const float* x,
-                                  const float* y, const uint32_t* ci, std::size_t c, float* z_s, float* ny_s,
-                                  float ymin, float ymax) {
+// so the overlap box and its inclusive tests are float too. (AntipodalGrasp reads no n_x, n_z.)
+TONGS_AVX512 AntipodalLabel Label(const HandSearchParams& p, const float* x, const float* y, const float* z,
+                                  const float* nyh, std::size_t c, float ymin, float ymax) {
   const double ext = p.antipodal.extremal_m;
   const __m512 vl = _mm512_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
   const __m512 vr = _mm512_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
   const __m512 vnl = _mm512_set1_ps(p.label_ny_left), vnr = _mm512_set1_ps(p.label_ny_right);
-  const __m512 c0 = _mm512_set1_ps(R.c[0]), c1 = _mm512_set1_ps(R.c[1]), c2 = _mm512_set1_ps(R.c[2]);
-  const __m512 b0 = _mm512_set1_ps(R.b[0]), b1 = _mm512_set1_ps(R.b[1]), b2 = _mm512_set1_ps(R.b[2]);
   constexpr float kInf = std::numeric_limits<float>::infinity();
   __m512 lx0 = _mm512_set1_ps(kInf), lx1 = _mm512_set1_ps(-kInf), lz0 = lx0, lz1 = lx1;
   __m512 rx0 = lx0, rx1 = lx1, rz0 = lx0, rz1 = lx1;
-  const __m512 zero = _mm512_setzero_ps();
   std::size_t nl = 0, nr = 0;
   for (std::size_t q = 0; q < c; q += 16) {
     const __mmask16 live = Live(q, c);
-    const __m512i vi = _mm512_maskz_loadu_epi32(live, ci + q);
-    const __m512 dx = _mm512_mask_i32gather_ps(zero, live, vi, slab.dx, 4);
-    const __m512 dy = _mm512_mask_i32gather_ps(zero, live, vi, slab.dy, 4);
-    const __m512 dz = _mm512_mask_i32gather_ps(zero, live, vi, slab.dz, 4);
-    const __m512i vc = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, vi, slab.idx, 4);
-    const __m512 nx = _mm512_mask_i32gather_ps(zero, live, vc, cnx, 4);
-    const __m512 ny = _mm512_mask_i32gather_ps(zero, live, vc, cny, 4);
-    const __m512 nz = _mm512_mask_i32gather_ps(zero, live, vc, cnz, 4);
-    const __m512 vz = Dot16(c0, c1, c2, dx, dy, dz);
-    const __m512 vny = Dot16(b0, b1, b2, nx, ny, nz);
-    _mm512_storeu_ps(z_s + q, vz);
-    _mm512_storeu_ps(ny_s + q, vny);
     const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
     const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
+    const __m512 vny = _mm512_maskz_loadu_ps(live, nyh + q);
     __mmask16 kl = _mm512_mask_cmp_ps_mask(live, vy, vl, _CMP_LT_OQ);
     kl = _mm512_mask_cmp_ps_mask(kl, vny, vnl, _CMP_LT_OQ);
     __mmask16 kr = _mm512_mask_cmp_ps_mask(live, vy, vr, _CMP_GT_OQ);
@@ -176,8 +160,8 @@ TONGS_AVX512 AntipodalLabel Label(const HandSearchParams& p, const HandAxes& R, 
     const __mmask16 live = Live(q, c);
     const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
     const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
-    const __m512 vz = _mm512_maskz_loadu_ps(live, z_s + q);
-    const __m512 vny = _mm512_maskz_loadu_ps(live, ny_s + q);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
+    const __m512 vny = _mm512_maskz_loadu_ps(live, nyh + q);
     __mmask16 in = _mm512_mask_cmp_ps_mask(live, vx, bx, _CMP_GE_OQ);
     in = _mm512_mask_cmp_ps_mask(in, vx, tx, _CMP_LE_OQ);
     in = _mm512_mask_cmp_ps_mask(in, vz, bz, _CMP_GE_OQ);
@@ -191,6 +175,29 @@ TONGS_AVX512 AntipodalLabel Label(const HandSearchParams& p, const HandAxes& R, 
   }
   const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
   return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
+}
+
+// z = c.d and n_y = b.n (Dot()'s rounding) of the closing-region points with slab indices ci,
+// gathered from the slab columns and the cloud's normals (EvaluateHandAvx512).
+TONGS_AVX512 void GatherLabelColumns(const HandAxes& R, const Neighbourhood& slab, const float* cnx,
+                                     const float* cny, const float* cnz, const uint32_t* ci, std::size_t c,
+                                     float* z_s, float* ny_s) {
+  const __m512 c0 = _mm512_set1_ps(R.c[0]), c1 = _mm512_set1_ps(R.c[1]), c2 = _mm512_set1_ps(R.c[2]);
+  const __m512 b0 = _mm512_set1_ps(R.b[0]), b1 = _mm512_set1_ps(R.b[1]), b2 = _mm512_set1_ps(R.b[2]);
+  const __m512 zero = _mm512_setzero_ps();
+  for (std::size_t q = 0; q < c; q += 16) {
+    const __mmask16 live = Live(q, c);
+    const __m512i vi = _mm512_maskz_loadu_epi32(live, ci + q);
+    const __m512 dx = _mm512_mask_i32gather_ps(zero, live, vi, slab.dx, 4);
+    const __m512 dy = _mm512_mask_i32gather_ps(zero, live, vi, slab.dy, 4);
+    const __m512 dz = _mm512_mask_i32gather_ps(zero, live, vi, slab.dz, 4);
+    const __m512i vc = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, vi, slab.idx, 4);
+    const __m512 nx = _mm512_mask_i32gather_ps(zero, live, vc, cnx, 4);
+    const __m512 ny = _mm512_mask_i32gather_ps(zero, live, vc, cny, 4);
+    const __m512 nz = _mm512_mask_i32gather_ps(zero, live, vc, cnz, 4);
+    _mm512_storeu_ps(z_s + q, Dot16(c0, c1, c2, dx, dy, dz));
+    _mm512_storeu_ps(ny_s + q, Dot16(b0, b1, b2, nx, ny, nz));
+  }
 }
 
 }  // namespace
@@ -374,8 +381,234 @@ TONGS_AVX512 HandResult EvaluateHandAvx512(const HandSearchParams& p, const Hand
   res.flags = cand::kValid;
 
   // Antipodal label over the closing region (x, y compacted above; z and n_y gathered).
-  res.flags |= AntipodalFlags(Label(p, R, slab, cnx, cny, cnz, x, y, ci, c, sc.label[2], sc.label[4], ymin, ymax));
+  GatherLabelColumns(R, slab, cnx, cny, cnz, ci, c, sc.label[2], sc.label[4]);
+  res.flags |= AntipodalFlags(Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax));
   return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The pipeline with normal columns (ProcessSample): the ball carries its points' normals, the
+// slab its z = c.d and normals, and EvaluateHand computes n_y = b.n in pass 1 next to x and y and
+// compacts (x, y, z, n_y) through passes 1, 3 and 5, so the label reads contiguous columns
+// instead of gathering through two index levels (the gathers were ~45 % of EvaluateHand on
+// krylon, whose closing regions hold ~1,100 points).
+
+TONGS_AVX512 std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std::size_t b, std::size_t e,
+                                                    const float s[3], float r2, float lrf_r2, const BallColumns& out,
+                                                    std::size_t m, uint32_t* lrf, std::size_t* nl) {
+  const __m512 sx = _mm512_set1_ps(s[0]), sy = _mm512_set1_ps(s[1]), sz = _mm512_set1_ps(s[2]);
+  const __m512 vr2 = _mm512_set1_ps(r2), vl2 = _mm512_set1_ps(lrf_r2);
+  std::size_t l = *nl;
+  for (std::size_t j = b; j < e; j += 16) {
+    const __mmask16 live = Live(j, e);
+    const __m512 ex = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.x + j), sx);
+    const __m512 ey = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.y + j), sy);
+    const __m512 ez = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.z + j), sz);
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(ex, ex), _mm512_mul_ps(ey, ey)), _mm512_mul_ps(ez, ez));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(live, d2, vr2, _CMP_LE_OQ);
+    if (!in) continue;
+    const __m512i id = _mm512_maskz_loadu_epi32(live, pts.idx + j);
+    Append(out.dx, m, in, ex);
+    Append(out.dy, m, in, ey);
+    Append(out.dz, m, in, ez);
+    Append(out.nx, m, in, _mm512_maskz_loadu_ps(live, pts.nx + j));
+    Append(out.ny, m, in, _mm512_maskz_loadu_ps(live, pts.ny + j));
+    Append(out.nz, m, in, _mm512_maskz_loadu_ps(live, pts.nz + j));
+    Append(out.idx, m, in, id);
+    m += Count(in);
+    const __mmask16 near = _mm512_mask_cmp_ps_mask(in, d2, vl2, _CMP_LE_OQ);
+    if (near) {
+      Append(lrf, l, near, id);
+      l += Count(near);
+    }
+  }
+  *nl = l;
+  return m;
+}
+
+TONGS_AVX512 std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                                 const SlabColumns& out) {
+  const __m512 c0 = _mm512_set1_ps(c[0]), c1 = _mm512_set1_ps(c[1]), c2 = _mm512_set1_ps(c[2]);
+  const __m512 vh = _mm512_set1_ps(p.half_height_m), vnh = _mm512_set1_ps(-p.half_height_m);
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < ball.n; i += 16) {
+    const __mmask16 live = Live(i, ball.n);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, ball.dx + i);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, ball.dy + i);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, ball.dz + i);
+    const __m512 z = Dot16(c0, c1, c2, vx, vy, vz);
+    __mmask16 k = _mm512_mask_cmp_ps_mask(live, z, vnh, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, z, vh, _CMP_LT_OQ);
+    if (!k) continue;
+    Append(out.dx, m, k, vx);
+    Append(out.dy, m, k, vy);
+    Append(out.dz, m, k, vz);
+    Append(out.z, m, k, z);
+    Append(out.nx, m, k, _mm512_maskz_loadu_ps(live, ball.nx + i));
+    Append(out.ny, m, k, _mm512_maskz_loadu_ps(live, ball.ny + i));
+    Append(out.nz, m, k, _mm512_maskz_loadu_ps(live, ball.nz + i));
+    m += Count(k);
+  }
+  return m;
+}
+
+namespace {
+
+// EvaluateHandAvx512 on columns with normals. kCrop: `pts` is the whole ball and pass 1 crops it
+// to R's slab itself (z = c.d, |z| < half height, exactly as CropToSlab): for orientations whose
+// axis no other orientation shares (projected ones), one pass instead of a crop plus a pass, and
+// the palm exit also skips the crop. Otherwise `pts` is a slab with its z column.
+template <bool kCrop>
+TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                                const float* slab_z, const HandPlane& plane,
+                                                const HandScratch& sc) {
+  HandResult res;
+  const std::size_t n = pts.n;
+  if (n == 0) return res;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  float* __restrict x = sc.x;
+  float* __restrict y = sc.y;
+  float* __restrict z = sc.label[2];
+  float* __restrict nyh = sc.label[4];
+  const float t0 = p.top[0], x_cut = p.top[p.num_steps - 1];
+
+  // Pass 1: (slab crop,) x, palm test, lowest x; y, z, n_y of the points below x_cut.
+  std::size_t m1 = 0;
+  float min_x;
+  {
+    const __m512 a0 = _mm512_set1_ps(R.a[0]), a1 = _mm512_set1_ps(R.a[1]), a2 = _mm512_set1_ps(R.a[2]);
+    const __m512 b0 = _mm512_set1_ps(R.b[0]), b1 = _mm512_set1_ps(R.b[1]), b2 = _mm512_set1_ps(R.b[2]);
+    const __m512 c0 = _mm512_set1_ps(R.c[0]), c1 = _mm512_set1_ps(R.c[1]), c2 = _mm512_set1_ps(R.c[2]);
+    const __m512 vh = _mm512_set1_ps(p.half_height_m), vnh = _mm512_set1_ps(-p.half_height_m);
+    const __m512 vbot = _mm512_set1_ps(p.bottom[0]), vcut = _mm512_set1_ps(x_cut);
+    __m512 mn = _mm512_set1_ps(kInf);
+    for (std::size_t i = 0; i < n; i += 16) {
+      __mmask16 live = Live(i, n);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, pts.dx + i);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, pts.dy + i);
+      const __m512 vz = _mm512_maskz_loadu_ps(live, pts.dz + i);
+      __m512 zi;
+      if constexpr (kCrop) {
+        zi = Dot16(c0, c1, c2, vx, vy, vz);
+        live = _mm512_mask_cmp_ps_mask(live, zi, vnh, _CMP_GT_OQ);
+        live = _mm512_mask_cmp_ps_mask(live, zi, vh, _CMP_LT_OQ);
+      } else {
+        zi = _mm512_maskz_loadu_ps(live, slab_z + i);
+      }
+      const __m512 xi = Dot16(a0, a1, a2, vx, vy, vz);
+      if (_mm512_mask_cmp_ps_mask(live, xi, vbot, _CMP_LT_OQ)) {  // palm collides at the initial bite
+        res.flags = cand::kCollides;
+        return res;
+      }
+      mn = _mm512_mask_min_ps(mn, live, xi, mn);
+      const __mmask16 keep = _mm512_mask_cmp_ps_mask(live, xi, vcut, _CMP_LT_OQ);
+      if (!keep) continue;
+      const __m512 yi = Dot16(b0, b1, b2, vx, vy, vz);
+      const __m512 ni = Dot16(b0, b1, b2, _mm512_maskz_loadu_ps(keep, pts.nx + i), _mm512_maskz_loadu_ps(keep, pts.ny + i),
+                              _mm512_maskz_loadu_ps(keep, pts.nz + i));
+      Append(x, m1, keep, xi);
+      Append(y, m1, keep, yi);
+      Append(z, m1, keep, zi);
+      Append(nyh, m1, keep, ni);
+      m1 += Count(keep);
+    }
+    min_x = ReduceMin(mn);
+  }
+  if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
+
+  // Pass 2: per placement, the lowest x inside either finger.
+  const int nf = p.num_fingers;
+  int feasible[HandSearchParams::kMaxFingers];
+  int count = 0;
+  float fmin[HandSearchParams::kMaxFingers];
+  for (int j = 0; j < nf; ++j) {
+    fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
+    if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+  }
+  if (count == 0) {
+    res.flags = cand::kCollides;
+    return res;
+  }
+  const int jm = MiddleOf(feasible, count);
+
+  // Pass 3: the closing interval (y strictly between the fingers), compacted in place.
+  std::size_t m2 = 0;
+  {
+    const __m512 vlo = _mm512_set1_ps(p.close_lo[jm]), vhi = _mm512_set1_ps(p.close_hi[jm]);
+    for (std::size_t q = 0; q < m1; q += 16) {
+      const __mmask16 live = Live(q, m1);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+      __mmask16 k = _mm512_mask_cmp_ps_mask(live, vy, vlo, _CMP_GT_OQ);
+      k = _mm512_mask_cmp_ps_mask(k, vy, vhi, _CMP_LT_OQ);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+      const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
+      const __m512 vn = _mm512_maskz_loadu_ps(live, nyh + q);
+      Append(x, m2, k, vx);
+      Append(y, m2, k, vy);
+      Append(z, m2, k, vz);
+      Append(nyh, m2, k, vn);
+      m2 += Count(k);
+    }
+  }
+
+  // Pass 4: approach depth (as EvaluateHand).
+  int k = 0;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (min_x < p.bottom[kk] || fmin[jm] < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (conservative) {
+      const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+
+  // Pass 5: the closing region at the final depth, compacted in place; its width along y.
+  std::size_t c = 0;
+  float ymin, ymax;
+  {
+    const __m512 vb = _mm512_set1_ps(p.bottom[k]), vt = _mm512_set1_ps(p.top[k]);
+    __m512 ymn = _mm512_set1_ps(kInf), ymx = _mm512_set1_ps(-kInf);
+    for (std::size_t q = 0; q < m2; q += 16) {
+      const __mmask16 live = Live(q, m2);
+      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+      __mmask16 kin = _mm512_mask_cmp_ps_mask(live, vx, vb, _CMP_GT_OQ);
+      kin = _mm512_mask_cmp_ps_mask(kin, vx, vt, _CMP_LT_OQ);
+      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+      const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
+      const __m512 vn = _mm512_maskz_loadu_ps(live, nyh + q);
+      ymn = _mm512_mask_min_ps(ymn, kin, vy, ymn);
+      ymx = _mm512_mask_max_ps(ymx, kin, vy, ymx);
+      Append(x, c, kin, vx);
+      Append(y, c, kin, vy);
+      Append(z, c, kin, vz);
+      Append(nyh, c, kin, vn);
+      c += Count(kin);
+    }
+    res.closing_count = static_cast<uint32_t>(c);
+    if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+    ymin = ReduceMin(ymn);
+    ymax = ReduceMax(ymx);
+    res.width_m = ymax - ymin;
+  }
+  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax));
+  return res;
+}
+
+}  // namespace
+
+TONGS_AVX512 HandResult EvaluateHandNormalsAvx512(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                                  const float* slab_z, const HandPlane& plane,
+                                                  const HandScratch& scratch) {
+  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch)
+                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch);
 }
 
 }  // namespace tongs::detail

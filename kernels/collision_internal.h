@@ -73,4 +73,33 @@ HandResult EvaluateHandAvx512(const HandSearchParams& p, const HandAxes& R, cons
                               const float* nx, const float* ny, const float* nz, const HandPlane& plane,
                               const HandScratch& scratch);
 
+// The AVX-512 pipeline with normal columns (ProcessSample; collision_avx512.cc).
+struct PointColumns {  ///< points in the grid's sorted order, with their normals and cloud index
+  const float *x, *y, *z, *nx, *ny, *nz;
+  const uint32_t* idx;
+};
+struct BallColumns {  ///< output of the ball gather: d = p - s, normal, cloud index
+  float *dx, *dy, *dz, *nx, *ny, *nz;
+  uint32_t* idx;
+};
+struct BallView {  ///< a ball or slab: d = p - s and normals, n points
+  const float *dx, *dy, *dz, *nx, *ny, *nz;
+  std::size_t n;
+};
+struct SlabColumns {  ///< output of the crop: d, z = c.d, normals
+  float *dx, *dy, *dz, *z, *nx, *ny, *nz;
+};
+/// GatherBallRun (collision.h) that also appends the normals.
+std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std::size_t b, std::size_t e, const float s[3],
+                                       float r2, float lrf_r2, const BallColumns& out, std::size_t m, uint32_t* lrf,
+                                       std::size_t* nl);
+/// CropToSlab (collision.h) that also writes z = c.d and the normals of the slab points.
+std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                    const SlabColumns& out);
+/// EvaluateHand (collision.h) from normal columns. slab_z != nullptr: `pts` is the slab of R.c
+/// with its z column (CropToSlabNormalsAvx512); nullptr: `pts` is the whole ball, cropped here.
+/// Scratch: x, y, label[2], label[4].
+HandResult EvaluateHandNormalsAvx512(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                     const float* slab_z, const HandPlane& plane, const HandScratch& scratch);
+
 }  // namespace tongs::detail
