@@ -132,6 +132,25 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
     p.lut_n = nb;
   }
   p.avx512 = detail::CpuHasAvx512Collision();
+  // Finger bins: width = placement spacing, boundaries in the middle of the gaps between one
+  // side's intervals. Verified in float exactly as the kernel computes the bin (sub, then mul;
+  // both monotonic), at both ends of every interval: then every point of an interval falls in
+  // its bin.
+  p.bins_ok = false;
+  if (p.num_fingers > 1 && p.num_fingers <= 16 && spacing > h.finger_width_m) {
+    const double gap = spacing - h.finger_width_m;
+    p.bin_inv_w = static_cast<float>(1.0 / spacing);
+    p.bin_base[0] = static_cast<float>(static_cast<double>(p.left_lo[0]) - 0.5 * gap);
+    p.bin_base[1] = static_cast<float>(static_cast<double>(p.right_lo[0]) - 0.5 * gap);
+    bool ok = true;
+    for (int side = 0; side < 2; ++side) {
+      const float* lo = side == 0 ? p.left_lo : p.right_lo;
+      const float* hi = side == 0 ? p.left_hi : p.right_hi;
+      for (int j = 0; j < p.num_fingers; ++j)
+        for (float v : {lo[j], hi[j]}) ok = ok && std::floor((v - p.bin_base[side]) * p.bin_inv_w) == static_cast<float>(j);
+    }
+    p.bins_ok = ok;
+  }
   // Same expression as AntipodalGrasp's cos_f.
   const double cos_f = std::cos(antipodal.friction_angle_deg * 3.14159265358979323846 / 180.0);
   p.label_ny_left = detail::FloatAbove(-cos_f);

@@ -110,6 +110,12 @@ struct HandSearchParams {
   /// Exact float forms of AntipodalGrasp's double normal tests (collision_avx512.cc Label):
   /// -n_y > cos(friction) iff n_y < label_ny_left; n_y > cos(friction) iff n_y > label_ny_right.
   float label_ny_left = 0, label_ny_right = 0;
+  /// Finger bins (AVX-512 feasibility pass): side s's interval j holds exactly the points whose
+  /// floor((y - bin_base[s]) * bin_inv_w) (float ops) is j, checked at both interval ends, so a
+  /// point needs one exact membership test per side instead of one per placement. false: some
+  /// interval does not fit its bin (overlapping placements) or num_fingers > 16.
+  bool bins_ok = false;
+  float bin_base[2] = {0, 0}, bin_inv_w = 0;
 };
 
 /// Validates nothing (configs are validated by CandidateConfig::Validate).

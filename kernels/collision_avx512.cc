@@ -26,6 +26,9 @@
 #include "kernels/collision_internal.h"
 
 #if defined(__x86_64__)
+// GCC 12's AVX-512 intrinsics pass _mm512_undefined_*() as the unused merge source of their
+// masked builtins, which -Wmaybe-uninitialized flags once inlined (a known false positive).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <immintrin.h>
 
 #include <limits>
@@ -198,6 +201,43 @@ TONGS_AVX512 void GatherLabelColumns(const HandAxes& R, const Neighbourhood& sla
     _mm512_storeu_ps(z_s + q, Dot16(c0, c1, c2, dx, dy, dz));
     _mm512_storeu_ps(ny_s + q, Dot16(b0, b1, b2, nx, ny, nz));
   }
+}
+
+// Bit j set: some point of (x, y)[0, m) with x < t0 lies strictly inside placement j's left or
+// right finger interval, i.e. fmin[j] < t0 (placement j collides at the initial bite). One bin
+// lookup and one exact membership test per side and point (HandSearchParams::bins_ok), instead
+// of one test per placement.
+TONGS_AVX512 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
+  const __m512 vt0 = _mm512_set1_ps(p.top[0]), inv = _mm512_set1_ps(p.bin_inv_w);
+  const __m512 base_l = _mm512_set1_ps(p.bin_base[0]), base_r = _mm512_set1_ps(p.bin_base[1]);
+  const __mmask16 tab = static_cast<__mmask16>((1u << p.num_fingers) - 1u);
+  const __m512 llo = _mm512_maskz_loadu_ps(tab, p.left_lo), lhi = _mm512_maskz_loadu_ps(tab, p.left_hi);
+  const __m512 rlo = _mm512_maskz_loadu_ps(tab, p.right_lo), rhi = _mm512_maskz_loadu_ps(tab, p.right_hi);
+  const __m512i zero = _mm512_setzero_si512(), last = _mm512_set1_epi32(p.num_fingers - 1);
+  const __m512i one = _mm512_set1_epi32(1);
+  __m512i bits = zero;
+  for (std::size_t q = 0; q < m; q += 16) {
+    const __mmask16 live = Live(q, m);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    const __mmask16 low = _mm512_mask_cmp_ps_mask(live, vx, vt0, _CMP_LT_OQ);
+    if (!low) continue;
+    const __m512 vy = _mm512_maskz_loadu_ps(low, y + q);
+    const __m512 ul = _mm512_roundscale_ps(_mm512_mul_ps(_mm512_sub_ps(vy, base_l), inv), _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    const __m512 ur = _mm512_roundscale_ps(_mm512_mul_ps(_mm512_sub_ps(vy, base_r), inv), _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    const __m512i jl = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(ul), zero), last);
+    const __m512i jr = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(ur), zero), last);
+    __mmask16 kl = _mm512_mask_cmp_ps_mask(low, vy, _mm512_permutexvar_ps(jl, llo), _CMP_GT_OQ);
+    kl = _mm512_mask_cmp_ps_mask(kl, vy, _mm512_permutexvar_ps(jl, lhi), _CMP_LT_OQ);
+    __mmask16 kr = _mm512_mask_cmp_ps_mask(low, vy, _mm512_permutexvar_ps(jr, rlo), _CMP_GT_OQ);
+    kr = _mm512_mask_cmp_ps_mask(kr, vy, _mm512_permutexvar_ps(jr, rhi), _CMP_LT_OQ);
+    bits = _mm512_mask_or_epi32(bits, kl, bits, _mm512_sllv_epi32(one, jl));
+    bits = _mm512_mask_or_epi32(bits, kr, bits, _mm512_sllv_epi32(one, jr));
+  }
+  alignas(64) uint32_t t[16];
+  _mm512_store_si512(t, bits);
+  uint32_t r = 0;
+  for (int i = 0; i < 16; ++i) r |= t[i];
+  return r;
 }
 
 }  // namespace
@@ -520,16 +560,33 @@ TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const
   const int nf = p.num_fingers;
   int feasible[HandSearchParams::kMaxFingers];
   int count = 0;
-  float fmin[HandSearchParams::kMaxFingers];
-  for (int j = 0; j < nf; ++j) {
-    fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
-    if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+  float fmin_jm;
+  int jm;
+  if (p.bins_ok) {
+    // Feasibility needs only whether fmin[j] < t0 (FingerHitsAtBite); the depth steps need the
+    // chosen placement's minimum only.
+    const uint32_t hit = FingerHitsAtBite(p, x, y, m1);
+    for (int j = 0; j < nf; ++j)
+      if (!((hit >> j) & 1u) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+    if (count == 0) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+    jm = MiddleOf(feasible, count);
+    fmin_jm = FingerMin(x, y, m1, p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]);
+  } else {
+    float fmin[HandSearchParams::kMaxFingers];
+    for (int j = 0; j < nf; ++j) {
+      fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
+      if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+    }
+    if (count == 0) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+    jm = MiddleOf(feasible, count);
+    fmin_jm = fmin[jm];
   }
-  if (count == 0) {
-    res.flags = cand::kCollides;
-    return res;
-  }
-  const int jm = MiddleOf(feasible, count);
 
   // Pass 3: the closing interval (y strictly between the fingers), compacted in place.
   std::size_t m2 = 0;
@@ -556,7 +613,7 @@ TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const
   const bool conservative = p.depth_mode == DepthMode::kConservative;
   std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
   for (int kk = 1; kk < p.num_steps; ++kk) {
-    if (min_x < p.bottom[kk] || fmin[jm] < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (min_x < p.bottom[kk] || fmin_jm < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
     if (conservative) {
       const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
       if (cnt > 0 && c <= cnt) break;

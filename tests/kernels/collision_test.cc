@@ -124,6 +124,8 @@ TEST(Collision, Avx512AndPortablePathsBitIdentical) {
   std::printf("[collision] AVX-512 path on this CPU: %s\n",
               MakeHandSearchParams({}, {}, {}, {}).avx512 ? "yes" : "no (portable only)");
   for (const Case& c : Cases()) {
+    const HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
+    std::printf("[collision] %-32s finger bins %s\n", c.name, hp.bins_ok ? "yes" : "no (per-placement pass)");
     for (NeighbourBackend backend : {NeighbourBackend::kGrid, NeighbourBackend::kBruteForce}) {
       CandidateBatch fast, portable;
       RunCase(c, backend, SerialExecutor(), fast);
