@@ -85,6 +85,7 @@ struct CandidateWorkspace::Impl {
   std::unique_ptr<EmbreeDevice> device;
   std::unique_ptr<EmbreePointScene> scene;
   SpatialIndex grid;
+  SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (AVX-512, one hand axis)
   AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (AVX-512 pipeline)
   CandidateBatch slots;
   std::vector<uint8_t> sample_ok;
@@ -196,16 +197,185 @@ inline bool Keep(const CandidateConfig& c, uint8_t flags, bool sample_ok) {
   return (flags & cand::kValid) || (c.collision.keep_invalid && sample_ok);
 }
 
+// The neighbourhood of one sample from a non-grid backend (Embree, brute force): one callback
+// per point, then d = p - s, the normals and the local-frame ball. Returns the point count.
+std::size_t GatherByCallback(const CandidateConfig& cfg, const CloudView& cloud, CandidateWorkspace::Impl& ws,
+                             Worker& w, const Vec3f& s, float reach, float nn_r2, std::size_t* nl) {
+  float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
+  float *bnx = w.ncol[0].data(), *bny = w.ncol[1].data(), *bnz = w.ncol[2].data();
+  uint32_t* idx = w.idx.data();
+  uint32_t* lrf = w.lrf.data();
+  float* d2 = w.d2.data();
+  std::size_t n = 0;
+  auto push = [&](uint32_t i, float dd) {
+    idx[n] = i;
+    d2[n] = dd;
+    ++n;
+  };
+  if (cfg.collision.backend == NeighbourBackend::kEmbree) {
+    ws.scene->ForEachInRadius(s, reach, push);
+  } else {
+    const float r2 = reach * reach;
+    for (std::size_t i = 0; i < cloud.n; ++i) {
+      const float dd = SquaredDistance(cloud.x[i], cloud.y[i], cloud.z[i], s.x(), s.y(), s.z());
+      if (dd <= r2) push(static_cast<uint32_t>(i), dd);
+    }
+  }
+  std::size_t l = 0;
+  for (std::size_t q = 0; q < n; ++q) {
+    const uint32_t i = idx[q];
+    dx[q] = cloud.x[i] - s.x();
+    dy[q] = cloud.y[i] - s.y();
+    dz[q] = cloud.z[i] - s.z();
+    bnx[q] = cloud.nx[i];
+    bny[q] = cloud.ny[i];
+    bnz[q] = cloud.nz[i];
+    if (d2[q] <= nn_r2) lrf[l++] = i;
+  }
+  *nl = l;
+  return n;
+}
+
+// Every orientation of a sample shares one hand axis (GPD's 2D grid, no projection) and the grid
+// backend is used: the AVX-512 pipeline then gathers the slab directly (ProcessSampleAvx512).
+bool OneHandAxis(const CandidateConfig& cfg, const SupportPlane& plane) {
+  return cfg.collision.backend == NeighbourBackend::kGrid && cfg.grid.num_y_rotations == 1 &&
+         !(cfg.projection.enabled && plane.valid);
+}
+
 #if defined(__x86_64__)
-constexpr bool kHaveAvx512 = true;  // the AVX-512 pipeline is compiled (used where the CPU has it)
-#else
-constexpr bool kHaveAvx512 = false;
+// ProcessSample on the AVX-512 pipeline (collision_internal.h): the grid's runs are gathered with
+// their normals; slabs carry z and normals; projected orientations crop in their first pass.
+// GPD's 2D grid (one hand axis per sample) skips the ball: the local frame comes from its own
+// 1 cm query, and one pass over the hand ball's runs keeps only the slab (GatherSlabRunAvx512).
+// The ball is still gathered, lazily, for any orientation that needs it (a projected one, an
+// axis differing in a bit) and to count it where no slab pass did, so every output and
+// statistic is the one of the general path.
+void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
+                         const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
+                         uint32_t sample) {
+  const int cells = cfg.grid.num_cells();
+  const std::size_t base = si * static_cast<std::size_t>(cells);
+  CandidateBatch& slots = ws.slots;
+  const Vec3f s(cloud.x[sample], cloud.y[sample], cloud.z[sample]);
+  const float sv[3] = {s.x(), s.y(), s.z()};
+  const float reach = hp.reach_m, r2 = reach * reach;
+  const float nn_r = static_cast<float>(cfg.frames.nn_radius_m), nn_r2 = nn_r * nn_r;
+  float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
+  float *bnx = w.ncol[0].data(), *bny = w.ncol[1].data(), *bnz = w.ncol[2].data();
+  uint32_t* lrf = w.lrf.data();
+  const bool grid = cfg.collision.backend == NeighbourBackend::kGrid;
+  const uint32_t* sidx = ws.grid.sorted_index().data();
+  const detail::BallColumns ball_out{dx, dy, dz, bnx, bny, bnz, w.idx.data()};
+  auto sorted_points = [&](const float* px, const float* py, const float* pz) {
+    return detail::PointColumns{px, py, pz, ws.grid_n[0].data(), ws.grid_n[1].data(), ws.grid_n[2].data(), sidx};
+  };
+  // One hand axis for every cell: GPD's 2D grid without projection.
+  const bool one_axis = OneHandAxis(cfg, plane);
+
+  std::size_t n = 0, nl = 0;
+  bool have_ball = false;
+  auto gather_ball = [&](float lrf_r2) {  // lrf_r2 < 0: no local-frame ball
+    n = 0;
+    if (grid) {
+      ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+        n = detail::GatherBallRunNormalsAvx512(sorted_points(px, py, pz), b, e, sv, r2, lrf_r2, ball_out, n, lrf, &nl);
+      });
+    } else {
+      std::size_t l = 0;
+      n = GatherByCallback(cfg, cloud, ws, w, s, reach, nn_r2, &l);
+      if (lrf_r2 >= 0.0f) nl = l;
+    }
+    have_ball = true;
+  };
+  if (one_axis) {
+    // The local-frame ball alone, from the 1 cm grid: the same set as the hand ball's d2 <=
+    // nn_r2 (same expression; the run visit is conservative). Ball columns as scratch.
+    std::size_t unused = 0;
+    const uint32_t* lidx = ws.lrf_grid.sorted_index().data();
+    ws.lrf_grid.ForEachRun(s, nn_r, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+      unused = detail::GatherBallRunAvx512(px, py, pz, lidx, b, e, sv, nn_r2, nn_r2, dx, dy, dz, w.idx.data(), unused,
+                                           lrf, &nl);
+    });
+  } else {
+    gather_ball(nn_r2);
+  }
+  // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
+  std::sort(lrf, lrf + nl);
+  Mat3 F;
+  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf, nl, F);
+  ws.sample_ok[si] = ok ? 1 : 0;
+  if (!ok) {
+    if (!have_ball) gather_ball(-1.0f);  // its size is a statistic
+    ws.sample_nb[si] = static_cast<uint32_t>(n);
+    for (int c = 0; c < cells; ++c) WriteEmpty(slots, base + static_cast<std::size_t>(c), static_cast<uint32_t>(si), 0);
+    return;
+  }
+  HandScratch sc{w.x.data(), w.y.data(), w.cx.data(), w.cidx.data(),
+                 {w.label[0].data(), w.label[1].data(), w.label[2].data(), w.label[3].data(), w.label[4].data(),
+                  w.label[5].data()}};
+  const detail::SlabColumns slab_out{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_z.data(),
+                                     w.slab_n[0].data(), w.slab_n[1].data(), w.slab_n[2].data()};
+  const detail::BallView slab{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_n[0].data(),
+                              w.slab_n[1].data(), w.slab_n[2].data(), 0};
+  float slab_axis[3] = {0, 0, 0};
+  std::size_t slab_n = 0, fused_n = 0;
+  bool slab_valid = false, counted = have_ball;
+  for (int ky = 0; ky < cfg.grid.num_y_rotations; ++ky) {
+    for (int iz = 0; iz < cfg.grid.num_orientations; ++iz) {
+      const int cell = ky * cfg.grid.num_orientations + iz;
+      const std::size_t slot = base + static_cast<std::size_t>(cell);
+      Mat3 R;
+      bool projected = false;
+      if (!CellRotation(cfg, plane, F, ky, iz, R, projected)) {  // dropped (§3.2.3)
+        WriteEmpty(slots, slot, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, -1));
+        continue;
+      }
+      const HandAxes ax = ToHandAxes(R);
+      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
+      HandResult r;
+      if (projected) {  // an axis of its own: cropped inside the evaluation's first pass
+        if (!have_ball) gather_ball(-1.0f);
+        r = detail::EvaluateHandNormalsAvx512(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc);
+      } else {
+        // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
+        // differs in any bit, so the result never depends on the sharing.
+        if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
+          if (one_axis && !have_ball && !slab_valid) {
+            slab_n = 0;
+            ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b,
+                                             std::size_t e) {
+              slab_n = detail::GatherSlabRunAvx512(hp, sorted_points(px, py, pz), b, e, sv, r2, ax.c, slab_out, slab_n,
+                                                   &fused_n);
+            });
+            counted = true;
+          } else {
+            if (!have_ball) gather_ball(-1.0f);
+            slab_n = detail::CropToSlabNormalsAvx512(hp, ax.c, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, slab_out);
+          }
+          slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
+          slab_valid = true;
+        }
+        detail::BallView sl = slab;
+        sl.n = slab_n;
+        r = detail::EvaluateHandNormalsAvx512(hp, ax, sl, w.slab_z.data(), pl, sc);
+      }
+      WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
+                     projected ? cand::kProjected : 0);
+    }
+  }
+  if (!counted) gather_ball(-1.0f);
+  ws.sample_nb[si] = static_cast<uint32_t>(have_ball ? n : fused_n);
+}
 #endif
 
 // One sample: neighbourhood, LRF, every grid cell into slots [si * cells, (si + 1) * cells).
 void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
                    const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
                    uint32_t sample) {
+#if defined(__x86_64__)
+  if (hp.avx512) return ProcessSampleAvx512(cfg, hp, cloud, plane, ws, w, si, sample);
+#endif
   const int cells = cfg.grid.num_cells();
   const std::size_t base = si * static_cast<std::size_t>(cells);
   CandidateBatch& slots = ws.slots;
@@ -214,58 +384,20 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
 
   // Neighbourhood within reach (exact predicate, any backend gives the same set), and within it
   // the local-frame ball. The grid hands over contiguous runs of its sorted columns, gathered
-  // with vector compaction (GatherBallRun); the other backends call back once per point. The
-  // AVX-512 pipeline also carries the normals (collision_avx512.cc).
+  // with compaction (GatherBallRun); the other backends call back once per point.
   float *dx = w.col[0].data(), *dy = w.col[1].data(), *dz = w.col[2].data();
-  float *bnx = w.ncol[0].data(), *bny = w.ncol[1].data(), *bnz = w.ncol[2].data();
   uint32_t* idx = w.idx.data();
   uint32_t* lrf = w.lrf.data();
   const float nn_r2 = static_cast<float>(cfg.frames.nn_radius_m) * static_cast<float>(cfg.frames.nn_radius_m);
-  const bool avx512 = kHaveAvx512 && hp.avx512;
   std::size_t n = 0, nl = 0;
   if (cfg.collision.backend == NeighbourBackend::kGrid) {
     const uint32_t* sidx = ws.grid.sorted_index().data();
     const float r2 = reach * reach;
-    if (avx512) {
-#if defined(__x86_64__)
-      const float sv[3] = {s.x(), s.y(), s.z()};
-      const detail::BallColumns out{dx, dy, dz, bnx, bny, bnz, idx};
-      ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
-        const detail::PointColumns pts{px, py, pz, ws.grid_n[0].data(), ws.grid_n[1].data(), ws.grid_n[2].data(), sidx};
-        n = detail::GatherBallRunNormalsAvx512(pts, b, e, sv, r2, nn_r2, out, n, lrf, &nl);
-      });
-#endif
-    } else {
-      ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
-        n = GatherBallRun(hp, px, py, pz, sidx, b, e, s, r2, nn_r2, dx, dy, dz, idx, n, lrf, &nl);
-      });
-    }
+    ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+      n = GatherBallRun(hp, px, py, pz, sidx, b, e, s, r2, nn_r2, dx, dy, dz, idx, n, lrf, &nl);
+    });
   } else {
-    float* d2 = w.d2.data();
-    auto push = [&](uint32_t i, float dd) {
-      idx[n] = i;
-      d2[n] = dd;
-      ++n;
-    };
-    if (cfg.collision.backend == NeighbourBackend::kEmbree) {
-      ws.scene->ForEachInRadius(s, reach, push);
-    } else {
-      const float r2 = reach * reach;
-      for (std::size_t i = 0; i < cloud.n; ++i) {
-        const float dd = SquaredDistance(cloud.x[i], cloud.y[i], cloud.z[i], s.x(), s.y(), s.z());
-        if (dd <= r2) push(static_cast<uint32_t>(i), dd);
-      }
-    }
-    for (std::size_t q = 0; q < n; ++q) {
-      const uint32_t i = idx[q];
-      dx[q] = cloud.x[i] - s.x();
-      dy[q] = cloud.y[i] - s.y();
-      dz[q] = cloud.z[i] - s.z();
-      bnx[q] = cloud.nx[i];
-      bny[q] = cloud.ny[i];
-      bnz[q] = cloud.nz[i];
-      if (d2[q] <= nn_r2) lrf[nl++] = i;
-    }
+    n = GatherByCallback(cfg, cloud, ws, w, s, reach, nn_r2, &nl);
   }
   ws.sample_nb[si] = static_cast<uint32_t>(n);
   // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
@@ -295,31 +427,6 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
         continue;
       }
       const HandAxes ax = ToHandAxes(R);
-      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
-#if defined(__x86_64__)
-      if (avx512) {
-        // Projected frames have axes of their own: crop inside the evaluation's first pass.
-        const detail::BallView ball{dx, dy, dz, bnx, bny, bnz, n};
-        HandResult r;
-        if (projected) {
-          r = detail::EvaluateHandNormalsAvx512(hp, ax, ball, nullptr, pl, sc);
-        } else {
-          if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
-            const detail::SlabColumns out{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_z.data(),
-                                          w.slab_n[0].data(), w.slab_n[1].data(), w.slab_n[2].data()};
-            slab_n = detail::CropToSlabNormalsAvx512(hp, ax.c, ball, out);
-            slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
-            slab_valid = true;
-          }
-          const detail::BallView sl{w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_n[0].data(),
-                                    w.slab_n[1].data(), w.slab_n[2].data(), slab_n};
-          r = detail::EvaluateHandNormalsAvx512(hp, ax, sl, w.slab_z.data(), pl, sc);
-        }
-        WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
-                       projected ? cand::kProjected : 0);
-        continue;
-      }
-#endif
       Neighbourhood slab;
       if (projected) {
         const std::size_t m = CropToSlab(hp, ax.c, nb, w.z.data(), w.pslab[0].data(), w.pslab[1].data(),
@@ -336,6 +443,7 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
         }
         slab = {w.slab[0].data(), w.slab[1].data(), w.slab[2].data(), w.slab_idx.data(), slab_n};
       }
+      const HandPlane pl = MakeHandPlane(hp, plane, ax, s);
       const HandResult r = EvaluateHand(hp, ax, slab, cloud.nx, cloud.ny, cloud.nz, pl, sc);
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);
@@ -392,6 +500,9 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
         float* sorted_n = ws.grid_n[k].data();
         for (std::size_t j = 0; j < order.size(); ++j) sorted_n[j] = cn[k][order[j]];
       }
+      // Local-frame queries (1 cm) through the hand grid (cells of reach / 2) would scan whole
+      // 5 cm cells; the pipeline that skips the hand ball queries a fine grid instead.
+      if (OneHandAxis(config, plane)) ws.lrf_grid.Build(cloud, static_cast<float>(config.frames.nn_radius_m));
     }
   }
   if (config.collision.backend == NeighbourBackend::kEmbree) ws.scene->Build(cloud);

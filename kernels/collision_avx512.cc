@@ -466,6 +466,39 @@ TONGS_AVX512 std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std
   return m;
 }
 
+TONGS_AVX512 std::size_t GatherSlabRunAvx512(const HandSearchParams& p, const PointColumns& pts, std::size_t b,
+                                             std::size_t e, const float s[3], float r2, const float c[3],
+                                             const SlabColumns& out, std::size_t m, std::size_t* ball_n) {
+  const __m512 sx = _mm512_set1_ps(s[0]), sy = _mm512_set1_ps(s[1]), sz = _mm512_set1_ps(s[2]);
+  const __m512 vr2 = _mm512_set1_ps(r2);
+  const __m512 c0 = _mm512_set1_ps(c[0]), c1 = _mm512_set1_ps(c[1]), c2 = _mm512_set1_ps(c[2]);
+  const __m512 vh = _mm512_set1_ps(p.half_height_m), vnh = _mm512_set1_ps(-p.half_height_m);
+  std::size_t nb = *ball_n;
+  for (std::size_t j = b; j < e; j += 16) {
+    const __mmask16 live = Live(j, e);
+    const __m512 ex = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.x + j), sx);
+    const __m512 ey = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.y + j), sy);
+    const __m512 ez = _mm512_sub_ps(_mm512_maskz_loadu_ps(live, pts.z + j), sz);
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(ex, ex), _mm512_mul_ps(ey, ey)), _mm512_mul_ps(ez, ez));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(live, d2, vr2, _CMP_LE_OQ);
+    nb += Count(in);
+    const __m512 z = Dot16(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
+    __mmask16 k = _mm512_mask_cmp_ps_mask(in, z, vnh, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, z, vh, _CMP_LT_OQ);
+    if (!k) continue;
+    Append(out.dx, m, k, ex);
+    Append(out.dy, m, k, ey);
+    Append(out.dz, m, k, ez);
+    Append(out.z, m, k, z);
+    Append(out.nx, m, k, _mm512_maskz_loadu_ps(live, pts.nx + j));
+    Append(out.ny, m, k, _mm512_maskz_loadu_ps(live, pts.ny + j));
+    Append(out.nz, m, k, _mm512_maskz_loadu_ps(live, pts.nz + j));
+    m += Count(k);
+  }
+  *ball_n = nb;
+  return m;
+}
+
 TONGS_AVX512 std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
                                                  const SlabColumns& out) {
   const __m512 c0 = _mm512_set1_ps(c[0]), c1 = _mm512_set1_ps(c[1]), c2 = _mm512_set1_ps(c[2]);

@@ -93,6 +93,13 @@ struct SlabColumns {  ///< output of the crop: d, z = c.d, normals
 std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std::size_t b, std::size_t e, const float s[3],
                                        float r2, float lrf_r2, const BallColumns& out, std::size_t m, uint32_t* lrf,
                                        std::size_t* nl);
+/// Ball gather and slab crop in one pass, for samples whose orientations all share one hand
+/// axis c (GPD's 2D grid): appends to `out` at m the points j of the run with SquaredDistance(p_j,
+/// s) <= r2 and |c . (p_j - s)| < half height (the same expressions as GatherBallRun and
+/// CropToSlab, so the same slab), and counts the ball's points in *ball_n. Returns the new m.
+std::size_t GatherSlabRunAvx512(const HandSearchParams& p, const PointColumns& pts, std::size_t b, std::size_t e,
+                                const float s[3], float r2, const float c[3], const SlabColumns& out, std::size_t m,
+                                std::size_t* ball_n);
 /// CropToSlab (collision.h) that also writes z = c.d and the normals of the slab points.
 std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
                                     const SlabColumns& out);
