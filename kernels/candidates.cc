@@ -88,6 +88,7 @@ struct CandidateWorkspace::Impl {
   SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (AVX-512, one hand axis)
   AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (AVX-512 pipeline)
   CandidateBatch slots;
+  std::vector<HandRotationFactors> rotations;  // per grid cell (ky * num_orientations + iz)
   std::vector<uint8_t> sample_ok;
   std::vector<uint32_t> sample_nb;
   std::vector<uint32_t> samples;
@@ -133,6 +134,7 @@ void CandidateWorkspace::Reserve(const CandidateConfig& config, std::size_t max_
   if (w.sample_ok.size() < ns) w.sample_ok.resize(ns);
   if (w.sample_nb.size() < ns) w.sample_nb.resize(ns);
   if (w.samples.size() < ns) w.samples.resize(ns);
+  w.rotations.reserve(static_cast<std::size_t>(config.grid.num_cells()));
   w.sampler.Reserve(max_points);
   if (config.collision.backend == NeighbourBackend::kEmbree && !w.device) {
     w.device = std::make_unique<EmbreeDevice>("verbose=0");
@@ -146,9 +148,9 @@ void CandidateWorkspace::Reserve(const CandidateConfig& config, std::size_t max_
 namespace {
 
 // R of grid cell (ky, iz), projected when it approaches from below (§3.2.3). False: dropped.
-bool CellRotation(const CandidateConfig& cfg, const SupportPlane& plane, const Mat3& F, int ky, int iz, Mat3& R,
-                  bool& projected) {
-  R = HandRotation(F, GridTheta(cfg.grid, iz), GridPhi(cfg.grid, ky));
+bool CellRotation(const CandidateConfig& cfg, const SupportPlane& plane, const Mat3& F,
+                  const HandRotationFactors& factors, Mat3& R, bool& projected) {
+  R = HandRotation(F, factors);
   projected = false;
   if (cfg.projection.enabled && plane.valid) {
     const Vec3 n_up = plane.normal_up.cast<double>();
@@ -327,7 +329,7 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
       const std::size_t slot = base + static_cast<std::size_t>(cell);
       Mat3 R;
       bool projected = false;
-      if (!CellRotation(cfg, plane, F, ky, iz, R, projected)) {  // dropped (§3.2.3)
+      if (!CellRotation(cfg, plane, F, ws.rotations[static_cast<std::size_t>(cell)], R, projected)) {  // dropped (§3.2.3)
         WriteEmpty(slots, slot, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, -1));
         continue;
       }
@@ -422,7 +424,7 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
       const std::size_t slot = base + static_cast<std::size_t>(cell);
       Mat3 R;
       bool projected = false;
-      if (!CellRotation(cfg, plane, F, ky, iz, R, projected)) {  // dropped (§3.2.3)
+      if (!CellRotation(cfg, plane, F, ws.rotations[static_cast<std::size_t>(cell)], R, projected)) {  // dropped (§3.2.3)
         WriteEmpty(slots, slot, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, -1));
         continue;
       }
@@ -509,6 +511,11 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
 
   const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));
   const int cells = config.grid.num_cells();
+  ws.rotations.resize(static_cast<std::size_t>(cells));  // grows with the config only
+  for (int ky = 0; ky < config.grid.num_y_rotations; ++ky)
+    for (int iz = 0; iz < config.grid.num_orientations; ++iz)
+      ws.rotations[static_cast<std::size_t>(ky * config.grid.num_orientations + iz)] =
+          MakeHandRotationFactors(GridTheta(config.grid, iz), GridPhi(config.grid, ky));
   ws.slots.Resize(ns * static_cast<std::size_t>(cells));
   exec.ForEach(ns, static_cast<std::size_t>(config.grain), [&](std::size_t b, std::size_t e) {
     const std::size_t wi = ws.Acquire();
@@ -575,7 +582,8 @@ void GenerateCandidatesReference(const CandidateConfig& config, const CloudView&
       for (int iz = 0; iz < config.grid.num_orientations; ++iz) {
         Mat3 R;
         bool projected = false;
-        if (!CellRotation(config, plane, F, ky, iz, R, projected)) {
+        if (!CellRotation(config, plane, F, MakeHandRotationFactors(GridTheta(config.grid, iz), GridPhi(config.grid, ky)), R,
+                          projected)) {
           WriteEmpty(one, 0, static_cast<uint32_t>(si), CellIndex(config, ky, iz, -1));
         } else {
           const HandAxes ax = ToHandAxes(R);

@@ -19,14 +19,24 @@ bool EstimateLocalFrame(const float* nx, const float* ny, const float* nz, const
   // path as GPD's MatrixXd (Eigen special-cases only compile-time 3x3) without heap allocation;
   // the path decides the eigenvectors' signs, i.e. which way the curvature axis points.
   using Dyn3 = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3>;
-  Dyn3 M = Dyn3::Zero(3, 3);
-  Vec3 sum = Vec3::Zero();
+  // Accumulated in scalars: the same additions in the same order as Eigen's M += n n^T on the
+  // dynamic matrix (M(r, c) += n_c n_r per element; products commute exactly), without its
+  // dynamic-size loops (~40 % of this function).
+  double m[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+  double s0 = 0, s1 = 0, s2 = 0;
   for (std::size_t q = 0; q < k; ++q) {
     const uint32_t i = idx[q];
-    const Vec3 n(nx[i], ny[i], nz[i]);
-    M.noalias() += n * n.transpose();
-    sum += n;
+    const double n[3] = {nx[i], ny[i], nz[i]};
+    for (int c = 0; c < 3; ++c)
+      for (int r = 0; r < 3; ++r) m[r][c] += n[c] * n[r];
+    s0 += n[0];
+    s1 += n[1];
+    s2 += n[2];
   }
+  Dyn3 M(3, 3);
+  for (int c = 0; c < 3; ++c)
+    for (int r = 0; r < 3; ++r) M(r, c) = m[r][c];
+  const Vec3 sum(s0, s1, s2);
   const double norm = sum.norm();
   if (!(norm > 0) || !M.allFinite()) return false;
   Eigen::SelfAdjointEigenSolver<Dyn3> es(M);
@@ -43,16 +53,26 @@ bool EstimateLocalFrame(const float* nx, const float* ny, const float* nz, const
   return true;
 }
 
-Mat3 HandRotation(const Mat3& F, double theta_rad, double phi_rad) {
-  const Mat3 ry_pi = Eigen::AngleAxisd(3.14159265358979323846, Vec3::UnitY()).toRotationMatrix();
-  const Mat3 rz = Eigen::AngleAxisd(theta_rad, Vec3::UnitZ()).toRotationMatrix();
-  if (phi_rad == 0.0) {
-    const Mat3 base = F * ry_pi;
-    return base * rz;
+HandRotationFactors MakeHandRotationFactors(double theta_rad, double phi_rad) {
+  HandRotationFactors f;
+  f.ry_pi = Eigen::AngleAxisd(3.14159265358979323846, Vec3::UnitY()).toRotationMatrix();
+  f.rz = Eigen::AngleAxisd(theta_rad, Vec3::UnitZ()).toRotationMatrix();
+  f.tilted = phi_rad != 0.0;
+  f.ry = f.tilted ? Eigen::AngleAxisd(phi_rad, Vec3::UnitY()).toRotationMatrix() : Mat3::Identity();
+  return f;
+}
+
+Mat3 HandRotation(const Mat3& F, const HandRotationFactors& f) {
+  if (!f.tilted) {
+    const Mat3 base = F * f.ry_pi;
+    return base * f.rz;
   }
-  const Mat3 ry = Eigen::AngleAxisd(phi_rad, Vec3::UnitY()).toRotationMatrix();
-  const Mat3 base = (F * ry_pi) * ry;
-  return base * rz;
+  const Mat3 base = (F * f.ry_pi) * f.ry;
+  return base * f.rz;
+}
+
+Mat3 HandRotation(const Mat3& F, double theta_rad, double phi_rad) {
+  return HandRotation(F, MakeHandRotationFactors(theta_rad, phi_rad));
 }
 
 }  // namespace tongs

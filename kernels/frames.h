@@ -38,4 +38,14 @@ bool EstimateLocalFrame(const float* nx, const float* ny, const float* nz, const
 /// R = F * Ry(pi) * Ry(phi) * Rz(theta) (Ry(phi) omitted when phi == 0, as in GPD).
 Mat3 HandRotation(const Mat3& F, double theta_rad, double phi_rad);
 
+/// The angle-only factors of HandRotation, computed once per grid cell instead of once per
+/// sample and cell (the sin/cos were ~3 % of candidate generation). HandRotation(F, factors)
+/// is HandRotation(F, theta, phi) bit for bit (it is its implementation).
+struct HandRotationFactors {
+  Mat3 ry_pi, ry, rz;
+  bool tilted = false;  ///< phi != 0
+};
+HandRotationFactors MakeHandRotationFactors(double theta_rad, double phi_rad);
+Mat3 HandRotation(const Mat3& F, const HandRotationFactors& f);
+
 }  // namespace tongs
