@@ -240,6 +240,40 @@ TONGS_AVX512 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x
   return r;
 }
 
+// In-place compaction of the points of (x, y, z, n_y)[0, m) with ylo < y < yhi and xlo < x < xhi
+// (infinite bounds: no test); the extremes of y of the kept points when ymin != nullptr.
+TONGS_AVX512 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, std::size_t m, float ylo, float yhi,
+                                       float xlo, float xhi, float* ymin, float* ymax) {
+  const __m512 vylo = _mm512_set1_ps(ylo), vyhi = _mm512_set1_ps(yhi);
+  const __m512 vxlo = _mm512_set1_ps(xlo), vxhi = _mm512_set1_ps(xhi);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m512 ymn = _mm512_set1_ps(kInf), ymx = _mm512_set1_ps(-kInf);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 16) {
+    const __mmask16 live = Live(q, m);
+    const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
+    const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
+    __mmask16 k = _mm512_mask_cmp_ps_mask(live, vy, vylo, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, vy, vyhi, _CMP_LT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, vx, vxlo, _CMP_GT_OQ);
+    k = _mm512_mask_cmp_ps_mask(k, vx, vxhi, _CMP_LT_OQ);
+    const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
+    const __m512 vn = _mm512_maskz_loadu_ps(live, nyh + q);
+    ymn = _mm512_mask_min_ps(ymn, k, vy, ymn);
+    ymx = _mm512_mask_max_ps(ymx, k, vy, ymx);
+    Append(x, c, k, vx);
+    Append(y, c, k, vy);
+    Append(z, c, k, vz);
+    Append(nyh, c, k, vn);
+    c += Count(k);
+  }
+  if (ymin) {
+    *ymin = ReduceMin(ymn);
+    *ymax = ReduceMax(ymx);
+  }
+  return c;
+}
+
 }  // namespace
 
 TONGS_AVX512 std::size_t GatherBallRunAvx512(const float* px, const float* py, const float* pz, const uint32_t* pidx,
@@ -621,36 +655,22 @@ TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const
     fmin_jm = fmin[jm];
   }
 
-  // Pass 3: the closing interval (y strictly between the fingers), compacted in place.
-  std::size_t m2 = 0;
-  {
-    const __m512 vlo = _mm512_set1_ps(p.close_lo[jm]), vhi = _mm512_set1_ps(p.close_hi[jm]);
-    for (std::size_t q = 0; q < m1; q += 16) {
-      const __mmask16 live = Live(q, m1);
-      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
-      __mmask16 k = _mm512_mask_cmp_ps_mask(live, vy, vlo, _CMP_GT_OQ);
-      k = _mm512_mask_cmp_ps_mask(k, vy, vhi, _CMP_LT_OQ);
-      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
-      const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
-      const __m512 vn = _mm512_maskz_loadu_ps(live, nyh + q);
-      Append(x, m2, k, vx);
-      Append(y, m2, k, vy);
-      Append(z, m2, k, vz);
-      Append(nyh, m2, k, vn);
-      m2 += Count(k);
-    }
-  }
-
-  // Pass 4: approach depth (as EvaluateHand).
+  // Passes 3-5: the closing region. GPD's deepening does not look at it, so the depth comes
+  // first and one compaction keeps (y in the closing interval) and (x in (bottom_k, top_k)).
+  // HCR'18's conservative depth counts the closing interval at every step: compact the interval
+  // first (pass 3), count (pass 4), then keep the final step's points (pass 5).
+  const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
   int k = 0;
   const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t m2 = m1;
+  if (conservative) m2 = CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, -kInf, kInf, nullptr, nullptr);
   std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
   for (int kk = 1; kk < p.num_steps; ++kk) {
     if (min_x < p.bottom[kk] || fmin_jm < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
     if (conservative) {
-      const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
-      if (cnt > 0 && c <= cnt) break;
-      cnt = c;
+      const std::size_t cc = CountInside(x, m2, p.bottom[kk], p.top[kk]);
+      if (cnt > 0 && cc <= cnt) break;
+      cnt = cc;
     }
     k = kk;
   }
@@ -659,35 +679,12 @@ TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const
   res.top_m = p.top[k];
   res.bottom_m = p.bottom[k];
   res.center_m = p.center[jm];
-
-  // Pass 5: the closing region at the final depth, compacted in place; its width along y.
-  std::size_t c = 0;
   float ymin, ymax;
-  {
-    const __m512 vb = _mm512_set1_ps(p.bottom[k]), vt = _mm512_set1_ps(p.top[k]);
-    __m512 ymn = _mm512_set1_ps(kInf), ymx = _mm512_set1_ps(-kInf);
-    for (std::size_t q = 0; q < m2; q += 16) {
-      const __mmask16 live = Live(q, m2);
-      const __m512 vx = _mm512_maskz_loadu_ps(live, x + q);
-      __mmask16 kin = _mm512_mask_cmp_ps_mask(live, vx, vb, _CMP_GT_OQ);
-      kin = _mm512_mask_cmp_ps_mask(kin, vx, vt, _CMP_LT_OQ);
-      const __m512 vy = _mm512_maskz_loadu_ps(live, y + q);
-      const __m512 vz = _mm512_maskz_loadu_ps(live, z + q);
-      const __m512 vn = _mm512_maskz_loadu_ps(live, nyh + q);
-      ymn = _mm512_mask_min_ps(ymn, kin, vy, ymn);
-      ymx = _mm512_mask_max_ps(ymx, kin, vy, ymx);
-      Append(x, c, kin, vx);
-      Append(y, c, kin, vy);
-      Append(z, c, kin, vz);
-      Append(nyh, c, kin, vn);
-      c += Count(kin);
-    }
-    res.closing_count = static_cast<uint32_t>(c);
-    if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
-    ymin = ReduceMin(ymn);
-    ymax = ReduceMax(ymx);
-    res.width_m = ymax - ymin;
-  }
+  const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
+                                     : CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+  res.closing_count = static_cast<uint32_t>(c);
+  if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+  res.width_m = ymax - ymin;
   res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax));
   return res;
 }
