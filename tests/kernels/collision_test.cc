@@ -6,10 +6,13 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <cstring>
 #include <map>
+#include <numeric>
 
 #include "candidate_compare.h"
 #include "candidate_fixtures.h"
+#include "geometry/spatial_index.h"
 #include "kernels/candidates.h"
 
 namespace tongs {
@@ -136,6 +139,82 @@ TEST(Collision, Avx512AndPortablePathsBitIdentical) {
       EXPECT_GT(fast.size, 0u);
     }
   }
+}
+
+// The public per-orientation API (GatherBallRun, CropToSlab, EvaluateHand: the engine's recheck
+// path) on the AVX-512 path against the portable one and EvaluateHandReference, field by field,
+// bitwise. (GenerateCandidates runs its own AVX-512 pipeline, checked above.)
+TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
+  std::size_t orientations = 0, valid = 0;
+  for (const Case& c : Cases()) {
+    const HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
+    HandSearchParams portable = hp;
+    portable.avx512 = false;
+    const CloudView cloud = c.cloud->view();
+    std::vector<uint32_t> idx_all(cloud.n), ball, lrf;
+    std::iota(idx_all.begin(), idx_all.end(), 0u);
+    const std::size_t cap = PadToBlock(cloud.n) + kSimdPad;
+    std::vector<float> col[3], z(cap), slab[3], x(cap), y(cap), cx(cap), label[6];
+    std::vector<uint32_t> idx(cap), lrf_out(cap), slab_idx(cap), cidx(cap);
+    for (auto* v : {&col[0], &col[1], &col[2], &slab[0], &slab[1], &slab[2], &label[0], &label[1], &label[2],
+                    &label[3], &label[4], &label[5]})
+      v->resize(cap);
+    const float nn_r = static_cast<float>(c.cfg.frames.nn_radius_m);
+    for (std::size_t si = 0; si < cloud.n; si += cloud.n / 25 + 1) {
+      const Vec3f s(cloud.x[si], cloud.y[si], cloud.z[si]);
+      ball.clear();
+      RadiusSearchBruteForce(cloud, s, hp.reach_m, ball);
+      lrf.clear();
+      RadiusSearchBruteForce(cloud, s, nn_r, lrf);
+      // GatherBallRun over the whole cloud as one run: the brute-force sets, in index order.
+      std::size_t n = 0, nl = 0;
+      for (const HandSearchParams* q : {&hp, static_cast<const HandSearchParams*>(&portable)}) {
+        nl = 0;
+        n = GatherBallRun(*q, cloud.x, cloud.y, cloud.z, idx_all.data(), 0, cloud.n, s, hp.reach_m * hp.reach_m,
+                          nn_r * nn_r, col[0].data(), col[1].data(), col[2].data(), idx.data(), 0, lrf_out.data(), &nl);
+        ASSERT_EQ(n, ball.size());
+        ASSERT_EQ(nl, lrf.size());
+        EXPECT_EQ(0, std::memcmp(idx.data(), ball.data(), n * sizeof(uint32_t)));
+        EXPECT_EQ(0, std::memcmp(lrf_out.data(), lrf.data(), nl * sizeof(uint32_t)));
+        for (std::size_t k = 0; k < n; ++k) ASSERT_EQ(col[0][k], cloud.x[ball[k]] - s.x());
+      }
+      Mat3 F;
+      if (!EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf.data(), lrf.size(), F)) continue;
+      const Neighbourhood nb{col[0].data(), col[1].data(), col[2].data(), idx.data(), n};
+      for (int ky = 0; ky < c.cfg.grid.num_y_rotations; ++ky) {
+        for (int iz = 0; iz < c.cfg.grid.num_orientations; ++iz) {
+          const HandAxes ax = ToHandAxes(HandRotation(F, GridTheta(c.cfg.grid, iz), GridPhi(c.cfg.grid, ky)));
+          const HandPlane pl = MakeHandPlane(hp, c.plane, ax, s);
+          HandResult r[2];
+          for (int path = 0; path < 2; ++path) {
+            const HandSearchParams& q = path == 0 ? hp : portable;
+            const std::size_t m =
+                CropToSlab(q, ax.c, nb, z.data(), slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data());
+            const Neighbourhood sl{slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data(), m};
+            HandScratch sc{x.data(), y.data(), cx.data(), cidx.data(),
+                           {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(),
+                            label[5].data()}};
+            r[path] = EvaluateHand(q, ax, sl, cloud.nx, cloud.ny, cloud.nz, pl, sc);
+          }
+          const HandResult ref = EvaluateHandReference(hp, ax, s, cloud, pl);
+          for (const HandResult& a : r) {
+            ASSERT_EQ(a.flags, ref.flags) << c.name << " sample " << si << " cell " << ky << "," << iz;
+            ASSERT_EQ(a.finger, ref.finger);
+            ASSERT_EQ(a.step, ref.step);
+            ASSERT_EQ(a.closing_count, ref.closing_count);
+            ASSERT_EQ(0, std::memcmp(&a.width_m, &ref.width_m, sizeof(float)));
+            ASSERT_EQ(0, std::memcmp(&a.top_m, &ref.top_m, sizeof(float)));
+            ASSERT_EQ(0, std::memcmp(&a.center_m, &ref.center_m, sizeof(double)));
+          }
+          ++orientations;
+          valid += (ref.flags & cand::kValid) ? 1 : 0;
+        }
+      }
+    }
+  }
+  std::printf("[collision] public API: %zu orientations (%zu valid), AVX-512 == portable == reference\n", orientations,
+              valid);
+  EXPECT_GT(valid, 100u);
 }
 
 }  // namespace
