@@ -49,7 +49,7 @@ void SpatialIndex::Build(const float* x, const float* y, const float* z, std::si
   if (finite == 0) {
     nx_ = ny_ = nz_ = 0;
     row_start_.assign(1, 0);
-    sx_.clear(); sy_.clear(); sz_.clear(); sidx_.clear(); scx_.clear();
+    sx_.clear(); sy_.clear(); sz_.clear(); sidx_.clear(); scx_.clear(); cell_start_.clear();
     cell_ = cell_m;
     inv_cell_ = 1.0f / cell_m;
     return;
@@ -114,6 +114,21 @@ void SpatialIndex::Build(const float* x, const float* y, const float* z, std::si
     const uint32_t i = sidx_[j];
     sx_[j] = x[i]; sy_[j] = y[i]; sz_[j] = z[i];
     scx_[j] = cell_x_[i];
+  }
+
+  // Cell starts per row, within the same budget as the rows.
+  const std::size_t stride = static_cast<std::size_t>(nx_) + 1;
+  if (rows * stride <= row_budget) {
+    cell_start_.assign(rows * stride, 0);
+    for (std::size_t j = 0; j < finite; ++j)
+      ++cell_start_[static_cast<std::size_t>(cell_row_[sidx_[j]]) * stride + static_cast<std::size_t>(scx_[j]) + 1];
+    for (std::size_t r = 0; r < rows; ++r) {
+      uint32_t* cs = cell_start_.data() + r * stride;
+      cs[0] = row_start_[r];
+      for (std::size_t c = 1; c < stride; ++c) cs[c] += cs[c - 1];
+    }
+  } else {
+    cell_start_.clear();
   }
 }
 

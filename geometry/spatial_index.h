@@ -118,6 +118,10 @@ class SpatialIndex {
   std::vector<uint32_t> sidx_;        ///< sorted -> original index
   std::vector<int32_t> scx_;          ///< sorted x cell (non-decreasing within a row)
   std::vector<uint32_t> row_start_;   ///< CSR offsets, rows()+1 entries
+  /// Per row, the first sorted point of each x cell (nx+1 entries per row): the same runs as the
+  /// binary searches over scx_, without them (~10 % of a hand query's cost). Empty when
+  /// rows x (nx+1) exceeds the row budget (then: binary search).
+  std::vector<uint32_t> cell_start_;
   // Build scratch (kept to avoid reallocation).
   std::vector<uint32_t> tmp_idx_, count_;
   std::vector<int32_t> cell_x_, cell_row_;
@@ -167,6 +171,12 @@ void SpatialIndex::VisitRuns(const Vec3f& q, float r, F&& run) const {
       const float hw = std::sqrt(rem) + slack_;
       const int ix0 = cell_lo(q.x() - hw, min_x_, nx_), ix1 = cell_hi(q.x() + hw, min_x_, nx_);
       if (ix0 > ix1) continue;
+      if (!cell_start_.empty()) {  // O(1): the run is [start of cell ix0, start of cell ix1 + 1)
+        const uint32_t* cs = cell_start_.data() + row * (static_cast<std::size_t>(nx_) + 1);
+        const uint32_t lo = cs[ix0], hi = cs[ix1 + 1];
+        if (lo != hi) run(static_cast<std::size_t>(lo), static_cast<std::size_t>(hi));
+        continue;
+      }
       const int32_t* cx = scx_.data();
       const int32_t* lo = std::lower_bound(cx + b, cx + e, ix0);
       const int32_t* hi = std::upper_bound(lo, cx + e, ix1);
