@@ -302,10 +302,18 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
   } else {
     gather_ball(nn_r2);
   }
-  // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend.
-  std::sort(lrf, lrf + nl);
+  // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend. The
+  // indices are distinct (one per point): rank sort for the usual few dozen (std::sort's
+  // branches were ~8 % of a GPD-mode sample).
+  const uint32_t* lrf_sorted = lrf;
+  if (nl <= 128) {
+    detail::SortIndicesAvx512(lrf, nl, w.cidx.data());
+    lrf_sorted = w.cidx.data();
+  } else {
+    std::sort(lrf, lrf + nl);
+  }
   Mat3 F;
-  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf, nl, F);
+  const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf_sorted, nl, F);
   ws.sample_ok[si] = ok ? 1 : 0;
   if (!ok) {
     if (!have_ball) gather_ball(-1.0f);  // its size is a statistic

@@ -533,6 +533,22 @@ TONGS_AVX512 std::size_t GatherSlabRunAvx512(const HandSearchParams& p, const Po
   return m;
 }
 
+TONGS_AVX512 void SortIndicesAvx512(const uint32_t* v, std::size_t n, uint32_t* out) {
+  // Rank sort: out[#{j : v_j < v_i}] = v_i. Distinct keys give distinct ranks, so this is the
+  // ascending order; n^2 / 16 vector compares, cheaper than std::sort's branches for the few
+  // dozen indices of a local-frame ball.
+  for (std::size_t i = 0; i < n; ++i) {
+    const __m512i key = _mm512_set1_epi32(static_cast<int>(v[i]));
+    std::size_t rank = 0;
+    for (std::size_t j = 0; j < n; j += 16) {
+      const __mmask16 live = Live(j, n);
+      const __m512i vj = _mm512_maskz_loadu_epi32(live, v + j);
+      rank += Count(_mm512_mask_cmplt_epu32_mask(live, vj, key));
+    }
+    out[rank] = v[i];
+  }
+}
+
 TONGS_AVX512 std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
                                                  const SlabColumns& out) {
   const __m512 c0 = _mm512_set1_ps(c[0]), c1 = _mm512_set1_ps(c[1]), c2 = _mm512_set1_ps(c[2]);

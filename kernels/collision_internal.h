@@ -100,6 +100,8 @@ std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std::size_t b, s
 std::size_t GatherSlabRunAvx512(const HandSearchParams& p, const PointColumns& pts, std::size_t b, std::size_t e,
                                 const float s[3], float r2, const float c[3], const SlabColumns& out, std::size_t m,
                                 std::size_t* ball_n);
+/// Writes the n distinct values v[0, n) in ascending order to out (rank sort; for small n).
+void SortIndicesAvx512(const uint32_t* v, std::size_t n, uint32_t* out);
 /// CropToSlab (collision.h) that also writes z = c.d and the normals of the slab points.
 std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
                                     const SlabColumns& out);
