@@ -18,7 +18,10 @@
 // The fast path (EvaluateHand) reduces the slab to per-placement minima of x in one pass;
 // EvaluateHandReference tests every cloud point against every box (gripper.h HandVolumes) at
 // every depth step. Both use the same float expressions for hand-frame coordinates, so their
-// decisions and depths are identical (tests/kernels/collision_test.cc).
+// decisions and depths are identical (tests/kernels/collision_test.cc). On CPUs with AVX-512F
+// the fast path runs 16-lane passes instead (collision_avx512.cc, chosen once per batch through
+// HandSearchParams::avx512; GenerateCandidates uses its normal-column pipeline), with the same
+// results bit for bit.
 //
 // Kernels never throw, print or allocate: buffers come from the caller.
 #pragma once
