@@ -1,0 +1,114 @@
+// Internal to kernels/collision*.cc: the scalar helpers both collision paths share, and the
+// AVX-512 fast path (collision_avx512.cc). Not a public header.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+
+#include "kernels/candidate_batch.h"
+#include "kernels/collision.h"
+
+namespace tongs::detail {
+
+// Hand-frame coordinate of d along axis e: the ONE float expression every path uses
+// (((e0 dx) + (e1 dy)) + (e2 dz), no FMA: the TUs that include this compile with
+// -ffp-contract=off, see kernels/CMakeLists.txt).
+inline float Dot(const float e[3], float dx, float dy, float dz) { return e[0] * dx + e[1] * dy + e[2] * dz; }
+
+// Lowest point of a closed box [lo, hi] (hand frame) above the plane, separably per axis.
+inline bool PlaneHitsBox(const HandPlane& hp, float clearance, float x0, float x1, float y0, float y1, float z0,
+                         float z1) {
+  const float m = hp.h0 + std::min(hp.g[0] * x0, hp.g[0] * x1) + std::min(hp.g[1] * y0, hp.g[1] * y1) +
+                  std::min(hp.g[2] * z0, hp.g[2] * z1);
+  return m < clearance;
+}
+
+// Physical boxes of placement j at depth step k (fingers over [bottom, top], palm body behind).
+inline bool PlaneHitsHand(const HandSearchParams& p, const HandPlane& hp, int j, int k) {
+  if (!hp.active) return false;
+  const float h = p.half_height_m, t = p.top[k], b = p.bottom[k];
+  const float palm_lo = static_cast<float>(p.top_d[k] - p.hand.depth_m - p.hand.palm_thickness_m);
+  const float c = p.plane_clearance_m;
+  return PlaneHitsBox(hp, c, b, t, p.left_lo[j], p.left_hi[j], -h, h) ||
+         PlaneHitsBox(hp, c, b, t, p.right_lo[j], p.right_hi[j], -h, h) ||
+         PlaneHitsBox(hp, c, palm_lo, b, p.left_lo[j], p.right_hi[j], -h, h);
+}
+
+inline int MiddleOf(const int* list, int count) { return list[(count + 1) / 2 - 1]; }  // ceil(c/2.0) - 1
+
+// Antipodal flags from an AntipodalLabel.
+inline uint8_t AntipodalFlags(AntipodalLabel l) {
+  if (l == AntipodalLabel::kFull) return cand::kAntipodal | cand::kHalfAntipodal;
+  if (l == AntipodalLabel::kHalf) return cand::kHalfAntipodal;
+  return 0;
+}
+
+/// The least float >= v and the greatest float <= v (exact float forms of double thresholds).
+inline float FloatAbove(double v) {
+  float f = static_cast<float>(v);
+  if (static_cast<double>(f) < v) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+  return f;
+}
+inline float FloatBelow(double v) {
+  float f = static_cast<float>(v);
+  if (static_cast<double>(f) > v) f = std::nextafter(f, -std::numeric_limits<float>::infinity());
+  return f;
+}
+
+/// True when this CPU runs the AVX-512 path (AVX-512F) and no test forced the portable one.
+bool CpuHasAvx512Collision();
+
+// AVX-512 versions of GatherBallRun, CropToSlab and EvaluateHand (collision_avx512.cc): same
+// contracts, same results bit for bit. Defined only on x86-64; called only when
+// CpuHasAvx512Collision().
+std::size_t GatherBallRunAvx512(const float* px, const float* py, const float* pz, const uint32_t* pidx,
+                                std::size_t b, std::size_t e, const float s[3], float r2, float lrf_r2, float* dx,
+                                float* dy, float* dz, uint32_t* idx, std::size_t m, uint32_t* lrf, std::size_t* nl);
+std::size_t CropToSlabAvx512(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx,
+                             float* sdy, float* sdz, uint32_t* sidx);
+HandResult EvaluateHandAvx512(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
+                              const float* nx, const float* ny, const float* nz, const HandPlane& plane,
+                              const HandScratch& scratch);
+
+// The AVX-512 pipeline with normal columns (ProcessSample; collision_avx512.cc).
+struct PointColumns {  ///< points in the grid's sorted order, with their normals and cloud index
+  const float *x, *y, *z, *nx, *ny, *nz;
+  const uint32_t* idx;
+};
+struct BallColumns {  ///< output of the ball gather: d = p - s, normal, cloud index
+  float *dx, *dy, *dz, *nx, *ny, *nz;
+  uint32_t* idx;
+};
+struct BallView {  ///< a ball or slab: d = p - s and normals, n points
+  const float *dx, *dy, *dz, *nx, *ny, *nz;
+  std::size_t n;
+};
+struct SlabColumns {  ///< output of the crop: d, z = c.d, normals
+  float *dx, *dy, *dz, *z, *nx, *ny, *nz;
+};
+/// GatherBallRun (collision.h) that also appends the normals.
+std::size_t GatherBallRunNormalsAvx512(const PointColumns& pts, std::size_t b, std::size_t e, const float s[3],
+                                       float r2, float lrf_r2, const BallColumns& out, std::size_t m, uint32_t* lrf,
+                                       std::size_t* nl);
+/// Ball gather and slab crop in one pass, for samples whose orientations all share one hand
+/// axis c (GPD's 2D grid): appends to `out` at m the points j of the run with SquaredDistance(p_j,
+/// s) <= r2 and |c . (p_j - s)| < half height (the same expressions as GatherBallRun and
+/// CropToSlab, so the same slab), and counts the ball's points in *ball_n. Returns the new m.
+std::size_t GatherSlabRunAvx512(const HandSearchParams& p, const PointColumns& pts, std::size_t b, std::size_t e,
+                                const float s[3], float r2, const float c[3], const SlabColumns& out, std::size_t m,
+                                std::size_t* ball_n);
+/// Writes the n distinct values v[0, n) in ascending order to out (rank sort; for small n).
+void SortIndicesAvx512(const uint32_t* v, std::size_t n, uint32_t* out);
+/// CropToSlab (collision.h) that also writes z = c.d and the normals of the slab points.
+std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                    const SlabColumns& out);
+/// EvaluateHand (collision.h) from normal columns. slab_z != nullptr: `pts` is the slab of R.c
+/// with its z column (CropToSlabNormalsAvx512); nullptr: `pts` is the whole ball, cropped here.
+/// Scratch: x, y, label[2], label[4].
+HandResult EvaluateHandNormalsAvx512(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                     const float* slab_z, const HandPlane& plane, const HandScratch& scratch);
+
+}  // namespace tongs::detail
