@@ -17,13 +17,14 @@
 
 #include "geometry/io/cloud_io.h"
 #include "geometry/preprocess.h"
+#include "geometry/simd.h"
 #include "sim/render.h"
 
 namespace tongs {
 namespace {
 
 const char* kOutlierClouds[] = {"frame_20121214T142255.814212.pcd", "milk_cartoon_all_small_clorox.pcd",
-                                "table_scene_mug_stereo_textured.pcd", "demo"};
+                                "table_scene_mug_stereo_textured.pcd", "table_mug.pcd", "demo"};
 
 // The voxelized cloud (crop as in geometry_preprocess.cc, 3 mm voxels), computed once.
 const Cloud& Voxelized(const std::string& name) {
@@ -107,8 +108,37 @@ void RunK(benchmark::State& state, std::string name, int k, float cell_m) {
   state.counters["diff_vs_k50"] = static_cast<double>(diff);
 }
 
+// Same-binary before/after of MeanNeighbourDistances (k = 50): "per_point" is the formulation
+// before the grouped kernel, "grouped" the default (AVX-512 where available), "grouped_portable"
+// the grouped kernel with the portable selection. threads = 1 (serial) or 2 (TBB).
+enum class MeanPath { kPerPoint, kGrouped, kGroupedPortable };
+void RunMean(benchmark::State& state, std::string name, MeanPath path, int threads) {
+  const Cloud& c = Voxelized(name);
+  const Executor ex(threads == 1 ? Backend::kSerial : Backend::kTbb, threads);
+  OutlierConfig cfg;
+  OutlierWorkspace ws;
+  ws.Reserve(c.size());
+  ForcePortableGeometryForTest(path == MeanPath::kGroupedPortable);
+  for (auto _ : state) {
+    if (path == MeanPath::kPerPoint) MeanNeighbourDistancesPerPoint(c.view(), cfg, ex, ws);
+    else MeanNeighbourDistances(c.view(), cfg, ex, ws);
+    benchmark::DoNotOptimize(ws.mean_dist.data());
+  }
+  ForcePortableGeometryForTest(false);
+  state.counters["pts"] = static_cast<double>(c.size());
+}
+
 struct OutlierRegistrar {
   OutlierRegistrar() {
+    for (const char* cloud : kOutlierClouds)
+      for (int threads : {1, 2})
+        for (auto [tag, path] : {std::pair{"per_point", MeanPath::kPerPoint}, std::pair{"grouped", MeanPath::kGrouped},
+                                 std::pair{"grouped_portable", MeanPath::kGroupedPortable}})
+          benchmark::RegisterBenchmark(
+              (std::string("OutlierMean/") + cloud + "/" + tag + "/threads:" + std::to_string(threads)).c_str(), RunMean,
+              std::string(cloud), path, threads)
+              ->Unit(benchmark::kMillisecond)
+              ->UseRealTime();
     for (const char* cloud : kOutlierClouds) {
       benchmark::RegisterBenchmark((std::string("Outliers/") + cloud + "/knn_sorted_baseline").c_str(), RunBaseline,
                                    std::string(cloud))

@@ -1,11 +1,32 @@
 #include "geometry/outliers.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
+#include <limits>
+#ifdef TONGS_SOR_STATS
+#include <atomic>
+#endif
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
+
+#if defined(__x86_64__) || defined(_M_X64)
+#include <immintrin.h>
+#define TONGS_GEOMETRY_X86 1
+// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
+// -Wuninitialized reports at every inlined use: a header false positive.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#else
+#define TONGS_GEOMETRY_X86 0
+#endif
 
 namespace tongs {
+#ifdef TONGS_SOR_STATS
+std::atomic<long> g_sor_stats[8];
+#endif
 
 void OutlierConfig::Validate(std::string_view p) const {
   TONGS_CHECK(mean_k >= 1 && mean_k <= 1024, p, "mean_k must be in [1, 1024], got ", mean_k);
@@ -62,57 +83,307 @@ float MeanOfSqrt(const float* d2, std::size_t count) {
 }
 }  // namespace
 
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Per-point exact path (the formulation before the grouped kernel; also its fallback).
+struct PerPointScratch {
+  uint32_t idx[kMaxK + 1];
+  float d2[kMaxK + 1];
+  uint64_t heap[kMaxK + 1];
+  static constexpr std::size_t kBuf = 1024;
+  float buf[kBuf];
+};
+
+// Mean distance of q to its kk nearest (k requested, kk = min(k, indexed points)). `hint` is the
+// previous point's k-th distance (+25 %), 0 for none: consecutive points are neighbours, so a
+// plain radius pass at that radius nearly always holds >= k points; the k smallest of them are
+// then the k nearest overall (selected with nth_element, summed order-independently). Too few or
+// too many points fall back to the exact best-first Knn. Updates hint; returns the k-th squared
+// distance through kth_d2 (0 when fewer than k points exist).
+float MeanPerPoint(const SpatialIndex& index, const Vec3f& q, int k, std::size_t kk, float& hint,
+                   PerPointScratch& s, float& kth_d2) {
+  if (hint > 0.0f) {
+    // Branch-free collection: every candidate is written, the slot advances only when it lies
+    // within the hint radius; a run that could overflow the buffer aborts the pass.
+    std::size_t found = 0;
+    bool overflow = false;
+    const float r2 = hint * hint;
+    index.ForEachRun(q, hint, [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
+      if (overflow || found + (re - rb) > PerPointScratch::kBuf) {
+        overflow = true;
+        return;
+      }
+      for (std::size_t j = rb; j < re; ++j) {
+        const float dd = SquaredDistance(px[j], py[j], pz[j], q.x(), q.y(), q.z());
+        s.buf[found] = dd;
+        found += dd <= r2 ? 1 : 0;
+      }
+    });
+    if (!overflow && found >= kk && kk > 0) {
+      std::nth_element(s.buf, s.buf + (kk - 1), s.buf + found);
+      kth_d2 = s.buf[kk - 1];
+      hint = 1.25f * std::sqrt(kth_d2);
+      return MeanOfSqrt(s.buf, kk);
+    }
+  }
+  const std::size_t got =
+      index.Knn(q, std::span<uint32_t>(s.idx, static_cast<std::size_t>(k)), std::span<float>(s.d2, static_cast<std::size_t>(k)),
+                std::span<uint64_t>(s.heap, static_cast<std::size_t>(k)));
+  kth_d2 = got == static_cast<std::size_t>(k) ? s.d2[got - 1] : 0.0f;
+  hint = got == static_cast<std::size_t>(k) ? 1.25f * std::sqrt(kth_d2) : 0.0f;
+  return MeanOfSqrt(s.d2, got);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Grouped kernel.
+//
+// Points are visited in the index's sorted order (by (y, z) row, then x cell), cut greedily
+// into groups of at most kMaxGroup consecutive points whose bounding box edge stays within
+// kGroupExtentCells index cells. One gather per group copies every indexed point that may lie
+// within half_diagonal + R of the group's box centre (SpatialIndex::ForEachRun, a superset) into
+// contiguous columns. For each query q of the group, every point within R of q is among these
+// candidates, so if at least kk candidates have d2 <= R^2, the kk smallest candidate distances
+// are exactly the kk nearest distances of the whole cloud (any point outside has d2 > R^2). The
+// mean is order-independent (MeanOfSqrt's fixed-point sum), and ties at the k-th distance give
+// equal values, so any exact selection of the kk smallest values reproduces the reference bit
+// for bit. A query with fewer than kk candidates within R (sparse surroundings, or a gather that
+// overflowed) takes the per-point path. R follows the data: 1.2 x the largest k-th distance of
+// the previous group (cost: the candidates grow with R^2; a failure costs a per-point query).
+//
+// Selection: the portable kernel compacts the d2 <= R^2 values and runs nth_element; the AVX-512
+// kernel computes 16 distances per instruction, compacts them with vcompressps and finds the
+// k-th smallest by bisection on the IEEE bit pattern (monotonic for d2 >= 0) with compare +
+// popcount over the ~80 compacted values, stopping as soon as a threshold holds exactly kk
+// values; the sum of the kk smallest is then sum(v < t) + (kk - count(v < t)) * F(t).
+constexpr std::size_t kMaxGroup = 32;
+constexpr float kGroupExtentCells = 1.0f;  // group box edge [index cells]
+constexpr std::size_t kMaxCand = 2048;
+constexpr float kRadiusGrowth = 1.2f;
+constexpr float kMaxRadiusCells = 3.0f;  // R cap [index cells]: beyond it the per-point path is cheaper
+
+struct alignas(64) CandidateBlock {
+  float x[kMaxCand + 16];
+  float y[kMaxCand + 16];
+  float z[kMaxCand + 16];
+  std::size_t n = 0;
+};
+
+// Selection scratch: d2 values (compacted), with room for one full vector past kMaxCand.
+struct alignas(64) SelectScratch {
+  float v[kMaxCand + 32];
+};
+
+// Portable selection: the mean over the kk smallest candidate distances when at least kk lie
+// within t_max (= R^2); false otherwise.
+bool SelectPortable(const CandidateBlock& c, const Vec3f& q, std::size_t kk, float t_max, SelectScratch& s,
+                    float& mean, float& kth_d2) {
+  std::size_t m = 0;
+  const float qx = q.x(), qy = q.y(), qz = q.z();
+  for (std::size_t j = 0; j < c.n; ++j) {
+    const float dd = SquaredDistance(c.x[j], c.y[j], c.z[j], qx, qy, qz);
+    s.v[m] = dd;
+    m += dd <= t_max ? 1 : 0;
+  }
+  if (m < kk) return false;
+  std::nth_element(s.v, s.v + (kk - 1), s.v + m);
+  kth_d2 = s.v[kk - 1];
+  mean = MeanOfSqrt(s.v, kk);
+  return true;
+}
+
+#if TONGS_GEOMETRY_X86
+// fp-contract=off: with AVX-512 enabled GCC would fuse the mul + add of the distance and of the
+// fixed-point conversion into FMAs, which round differently from the portable expressions.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#define TONGS_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl")))
+
+TONGS_AVX512 inline __m512i FixedDist8(__m512d d2) {
+  const __m512d d = _mm512_min_pd(_mm512_sqrt_pd(d2), _mm512_set1_pd(kMaxDist));
+  return _mm512_cvttpd_epi64(_mm512_add_pd(_mm512_mul_pd(d, _mm512_set1_pd(kFixScale)), _mm512_set1_pd(0.5)));
+}
+
+TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::size_t kk, float t_max, SelectScratch& s,
+                               float& mean, float& kth_d2) {
+  const __m512 qx = _mm512_set1_ps(q.x()), qy = _mm512_set1_ps(q.y()), qz = _mm512_set1_ps(q.z());
+  const __m512 tm = _mm512_set1_ps(t_max);
+  std::size_t m = 0;
+  for (std::size_t j = 0; j < c.n; j += 16) {
+    const __mmask16 tail = j + 16 <= c.n ? __mmask16(0xFFFF) : static_cast<__mmask16>((1u << (c.n - j)) - 1u);
+    const __m512 dx = _mm512_sub_ps(_mm512_loadu_ps(c.x + j), qx);
+    const __m512 dy = _mm512_sub_ps(_mm512_loadu_ps(c.y + j), qy);
+    const __m512 dz = _mm512_sub_ps(_mm512_loadu_ps(c.z + j), qz);
+    // SquaredDistance(): (dx*dx + dy*dy) + dz*dz, no FMA.
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(tail, d2, tm, _CMP_LE_OQ);
+    _mm512_storeu_ps(s.v + m, _mm512_maskz_compress_ps(in, d2));
+    m += static_cast<std::size_t>(__builtin_popcount(in));
+  }
+#ifdef TONGS_SOR_STATS
+  g_sor_stats[5] += m;
+#endif
+  if (m < kk) return false;
+  _mm512_storeu_ps(s.v + m, _mm512_set1_ps(std::numeric_limits<float>::infinity()));  // pad: above any t
+  const std::size_t nv = (m + 15) / 16;
+  const int32_t* bits = reinterpret_cast<const int32_t*>(s.v);
+  auto count_le = [&](uint32_t t) {
+    const __m512i tv = _mm512_set1_epi32(static_cast<int32_t>(t));
+    std::size_t cnt = 0;
+    for (std::size_t v = 0; v < nv; ++v)
+      cnt += static_cast<std::size_t>(
+          __builtin_popcount(_mm512_cmple_epu32_mask(_mm512_loadu_si512(bits + 16 * v), tv)));
+    return cnt;
+  };
+  // Smallest t in [0, bits(t_max)] with count(v <= t) >= kk (count(bits(t_max)) = m >= kk).
+  uint32_t lo = 0, hi = std::bit_cast<uint32_t>(t_max);
+  while (lo < hi) {
+    const uint32_t mid = lo + (hi - lo) / 2;
+    const std::size_t cnt = count_le(mid);
+#ifdef TONGS_SOR_STATS
+    g_sor_stats[6] += 1;
+#endif
+    if (cnt == kk) {  // exactly the kk smallest are <= mid
+      lo = hi = mid;
+      break;
+    }
+    if (cnt > kk) hi = mid;
+    else lo = mid + 1;
+  }
+  const uint32_t t = lo;
+  const __m512i tv = _mm512_set1_epi32(static_cast<int32_t>(t));
+  __m512i acc = _mm512_setzero_si512();
+  __m512 mn = _mm512_set1_ps(std::numeric_limits<float>::infinity());
+  std::size_t below = 0;
+  for (std::size_t v = 0; v < nv; ++v) {
+    const __m512 d = _mm512_loadu_ps(s.v + 16 * v);
+    mn = _mm512_min_ps(mn, d);
+    const __mmask16 lt = _mm512_cmplt_epu32_mask(_mm512_castps_si512(d), tv);
+    below += static_cast<std::size_t>(__builtin_popcount(lt));
+    const __m512d lo8 = _mm512_cvtps_pd(_mm512_castps512_ps256(d));
+    const __m512d hi8 = _mm512_cvtps_pd(_mm512_extractf32x8_ps(d, 1));
+    acc = _mm512_mask_add_epi64(acc, static_cast<__mmask8>(lt), acc, FixedDist8(lo8));
+    acc = _mm512_mask_add_epi64(acc, static_cast<__mmask8>(lt >> 8), acc, FixedDist8(hi8));
+  }
+  const float tf = std::bit_cast<float>(t);
+  int64_t sum = _mm512_reduce_add_epi64(acc) + static_cast<int64_t>(kk - below) * FixedDist(tf);
+  sum -= FixedDist(_mm512_reduce_min_ps(mn));  // MeanOfSqrt: the point itself (one minimum) is not a neighbour
+  kth_d2 = tf;
+  mean = static_cast<float>(static_cast<double>(sum) / kFixScale / static_cast<double>(kk - 1));
+  return true;
+}
+
+#undef TONGS_AVX512
+#pragma GCC pop_options
+#endif  // TONGS_GEOMETRY_X86
+
+using SelectFn = bool (*)(const CandidateBlock&, const Vec3f&, std::size_t, float, SelectScratch&, float&, float&);
+
+SelectFn PickSelect() {
+#if TONGS_GEOMETRY_X86
+  if (GeometryUseAvx512()) return SelectAvx512;
+#endif
+  return SelectPortable;
+}
+
+}  // namespace
+
+void MeanNeighbourDistancesPerPoint(const CloudView& c, const OutlierConfig& cfg, const Executor& exec,
+                                    OutlierWorkspace& ws) {
+  const std::size_t n = c.n;
+  ws.mean_dist.resize(n);
+  if (n == 0) return;
+  ws.index.Build(c, cfg.index_cell_m);
+  const int k = std::min(cfg.mean_k, kMaxK) + 1;  // + the point itself
+  const std::size_t kk = std::min<std::size_t>(static_cast<std::size_t>(k), ws.index.size());
+  exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t e) {
+    PerPointScratch s;  // stack scratch: no allocation inside tasks
+    float hint = 0.0f, kth = 0.0f;
+    for (std::size_t i = b; i < e; ++i)
+      ws.mean_dist[i] = MeanPerPoint(ws.index, Vec3f(c.x[i], c.y[i], c.z[i]), k, kk, hint, s, kth);
+  });
+}
+
 void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const Executor& exec, OutlierWorkspace& ws) {
   const std::size_t n = c.n;
   ws.mean_dist.resize(n);
   if (n == 0) return;
   ws.index.Build(c, cfg.index_cell_m);
   const int k = std::min(cfg.mean_k, kMaxK) + 1;  // + the point itself
-  const std::size_t kk = static_cast<std::size_t>(std::min<std::size_t>(static_cast<std::size_t>(k), ws.index.size()));
-  exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t e) {
+  const std::size_t kk = std::min<std::size_t>(static_cast<std::size_t>(k), ws.index.size());
+  const SelectFn select = PickSelect();
+  const std::vector<uint32_t>& order = ws.index.sorted_index();
+  const std::size_t m = order.size();  // finite points; the others get mean 0 below
+  if (m < n) {
+    for (std::size_t i = 0; i < n; ++i)
+      if (!(std::isfinite(c.x[i]) && std::isfinite(c.y[i]) && std::isfinite(c.z[i]))) ws.mean_dist[i] = 0.0f;
+  }
+  const float extent = kGroupExtentCells * ws.index.cell_m();
+  exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
     // Stack scratch: no allocation inside tasks.
-    uint32_t idx[kMaxK + 1];
-    float d2[kMaxK + 1];
-    uint64_t heap[kMaxK + 1];
-    constexpr std::size_t kBuf = 1024;
-    float buf[kBuf];
-    // Previous point's k-th distance (+25 %): consecutive voxel centroids are neighbours, so a
-    // plain radius pass at that radius nearly always holds >= k points; the k smallest of them
-    // are then the k nearest overall (selected with nth_element, summed order-independently).
-    // Too few or too many points fall back to the exact best-first Knn.
+    CandidateBlock cand;
+    SelectScratch sel;
+    PerPointScratch pp;
     float hint = 0.0f;
-    for (std::size_t i = b; i < e; ++i) {
-      const Vec3f q(c.x[i], c.y[i], c.z[i]);
-      if (hint > 0.0f) {
-        // Branch-free collection: every candidate is written, the slot advances only when it
-        // lies within the hint radius; a run that could overflow the buffer aborts the pass.
-        std::size_t found = 0;
+    float radius = 0.0f;  // R; 0 until a k-th distance is known
+    for (std::size_t g = b; g < e;) {
+      // Greedy group of consecutive sorted points with a small bounding box.
+      const uint32_t i0 = order[g];
+      float lo[3] = {c.x[i0], c.y[i0], c.z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
+      std::size_t ge = g + 1;
+      for (; ge < e && ge - g < kMaxGroup; ++ge) {
+        const uint32_t i = order[ge];
+        const float p[3] = {c.x[i], c.y[i], c.z[i]};
+        float nlo[3], nhi[3];
+        bool fits = true;
+        for (int a = 0; a < 3; ++a) {
+          nlo[a] = std::min(lo[a], p[a]);
+          nhi[a] = std::max(hi[a], p[a]);
+          fits = fits && nhi[a] - nlo[a] <= extent;
+        }
+        if (!fits) break;
+        std::copy(nlo, nlo + 3, lo);
+        std::copy(nhi, nhi + 3, hi);
+      }
+      float max_kth = 0.0f;
+      bool gathered = false;
+      if (radius > 0.0f && kk > 1) {
+        const Vec3f centre(0.5f * (lo[0] + hi[0]), 0.5f * (lo[1] + hi[1]), 0.5f * (lo[2] + hi[2]));
+        const float half_diag = 0.5f * Vec3f(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]).norm();
+        // Inflated so that float rounding of centre and half diagonal can never cut a ball.
+        const float reach = (half_diag + radius) * 1.001f + 1e-6f;
+        cand.n = 0;
         bool overflow = false;
-        const float r2 = hint * hint;
-        ws.index.ForEachRun(q, hint, [&](const float* px, const float* py, const float* pz, std::size_t rb,
-                                         std::size_t re) {
-          if (overflow || found + (re - rb) > kBuf) {
+        ws.index.ForEachRun(centre, reach, [&](const float* px, const float* py, const float* pz, std::size_t rb,
+                                              std::size_t re) {
+          const std::size_t len = re - rb;
+          if (overflow || cand.n + len > kMaxCand) {
             overflow = true;
             return;
           }
-          for (std::size_t j = rb; j < re; ++j) {
-            const float dd = SquaredDistance(px[j], py[j], pz[j], q.x(), q.y(), q.z());
-            buf[found] = dd;
-            found += dd <= r2 ? 1 : 0;
-          }
+          std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
+          std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
+          std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
+          cand.n += len;
         });
-        if (!overflow && found >= kk && kk > 0) {
-          std::nth_element(buf, buf + (kk - 1), buf + found);
-          ws.mean_dist[i] = MeanOfSqrt(buf, kk);
-          hint = 1.25f * std::sqrt(buf[kk - 1]);
-          continue;
-        }
+        gathered = !overflow;
       }
-      const std::size_t got =
-          ws.index.Knn(q, std::span<uint32_t>(idx, static_cast<std::size_t>(k)),
-                       std::span<float>(d2, static_cast<std::size_t>(k)), std::span<uint64_t>(heap, static_cast<std::size_t>(k)));
-      ws.mean_dist[i] = MeanOfSqrt(d2, got);
-      hint = got == static_cast<std::size_t>(k) ? 1.25f * std::sqrt(d2[got - 1]) : 0.0f;
+      const float t_max = radius * radius;
+      for (std::size_t j = g; j < ge; ++j) {
+        const uint32_t i = order[j];
+        const Vec3f q(c.x[i], c.y[i], c.z[i]);
+        float mean = 0.0f, kth = 0.0f;
+        bool okk = gathered && select(cand, q, kk, t_max, sel, mean, kth);
+#ifdef TONGS_SOR_STATS
+        g_sor_stats[0] += 1; g_sor_stats[1] += !okk; g_sor_stats[2] += gathered ? cand.n : 0; g_sor_stats[3] += !gathered;
+        g_sor_stats[4] += (j == g);
+#endif
+        if (!okk) mean = MeanPerPoint(ws.index, q, k, kk, hint, pp, kth);
+        ws.mean_dist[i] = mean;
+        max_kth = std::max(max_kth, kth);
+      }
+      radius = std::min(kRadiusGrowth * std::sqrt(max_kth), kMaxRadiusCells * ws.index.cell_m());
+      g = ge;
     }
   });
 }

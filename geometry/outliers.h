@@ -38,9 +38,16 @@ struct OutlierWorkspace {
 };
 
 /// Mean kNN distance of every point into ws.mean_dist (parallel, index-keyed slots). Points
-/// with fewer than mean_k neighbours average over those they have (0 if none).
+/// with fewer than mean_k neighbours average over those they have (0 if none). Groups of nearby
+/// points share one candidate gather and select their k nearest from it (AVX-512 where the CPU
+/// has it, portable otherwise); exact, so the result equals the per-point path bit for bit.
 void MeanNeighbourDistances(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
                             OutlierWorkspace& ws);
+
+/// The previous formulation (one hint-radius pass or best-first Knn per point), same results as
+/// MeanNeighbourDistances; kept for tests and same-binary benchmarks.
+void MeanNeighbourDistancesPerPoint(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
+                                    OutlierWorkspace& ws);
 
 /// Removes outliers from cloud (stable order); returns the number removed.
 std::size_t RemoveStatisticalOutliers(Cloud& cloud, const OutlierConfig& config, const Executor& exec,

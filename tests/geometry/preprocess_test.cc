@@ -10,6 +10,7 @@
 #include "geometry/error.h"
 #include "geometry/io/cloud_io.h"
 #include "geometry/random.h"
+#include "geometry/simd.h"
 
 namespace tongs {
 namespace {
@@ -132,6 +133,87 @@ TEST(Outliers, DenseBlobAndIsolatedPointsMatchBruteForce) {
     EXPECT_EQ(ws.keep, ref);
   }
   EXPECT_GT(ref_removed, 0u);
+}
+
+// The grouped SOR kernel (AVX-512 and portable selection) against the per-point path (the
+// formulation before it, itself held to the brute force above): mean distances bit-identical on
+// every voxelized real cloud, serial and with 2 threads, for the default k and a small and a
+// large one.
+TEST(Outliers, GroupedKernelMatchesPerPointOnRealClouds) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig pc = TestConfig();
+    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, pc.workspace, serial, keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, serial, vw);
+    for (int k : {50, 8, 200}) {
+      SCOPED_TRACE(k);
+      OutlierConfig cfg;
+      cfg.mean_k = k;
+      OutlierWorkspace ref_ws;
+      MeanNeighbourDistancesPerPoint(c.view(), cfg, serial, ref_ws);
+      for (bool portable : {false, true}) {
+        ForcePortableGeometryForTest(portable);
+        for (const Executor* ex : {&serial, &tbb}) {
+          OutlierWorkspace ws;
+          MeanNeighbourDistances(c.view(), cfg, *ex, ws);
+          ASSERT_EQ(ws.mean_dist.size(), ref_ws.mean_dist.size());
+          EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c.size() * sizeof(float)))
+              << "portable " << portable << " threads " << ex->threads();
+        }
+      }
+      ForcePortableGeometryForTest(false);
+    }
+  }
+}
+
+// Synthetic corner cases for the grouped kernel: a regular grid (many exact distance ties at the
+// k-th neighbour), a dense blob (gathers overflow), isolated points, duplicates, a cloud smaller
+// than k, and non-finite points; both selections against the brute-force reference.
+TEST(Outliers, GroupedKernelTiesBlobsAndTinyClouds) {
+  Cloud grid;
+  for (int i = 0; i < 25; ++i)
+    for (int j = 0; j < 25; ++j)
+      for (int l = 0; l < 3; ++l) grid.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.003f * l));
+  for (int k = 0; k < 2500; ++k)
+    grid.PushBack(Vec3f(0.2f + 1e-4f * static_cast<float>(k % 5), 0.2f + 1e-4f * static_cast<float>((k / 5) % 5),
+                        1e-4f * static_cast<float>(k % 11)));
+  for (int k = 0; k < 20; ++k) grid.PushBack(Vec3f(0.01f, 0.01f, 0.003f));  // duplicates
+  for (int k = 0; k < 9; ++k) grid.PushBack(Vec3f(0.5f + 0.07f * k, -0.4f, 0.3f));
+  Cloud tiny;
+  for (int k = 0; k < 30; ++k) tiny.PushBack(Vec3f(0.002f * k, 0.001f * (k % 4), 0.0f));
+  Cloud nonfinite = tiny;
+  nonfinite.PushBack(Vec3f(std::nanf(""), 0.0f, 0.0f));
+  for (const Cloud* c : {&grid, &tiny, &nonfinite}) {
+    for (int k : {50, 10}) {
+      OutlierConfig cfg;
+      cfg.mean_k = k;
+      OutlierWorkspace ref_ws;
+      MeanNeighbourDistancesPerPoint(c->view(), cfg, SerialExecutor(), ref_ws);
+      const std::vector<uint8_t> ref_mask =
+          c != &nonfinite ? StatisticalOutlierMaskReference(c->view(), cfg) : std::vector<uint8_t>();
+      for (bool portable : {false, true}) {
+        ForcePortableGeometryForTest(portable);
+        for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+          OutlierWorkspace ws;
+          MeanNeighbourDistances(c->view(), cfg, ex, ws);
+          EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c->size() * sizeof(float)))
+              << "n " << c->size() << " k " << k << " portable " << portable;
+          if (c != &nonfinite) {
+            Cloud f = *c;
+            RemoveStatisticalOutliers(f, cfg, ex, ws);
+            EXPECT_EQ(ws.keep, ref_mask);
+          }
+        }
+      }
+      ForcePortableGeometryForTest(false);
+    }
+  }
 }
 
 TEST(Outliers, RemovesInjectedFarPoints) {
