@@ -156,10 +156,14 @@ float MeanPerPoint(const SpatialIndex& index, const Vec3f& q, int k, std::size_t
 // k-th smallest by bisection on the IEEE bit pattern (monotonic for d2 >= 0) with compare +
 // popcount over the ~80 compacted values, stopping as soon as a threshold holds exactly kk
 // values; the sum of the kk smallest is then sum(v < t) + (kk - count(v < t)) * F(t).
-constexpr std::size_t kMaxGroup = 32;
-constexpr float kGroupExtentCells = 1.0f;  // group box edge [index cells]
+constexpr std::size_t kMaxGroup = 64;
+#ifndef TONGS_SOR_EXT
+#define TONGS_SOR_EXT 3.0f
+#define TONGS_SOR_GROW 1.2f
+#endif
+constexpr float kGroupExtentXCells = TONGS_SOR_EXT;  // group box edge along x (the sorted axis) [index cells]
 constexpr std::size_t kMaxCand = 2048;
-constexpr float kRadiusGrowth = 1.2f;
+constexpr float kRadiusGrowth = TONGS_SOR_GROW;
 constexpr float kMaxRadiusCells = 3.0f;  // R cap [index cells]: beyond it the per-point path is cheaper
 
 struct alignas(64) CandidateBlock {
@@ -235,10 +239,21 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
           __builtin_popcount(_mm512_cmple_epu32_mask(_mm512_loadu_si512(bits + 16 * v), tv)));
     return cnt;
   };
-  // Smallest t in [0, bits(t_max)] with count(v <= t) >= kk (count(bits(t_max)) = m >= kk).
+  // Smallest t in [0, bits(t_max)] with count(v <= t) >= kk. Invariant: count(lo - 1) = c_below
+  // < kk <= count(hi) = c_hi. The first steps interpolate linearly in value (on a surface the
+  // count within r grows like r^2 = d2, so this lands next to the k-th value), the later ones
+  // bisect the bit range (guaranteed progress, also with ties). Each step shrinks [lo, hi].
   uint32_t lo = 0, hi = std::bit_cast<uint32_t>(t_max);
-  while (lo < hi) {
-    const uint32_t mid = lo + (hi - lo) / 2;
+  std::size_t c_below = 0, c_hi = m;
+  for (int step = 0; lo < hi; ++step) {
+    uint32_t mid;
+    if (step < 4) {
+      const float v_lo = std::bit_cast<float>(lo), v_hi = std::bit_cast<float>(hi);
+      const float frac = (static_cast<float>(kk - c_below) - 0.5f) / static_cast<float>(c_hi - c_below);
+      mid = std::clamp(std::bit_cast<uint32_t>(v_lo + frac * (v_hi - v_lo)), lo, hi - 1);
+    } else {
+      mid = lo + (hi - lo) / 2;
+    }
     const std::size_t cnt = count_le(mid);
 #ifdef TONGS_SOR_STATS
     g_sor_stats[6] += 1;
@@ -247,8 +262,13 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
       lo = hi = mid;
       break;
     }
-    if (cnt > kk) hi = mid;
-    else lo = mid + 1;
+    if (cnt > kk) {
+      hi = mid;
+      c_hi = cnt;
+    } else {
+      lo = mid + 1;
+      c_below = cnt;
+    }
   }
   const uint32_t t = lo;
   const __m512i tv = _mm512_set1_epi32(static_cast<int32_t>(t));
@@ -318,16 +338,27 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
     for (std::size_t i = 0; i < n; ++i)
       if (!(std::isfinite(c.x[i]) && std::isfinite(c.y[i]) && std::isfinite(c.z[i]))) ws.mean_dist[i] = 0.0f;
   }
-  const float extent = kGroupExtentCells * ws.index.cell_m();
+  const float extent_x = kGroupExtentXCells * ws.index.cell_m();
+  const float extent_yz = ws.index.cell_m();
+  const float max_radius = kMaxRadiusCells * ws.index.cell_m();
   exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
     // Stack scratch: no allocation inside tasks.
-    CandidateBlock cand;
+    CandidateBlock cand, own;
     SelectScratch sel;
     PerPointScratch pp;
     float hint = 0.0f;
     float radius = 0.0f;  // R; 0 until a k-th distance is known
     for (std::size_t g = b; g < e;) {
-      // Greedy group of consecutive sorted points with a small bounding box.
+      if (radius == 0.0f || kk <= 1) {
+        // No k-th distance known yet (chunk start, or too few points): one per-point query.
+        const uint32_t i = order[g];
+        float kth = 0.0f;
+        ws.mean_dist[i] = MeanPerPoint(ws.index, Vec3f(c.x[i], c.y[i], c.z[i]), k, kk, hint, pp, kth);
+        radius = std::min(kRadiusGrowth * std::sqrt(kth), max_radius);
+        ++g;
+        continue;
+      }
+      // Greedy group of consecutive sorted points (one index row, a few x cells).
       const uint32_t i0 = order[g];
       float lo[3] = {c.x[i0], c.y[i0], c.z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
       std::size_t ge = g + 1;
@@ -335,54 +366,70 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
         const uint32_t i = order[ge];
         const float p[3] = {c.x[i], c.y[i], c.z[i]};
         float nlo[3], nhi[3];
-        bool fits = true;
         for (int a = 0; a < 3; ++a) {
           nlo[a] = std::min(lo[a], p[a]);
           nhi[a] = std::max(hi[a], p[a]);
-          fits = fits && nhi[a] - nlo[a] <= extent;
         }
-        if (!fits) break;
+        if (nhi[0] - nlo[0] > extent_x || nhi[1] - nlo[1] > extent_yz || nhi[2] - nlo[2] > extent_yz) break;
         std::copy(nlo, nlo + 3, lo);
         std::copy(nhi, nhi + 3, hi);
       }
-      float max_kth = 0.0f;
-      bool gathered = false;
-      if (radius > 0.0f && kk > 1) {
-        const Vec3f centre(0.5f * (lo[0] + hi[0]), 0.5f * (lo[1] + hi[1]), 0.5f * (lo[2] + hi[2]));
-        const float half_diag = 0.5f * Vec3f(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]).norm();
-        // Inflated so that float rounding of centre and half diagonal can never cut a ball.
-        const float reach = (half_diag + radius) * 1.001f + 1e-6f;
-        cand.n = 0;
-        bool overflow = false;
-        ws.index.ForEachRun(centre, reach, [&](const float* px, const float* py, const float* pz, std::size_t rb,
-                                              std::size_t re) {
-          const std::size_t len = re - rb;
-          if (overflow || cand.n + len > kMaxCand) {
-            overflow = true;
-            return;
-          }
-          std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
-          std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
-          std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
-          cand.n += len;
-        });
-        gathered = !overflow;
-      }
+      // Every point within R of a query lies in the box [lo - R, hi + R] (inflated against
+      // rounding); the index hands over a superset of it.
+      const float reach = radius * 1.001f + 1e-6f;
+      cand.n = 0;
+      bool overflow = false;
+      ws.index.ForEachRunInBox(Vec3f(lo[0] - reach, lo[1] - reach, lo[2] - reach),
+                               Vec3f(hi[0] + reach, hi[1] + reach, hi[2] + reach),
+                               [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
+                                 const std::size_t len = re - rb;
+                                 if (overflow || cand.n + len > kMaxCand) {
+                                   overflow = true;
+                                   return;
+                                 }
+                                 std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
+                                 std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
+                                 std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
+                                 cand.n += len;
+                               });
       const float t_max = radius * radius;
+      float max_kth = 0.0f;
       for (std::size_t j = g; j < ge; ++j) {
         const uint32_t i = order[j];
         const Vec3f q(c.x[i], c.y[i], c.z[i]);
         float mean = 0.0f, kth = 0.0f;
-        bool okk = gathered && select(cand, q, kk, t_max, sel, mean, kth);
+        const bool selected = !overflow && select(cand, q, kk, t_max, sel, mean, kth);
 #ifdef TONGS_SOR_STATS
-        g_sor_stats[0] += 1; g_sor_stats[1] += !okk; g_sor_stats[2] += gathered ? cand.n : 0; g_sor_stats[3] += !gathered;
+        g_sor_stats[0] += 1; g_sor_stats[1] += !selected; g_sor_stats[2] += cand.n; g_sor_stats[3] += overflow;
         g_sor_stats[4] += (j == g);
 #endif
-        if (!okk) mean = MeanPerPoint(ws.index, q, k, kk, hint, pp, kth);
+        if (!selected) {
+          // Fewer than kk within R (sparser surroundings than the previous group's): one own
+          // gather of the ball of 1.6 R around q usually holds them; else the per-point path.
+          const float r2 = 1.6f * radius;
+          bool own_overflow = false;
+          own.n = 0;
+          ws.index.ForEachRun(q, r2 * 1.001f + 1e-6f, [&](const float* px, const float* py, const float* pz,
+                                                          std::size_t rb, std::size_t re) {
+            const std::size_t len = re - rb;
+            if (own_overflow || own.n + len > kMaxCand) {
+              own_overflow = true;
+              return;
+            }
+            std::memcpy(own.x + own.n, px + rb, len * sizeof(float));
+            std::memcpy(own.y + own.n, py + rb, len * sizeof(float));
+            std::memcpy(own.z + own.n, pz + rb, len * sizeof(float));
+            own.n += len;
+          });
+          if (own_overflow || !select(own, q, kk, r2 * r2, sel, mean, kth)) {
+            hint = 0.0f;
+            mean = MeanPerPoint(ws.index, q, k, kk, hint, pp, kth);
+          }
+        }
         ws.mean_dist[i] = mean;
         max_kth = std::max(max_kth, kth);
       }
-      radius = std::min(kRadiusGrowth * std::sqrt(max_kth), kMaxRadiusCells * ws.index.cell_m());
+      radius = std::min(kRadiusGrowth * std::sqrt(max_kth), max_radius);
       g = ge;
     }
   });

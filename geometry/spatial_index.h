@@ -74,6 +74,11 @@ class SpatialIndex {
     VisitRuns(q, r, [&](std::size_t b, std::size_t e) { f(px, py, pz, b, e); });
   }
 
+  /// As ForEachRun, for the axis-aligned box [lo, hi] (a superset of the points inside it,
+  /// conservative like the ball queries): for kernels that gather once for a group of queries.
+  template <class F>
+  void ForEachRunInBox(const Vec3f& lo, const Vec3f& hi, F&& f) const;
+
   /// Number of points within r of q (no output buffer).
   std::size_t CountInRadius(const Vec3f& q, float r) const;
 
@@ -171,6 +176,39 @@ void SpatialIndex::VisitRuns(const Vec3f& q, float r, F&& run) const {
       const int32_t* lo = std::lower_bound(cx + b, cx + e, ix0);
       const int32_t* hi = std::upper_bound(lo, cx + e, ix1);
       if (lo != hi) run(static_cast<std::size_t>(lo - cx), static_cast<std::size_t>(hi - cx));
+    }
+  }
+}
+
+template <class F>
+void SpatialIndex::ForEachRunInBox(const Vec3f& lo, const Vec3f& hi, F&& f) const {
+  if (n_ == 0 || !lo.allFinite() || !hi.allFinite()) return;
+  // Same cell arithmetic and slack as VisitRuns: a point inside the box is never missed.
+  auto cell_lo = [&](float v, float mn, int nc) {
+    const float c = std::floor((v - slack_ - mn) * inv_cell_);
+    return c < 0.0f ? 0 : (c >= static_cast<float>(nc) ? nc : static_cast<int>(c));
+  };
+  auto cell_hi = [&](float v, float mn, int nc) {  // -1 when below the grid
+    const float c = std::floor((v + slack_ - mn) * inv_cell_);
+    return c < 0.0f ? -1 : (c >= static_cast<float>(nc - 1) ? nc - 1 : static_cast<int>(c));
+  };
+  const int iz0 = cell_lo(lo.z(), min_z_, nz_), iz1 = cell_hi(hi.z(), min_z_, nz_);
+  const int iy0 = cell_lo(lo.y(), min_y_, ny_), iy1 = cell_hi(hi.y(), min_y_, ny_);
+  const int ix0 = cell_lo(lo.x(), min_x_, nx_), ix1 = cell_hi(hi.x(), min_x_, nx_);
+  if (ix0 > ix1) return;
+  const float* px = sx_.data();
+  const float* py = sy_.data();
+  const float* pz = sz_.data();
+  const int32_t* cx = scx_.data();
+  for (int iz = iz0; iz <= iz1; ++iz) {
+    for (int iy = iy0; iy <= iy1; ++iy) {
+      const std::size_t row = static_cast<std::size_t>(iy) + static_cast<std::size_t>(ny_) * static_cast<std::size_t>(iz);
+      const uint32_t b = row_start_[row], e = row_start_[row + 1];
+      if (b == e) continue;
+      const int32_t* first = std::lower_bound(cx + b, cx + e, ix0);
+      const int32_t* last = std::upper_bound(first, cx + e, ix1);
+      if (first != last)
+        f(px, py, pz, static_cast<std::size_t>(first - cx), static_cast<std::size_t>(last - cx));
     }
   }
 }
