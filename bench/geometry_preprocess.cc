@@ -142,6 +142,26 @@ void RunIndex(benchmark::State& state, std::string name, float radius_m) {
   }
 }
 
+// Same-binary before/after of EstimateNormals (index build excluded): "per_point" is the
+// formulation before the grouped kernel, "grouped" the default (AVX-512 where available).
+// Input: the improved pipeline's (table removed) or the voxelized cloud with the table (what GPD
+// mode feeds the normals).
+void RunNormals(benchmark::State& state, std::string name, bool per_point, bool with_table, int threads) {
+  const StageInputs& in = Inputs(name);
+  const Executor ex(threads == 1 ? Backend::kSerial : Backend::kTbb, threads);
+  Cloud c = with_table ? in.voxelized : in.no_plane;
+  SpatialIndex index;
+  index.Build(c.view(), in.cfg.normals.IndexCell());
+  std::vector<uint8_t> ok;
+  ok.reserve(c.size());
+  for (auto _ : state) {
+    if (per_point) EstimateNormalsPerPoint(c, in.cfg.normals, index, ex, ok);
+    else EstimateNormals(c, in.cfg.normals, index, ex, ok);
+    benchmark::ClobberMemory();
+  }
+  state.counters["pts"] = static_cast<double>(c.size());
+}
+
 struct Registrar {
   Registrar() {
     const std::pair<const char*, Stage> stages[] = {{"crop", Stage::kCrop},       {"voxel", Stage::kVoxel},
@@ -156,6 +176,16 @@ struct Registrar {
               ->UseRealTime()
               ->MinTime(0.2);
         }
+      for (bool with_table : {false, true})
+        for (int threads : {1, 2})
+          for (bool per_point : {true, false}) {
+            const std::string bname = std::string("Normals/") + cloud + (with_table ? "/with_table/" : "/no_table/") +
+                                      (per_point ? "per_point" : "grouped") + "/threads:" + std::to_string(threads);
+            benchmark::RegisterBenchmark(bname.c_str(), RunNormals, std::string(cloud), per_point, with_table, threads)
+                ->Unit(benchmark::kMillisecond)
+                ->UseRealTime()
+                ->MinTime(0.2);
+          }
       for (float r : {0.0f, 0.01f, 0.03f, 0.11f}) {
         const std::string bname = std::string("SpatialIndex/") + cloud +
                                   (r == 0 ? std::string("/build") : "/radius_mm:" + std::to_string(static_cast<int>(r * 1000 + 0.5f)));

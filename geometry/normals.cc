@@ -1,8 +1,22 @@
 #include "geometry/normals.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
+
+#if defined(__x86_64__) || defined(_M_X64)
+#include <immintrin.h>
+#define TONGS_GEOMETRY_X86 1
+// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
+// -Wuninitialized reports at every inlined use: a header false positive.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#else
+#define TONGS_GEOMETRY_X86 0
+#endif
 
 namespace tongs {
 
@@ -13,8 +27,8 @@ void NormalsConfig::Validate(std::string_view p) const {
               index_cell_m);
 }
 
-std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index, const Executor& exec,
-                            std::vector<uint8_t>& ok) {
+std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
+                                    const Executor& exec, std::vector<uint8_t>& ok) {
   const std::size_t n = cloud.size();
   TONGS_CHECK(index.source_size() == n, "EstimateNormals: index built over ", index.source_size(),
               " points, cloud has ", n);
@@ -45,6 +59,257 @@ std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const Spatia
   std::size_t bad = 0;
   for (std::size_t i = 0; i < n; ++i) bad += !ok[i];
   return bad;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Grouped AVX-512 kernel, bit-identical to EstimateNormalsPerPoint.
+//
+// Order argument. ForEachInRadius visits the rows met in ascending (iz, iy), i.e. ascending row
+// number, and each row's run in ascending stored position, so the neighbours of a point are
+// summed in ascending stored (sorted) position, whatever the runs' exact bounds. Any superset of
+// the ball filtered by the same float test SquaredDistance(p_j, q) <= r*r and kept in ascending
+// stored position therefore yields the same sequence, and the same double sums.
+//
+// Kernel. Points are taken in stored order and cut into groups of consecutive points (one index
+// row, at most kGroupExtentXCells cells along x); one ForEachRunInBox gather per group copies
+// the box [lo - r, hi + r] (ascending stored position) into contiguous columns. Each query
+// filters it 16 lanes at a time and compacts its neighbours (vcompressps) into its own list.
+// Eight queries are then summed in lock step, one query per double lane: step j adds neighbour
+// j of every lane whose list is that long (masked adds leave the other lanes unchanged), so
+// each lane performs exactly the scalar sequence of additions and products, in order. The
+// covariance and its eigen-decomposition (NormalFromSums) run in the portable code for all
+// paths. A query with more than kListCap neighbours, or a group whose gather overflows, takes
+// the per-point path.
+constexpr std::size_t kGrain = 256;
+constexpr std::size_t kMaxGroup = 64;
+constexpr float kGroupExtentXCells = 2.0f;
+constexpr std::size_t kMaxCand = 3072;
+constexpr std::size_t kLanes = 8;
+constexpr std::size_t kListCap = 768;
+
+struct alignas(64) NormalCandidates {
+  float x[kMaxCand + 16];
+  float y[kMaxCand + 16];
+  float z[kMaxCand + 16];
+  std::size_t n = 0;
+};
+
+struct alignas(64) NeighbourLists {
+  float x[kLanes * (kListCap + 16)];
+  float y[kLanes * (kListCap + 16)];
+  float z[kLanes * (kListCap + 16)];
+  int32_t k[kLanes];       // neighbours per lane (0 for unused or overflowed lanes)
+  double sums[9][kLanes];  // s[0..2], ss[0..5] per lane
+};
+
+// The per-point computation of one point (the reference order), used by the kernel's fallback.
+bool NormalPerPoint(const Cloud& cloud, const SpatialIndex& index, float r, int min_neighbors, std::size_t i,
+                    Vec3f& nrm, float& curv) {
+  const float* x = cloud.x.data();
+  const float* y = cloud.y.data();
+  const float* z = cloud.z.data();
+  const Vec3f p(x[i], y[i], z[i]);
+  const std::size_t v = cloud.view_index[i];
+  const Vec3f& vp = v < cloud.viewpoints.size() ? cloud.viewpoints[v] : cloud.viewpoints[0];
+  return EstimateNormalAt(
+      p, vp, min_neighbors,
+      [&](auto&& add) { index.ForEachInRadius(p, r, [&](uint32_t j, float) { add(x[j], y[j], z[j]); }); }, nrm, curv);
+}
+
+#if TONGS_GEOMETRY_X86
+// fp-contract=off: the products and sums must round exactly as the portable expressions do.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#define TONGS_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl")))
+
+// Compacts the candidates within r of q into lane `lane` of `lists`; returns the count (may
+// exceed kListCap: then the list is incomplete and the caller falls back).
+TONGS_AVX512 std::size_t FilterAvx512(const NormalCandidates& c, const Vec3f& q, float r2, NeighbourLists& lists,
+                                      std::size_t lane) {
+  const __m512 qx = _mm512_set1_ps(q.x()), qy = _mm512_set1_ps(q.y()), qz = _mm512_set1_ps(q.z());
+  const __m512 rv = _mm512_set1_ps(r2);
+  float* lx = lists.x + lane * (kListCap + 16);
+  float* ly = lists.y + lane * (kListCap + 16);
+  float* lz = lists.z + lane * (kListCap + 16);
+  std::size_t cnt = 0;
+  for (std::size_t j = 0; j < c.n; j += 16) {
+    const __mmask16 tail = j + 16 <= c.n ? __mmask16(0xFFFF) : static_cast<__mmask16>((1u << (c.n - j)) - 1u);
+    const __m512 x = _mm512_loadu_ps(c.x + j), y = _mm512_loadu_ps(c.y + j), z = _mm512_loadu_ps(c.z + j);
+    const __m512 dx = _mm512_sub_ps(x, qx), dy = _mm512_sub_ps(y, qy), dz = _mm512_sub_ps(z, qz);
+    // SquaredDistance(): (dx*dx + dy*dy) + dz*dz, no FMA.
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(tail, d2, rv, _CMP_LE_OQ);
+    if (cnt <= kListCap) {  // slack of 16 behind each list
+      _mm512_storeu_ps(lx + cnt, _mm512_maskz_compress_ps(in, x));
+      _mm512_storeu_ps(ly + cnt, _mm512_maskz_compress_ps(in, y));
+      _mm512_storeu_ps(lz + cnt, _mm512_maskz_compress_ps(in, z));
+    }
+    cnt += static_cast<std::size_t>(__builtin_popcount(in));
+  }
+  return cnt;
+}
+
+// Lock-step shifted sums of the lanes' lists (EstimateNormalAt's loop, one query per lane).
+TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
+  const __m256i k = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(lists.k));
+  int32_t kmax = 0;
+  for (std::size_t l = 0; l < kLanes; ++l) kmax = std::max(kmax, lists.k[l]);
+  const __m512d qx = _mm512_cvtps_pd(_mm256_loadu_ps(px));
+  const __m512d qy = _mm512_cvtps_pd(_mm256_loadu_ps(py));
+  const __m512d qz = _mm512_cvtps_pd(_mm256_loadu_ps(pz));
+  const __m256i stride = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                                            _mm256_set1_epi32(static_cast<int32_t>(kListCap + 16)));
+  __m512d s0 = _mm512_setzero_pd(), s1 = s0, s2 = s0, q0 = s0, q1 = s0, q2 = s0, q3 = s0, q4 = s0, q5 = s0;
+  for (int32_t j = 0; j < kmax; ++j) {
+    const __m256i jv = _mm256_set1_epi32(j);
+    const __mmask8 act = _mm256_cmpgt_epi32_mask(k, jv);
+    const __m256i idx = _mm256_add_epi32(stride, jv);
+    const __m256 gx = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.x, 4);
+    const __m256 gy = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.y, 4);
+    const __m256 gz = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.z, 4);
+    const __m512d dx = _mm512_sub_pd(_mm512_cvtps_pd(gx), qx);
+    const __m512d dy = _mm512_sub_pd(_mm512_cvtps_pd(gy), qy);
+    const __m512d dz = _mm512_sub_pd(_mm512_cvtps_pd(gz), qz);
+    s0 = _mm512_mask_add_pd(s0, act, s0, dx);
+    s1 = _mm512_mask_add_pd(s1, act, s1, dy);
+    s2 = _mm512_mask_add_pd(s2, act, s2, dz);
+    q0 = _mm512_mask_add_pd(q0, act, q0, _mm512_mul_pd(dx, dx));
+    q1 = _mm512_mask_add_pd(q1, act, q1, _mm512_mul_pd(dx, dy));
+    q2 = _mm512_mask_add_pd(q2, act, q2, _mm512_mul_pd(dx, dz));
+    q3 = _mm512_mask_add_pd(q3, act, q3, _mm512_mul_pd(dy, dy));
+    q4 = _mm512_mask_add_pd(q4, act, q4, _mm512_mul_pd(dy, dz));
+    q5 = _mm512_mask_add_pd(q5, act, q5, _mm512_mul_pd(dz, dz));
+  }
+  _mm512_storeu_pd(lists.sums[0], s0);
+  _mm512_storeu_pd(lists.sums[1], s1);
+  _mm512_storeu_pd(lists.sums[2], s2);
+  _mm512_storeu_pd(lists.sums[3], q0);
+  _mm512_storeu_pd(lists.sums[4], q1);
+  _mm512_storeu_pd(lists.sums[5], q2);
+  _mm512_storeu_pd(lists.sums[6], q3);
+  _mm512_storeu_pd(lists.sums[7], q4);
+  _mm512_storeu_pd(lists.sums[8], q5);
+}
+
+#undef TONGS_AVX512
+#pragma GCC pop_options
+
+void EstimateNormalsGroupedAvx512(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
+                                  const Executor& exec, std::vector<uint8_t>& ok) {
+  const float r = cfg.radius_m;
+  const float r2 = r * r;
+  const float* x = cloud.x.data();
+  const float* y = cloud.y.data();
+  const float* z = cloud.z.data();
+  const std::vector<uint32_t>& order = index.sorted_index();
+  const std::size_t m = order.size();
+  const float extent_x = kGroupExtentXCells * index.cell_m(), extent_yz = index.cell_m();
+  auto store = [&](std::size_t i, bool good, const Vec3f& nrm, float curv) {
+    ok[i] = good;
+    cloud.nx[i] = nrm.x();
+    cloud.ny[i] = nrm.y();
+    cloud.nz[i] = nrm.z();
+    cloud.curvature[i] = curv;
+  };
+  exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
+    // Stack scratch: no allocation inside tasks.
+    NormalCandidates cand;
+    NeighbourLists lists;
+    for (std::size_t g = b; g < e;) {
+      const uint32_t i0 = order[g];
+      float lo[3] = {x[i0], y[i0], z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
+      std::size_t ge = g + 1;
+      for (; ge < e && ge - g < kMaxGroup; ++ge) {
+        const uint32_t i = order[ge];
+        const float p[3] = {x[i], y[i], z[i]};
+        float nlo[3], nhi[3];
+        for (int a = 0; a < 3; ++a) {
+          nlo[a] = std::min(lo[a], p[a]);
+          nhi[a] = std::max(hi[a], p[a]);
+        }
+        if (nhi[0] - nlo[0] > extent_x || nhi[1] - nlo[1] > extent_yz || nhi[2] - nlo[2] > extent_yz) break;
+        std::copy(nlo, nlo + 3, lo);
+        std::copy(nhi, nhi + 3, hi);
+      }
+      // Every point within r of a query lies in [lo - r, hi + r] (inflated against rounding).
+      const float reach = r * 1.001f + 1e-6f;
+      cand.n = 0;
+      bool overflow = false;
+      index.ForEachRunInBox(Vec3f(lo[0] - reach, lo[1] - reach, lo[2] - reach),
+                            Vec3f(hi[0] + reach, hi[1] + reach, hi[2] + reach),
+                            [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
+                              const std::size_t len = re - rb;
+                              if (overflow || cand.n + len > kMaxCand) {
+                                overflow = true;
+                                return;
+                              }
+                              std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
+                              std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
+                              std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
+                              cand.n += len;
+                            });
+      for (std::size_t j0 = g; j0 < ge; j0 += kLanes) {
+        const std::size_t lanes = std::min(kLanes, ge - j0);
+        alignas(32) float qx[kLanes] = {}, qy[kLanes] = {}, qz[kLanes] = {};
+        bool fallback[kLanes] = {};
+        for (std::size_t l = 0; l < kLanes; ++l) {
+          lists.k[l] = 0;
+          if (l >= lanes) continue;
+          const uint32_t i = order[j0 + l];
+          qx[l] = x[i]; qy[l] = y[i]; qz[l] = z[i];
+          if (overflow) {
+            fallback[l] = true;
+            continue;
+          }
+          const std::size_t cnt = FilterAvx512(cand, Vec3f(qx[l], qy[l], qz[l]), r2, lists, l);
+          if (cnt > kListCap) fallback[l] = true;
+          else lists.k[l] = static_cast<int32_t>(cnt);
+        }
+        SumLanesAvx512(lists, qx, qy, qz);
+        for (std::size_t l = 0; l < lanes; ++l) {
+          const uint32_t i = order[j0 + l];
+          Vec3f nrm;
+          float curv;
+          bool good;
+          if (fallback[l]) {
+            good = NormalPerPoint(cloud, index, r, cfg.min_neighbors, i, nrm, curv);
+          } else {
+            const double s[3] = {lists.sums[0][l], lists.sums[1][l], lists.sums[2][l]};
+            const double ss[6] = {lists.sums[3][l], lists.sums[4][l], lists.sums[5][l],
+                                  lists.sums[6][l], lists.sums[7][l], lists.sums[8][l]};
+            const std::size_t v = cloud.view_index[i];
+            const Vec3f& vp = v < cloud.viewpoints.size() ? cloud.viewpoints[v] : cloud.viewpoints[0];
+            good = NormalFromSums(Vec3f(qx[l], qy[l], qz[l]), vp, cfg.min_neighbors, s, ss, lists.k[l], nrm, curv);
+          }
+          store(i, good, nrm, curv);
+        }
+      }
+      g = ge;
+    }
+  });
+}
+#endif  // TONGS_GEOMETRY_X86
+
+}  // namespace
+
+std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index, const Executor& exec,
+                            std::vector<uint8_t>& ok) {
+#if TONGS_GEOMETRY_X86
+  const std::size_t n = cloud.size();
+  // The grouped kernel covers the indexed (finite) points; clouds with non-finite points take
+  // the per-point path, which handles them.
+  if (GeometryUseAvx512() && index.source_size() == n && index.size() == n && n > 0) {
+    ok.resize(n);
+    EstimateNormalsGroupedAvx512(cloud, cfg, index, exec, ok);
+    cloud.set_has_normals(true);
+    std::size_t bad = 0;
+    for (std::size_t i = 0; i < n; ++i) bad += !ok[i];
+    return bad;
+  }
+#endif
+  return EstimateNormalsPerPoint(cloud, cfg, index, exec, ok);
 }
 
 void EstimateNormalsReference(const Cloud& cloud, const NormalsConfig& cfg, Cloud& out) {

@@ -48,32 +48,29 @@ bool EstimateNormalAt(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors,
 std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& config, const SpatialIndex& index,
                             const Executor& exec, std::vector<uint8_t>& ok);
 
+/// The per-point formulation (one ForEachInRadius per point): the same results as
+/// EstimateNormals bit for bit, and its path on CPUs without AVX-512; kept for tests and
+/// same-binary benchmarks.
+std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& config, const SpatialIndex& index,
+                                    const Executor& exec, std::vector<uint8_t>& ok);
+
 /// Serial reference with brute-force neighbour search, into nx/ny/nz/curvature of `out`
 /// (resized to cloud.size()).
 void EstimateNormalsReference(const Cloud& cloud, const NormalsConfig& config, Cloud& out);
 
 // ---------------------------------------------------------------------------------------------
 
-template <class ForEachNeighbour>
-bool EstimateNormalAt(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors, ForEachNeighbour&& for_each,
-                      Vec3f& normal, float& curvature) {
-  // One pass of shifted sums: neighbours lie within radius_m of p, so the shifted second
-  // moments have no catastrophic cancellation in double.
-  double s[3] = {0, 0, 0}, ss[6] = {0, 0, 0, 0, 0, 0};
-  int k = 0;
-  const double px = p.x(), py = p.y(), pz = p.z();
-  for_each([&](float x, float y, float z) {
-    const double dx = x - px, dy = y - py, dz = z - pz;
-    s[0] += dx; s[1] += dy; s[2] += dz;
-    ss[0] += dx * dx; ss[1] += dx * dy; ss[2] += dx * dz;
-    ss[3] += dy * dy; ss[4] += dy * dz; ss[5] += dz * dz;
-    ++k;
-  });
+/// Normal + curvature from the shifted sums of a neighbourhood of p: s = sum(q - p), ss = the six
+/// second moments sum (dx dx, dx dy, dx dz, dy dy, dy dz, dz dz), k neighbours. Shared by every
+/// path, so that equal sums give equal bits.
+inline bool NormalFromSums(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors, const double s[3],
+                           const double ss[6], int k, Vec3f& normal, float& curvature) {
   if (k < min_neighbors || k == 0) {
     normal.setZero();
     curvature = 0.0f;
     return false;
   }
+  const double px = p.x(), py = p.y(), pz = p.z();
   const double inv = 1.0 / k;
   const double m[3] = {s[0] * inv, s[1] * inv, s[2] * inv};
   Eigen::Matrix3d C;
@@ -92,6 +89,24 @@ bool EstimateNormalAt(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors,
   if (n.dot(to_view) < 0.0) n = -n;
   normal = n.cast<float>();
   return true;
+}
+
+template <class ForEachNeighbour>
+bool EstimateNormalAt(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors, ForEachNeighbour&& for_each,
+                      Vec3f& normal, float& curvature) {
+  // One pass of shifted sums: neighbours lie within radius_m of p, so the shifted second
+  // moments have no catastrophic cancellation in double.
+  double s[3] = {0, 0, 0}, ss[6] = {0, 0, 0, 0, 0, 0};
+  int k = 0;
+  const double px = p.x(), py = p.y(), pz = p.z();
+  for_each([&](float x, float y, float z) {
+    const double dx = x - px, dy = y - py, dz = z - pz;
+    s[0] += dx; s[1] += dy; s[2] += dz;
+    ss[0] += dx * dx; ss[1] += dx * dy; ss[2] += dx * dz;
+    ss[3] += dy * dy; ss[4] += dy * dz; ss[5] += dz * dz;
+    ++k;
+  });
+  return NormalFromSums(p, viewpoint, min_neighbors, s, ss, k, normal, curvature);
 }
 
 }  // namespace tongs

@@ -331,6 +331,68 @@ TEST(Normals, MatchBruteForceReference) {
   }
 }
 
+// The grouped AVX-512 normals kernel against the per-point formulation: normals, curvature and
+// ok flags bit-identical on every real cloud (3 mm voxels, with the table: GPD mode's input),
+// serial and with 2 threads; with the portable path forced, EstimateNormals is the per-point one.
+TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig pc = TestConfig();
+    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, pc.workspace, serial, keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, serial, vw);
+    NormalsConfig cfg;
+    SpatialIndex index;
+    index.Build(c.view(), cfg.IndexCell());
+    Cloud ref = c;
+    std::vector<uint8_t> ref_ok;
+    const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, serial, ref_ok);
+    for (bool portable : {false, true}) {
+      ForcePortableGeometryForTest(portable);
+      for (const Executor* ex : {&serial, &tbb}) {
+        Cloud fast = c;
+        std::vector<uint8_t> ok;
+        EXPECT_EQ(EstimateNormals(fast, cfg, index, *ex, ok), ref_bad);
+        EXPECT_EQ(ok, ref_ok);
+        ExpectSameColumns(fast, ref, true);
+      }
+    }
+    ForcePortableGeometryForTest(false);
+  }
+}
+
+// Dense neighbourhoods: more than the kernel's per-query list holds (768) and gathers that
+// overflow; isolated points with too few neighbours. Still bit-identical to the per-point path.
+TEST(Normals, GroupedKernelDenseAndSparse) {
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.001f * static_cast<float>((i * j) % 5)));
+  for (int k = 0; k < 4000; ++k)  // a 1 cm blob of 4000 points
+    c.PushBack(Vec3f(0.3f + 0.01f * RandomUniform(11, k, 0), 0.01f * RandomUniform(11, k, 1),
+                     0.01f * RandomUniform(11, k, 2)));
+  for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(-0.5f - 0.1f * k, 0.2f, 0.1f));
+  c.viewpoints = {Vec3f(0.1f, 0.1f, 1.0f)};
+  NormalsConfig cfg;
+  SpatialIndex index;
+  index.Build(c.view(), cfg.IndexCell());
+  Cloud ref = c;
+  std::vector<uint8_t> ref_ok;
+  const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, SerialExecutor(), ref_ok);
+  EXPECT_EQ(ref_bad, 5u);
+  for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+    Cloud fast = c;
+    std::vector<uint8_t> ok;
+    EXPECT_EQ(EstimateNormals(fast, cfg, index, ex, ok), ref_bad);
+    EXPECT_EQ(ok, ref_ok);
+    ExpectSameColumns(fast, ref, true);
+  }
+}
+
 TEST(Normals, AnalyticSurfaces) {
   // A plane seen from above and a sphere seen from outside.
   Cloud c;
