@@ -151,7 +151,29 @@ TONGS_AVX512 std::size_t FilterAvx512(const NormalCandidates& c, const Vec3f& q,
   return cnt;
 }
 
+// 8 x 8 transpose: out[t][l] = in[l][t].
+TONGS_AVX512 inline void Transpose8(const __m256 in[8], __m256 out[8]) {
+  const __m256 t0 = _mm256_unpacklo_ps(in[0], in[1]), t1 = _mm256_unpackhi_ps(in[0], in[1]);
+  const __m256 t2 = _mm256_unpacklo_ps(in[2], in[3]), t3 = _mm256_unpackhi_ps(in[2], in[3]);
+  const __m256 t4 = _mm256_unpacklo_ps(in[4], in[5]), t5 = _mm256_unpackhi_ps(in[4], in[5]);
+  const __m256 t6 = _mm256_unpacklo_ps(in[6], in[7]), t7 = _mm256_unpackhi_ps(in[6], in[7]);
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE);
+  const __m256 u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE);
+  const __m256 u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE);
+  const __m256 u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
+  out[0] = _mm256_permute2f128_ps(u0, u4, 0x20);
+  out[1] = _mm256_permute2f128_ps(u1, u5, 0x20);
+  out[2] = _mm256_permute2f128_ps(u2, u6, 0x20);
+  out[3] = _mm256_permute2f128_ps(u3, u7, 0x20);
+  out[4] = _mm256_permute2f128_ps(u0, u4, 0x31);
+  out[5] = _mm256_permute2f128_ps(u1, u5, 0x31);
+  out[6] = _mm256_permute2f128_ps(u2, u6, 0x31);
+  out[7] = _mm256_permute2f128_ps(u3, u7, 0x31);
+}
+
 // Lock-step shifted sums of the lanes' lists (EstimateNormalAt's loop, one query per lane).
+// Neighbours j..j+7 of every lane are loaded as rows and transposed, so that step j + t has
+// neighbour j + t of each lane in one vector; lanes whose list ended are masked out.
 TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
   const __m256i k = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(lists.k));
   int32_t kmax = 0;
@@ -159,28 +181,32 @@ TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const f
   const __m512d qx = _mm512_cvtps_pd(_mm256_loadu_ps(px));
   const __m512d qy = _mm512_cvtps_pd(_mm256_loadu_ps(py));
   const __m512d qz = _mm512_cvtps_pd(_mm256_loadu_ps(pz));
-  const __m256i stride = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-                                            _mm256_set1_epi32(static_cast<int32_t>(kListCap + 16)));
+  constexpr std::size_t kStride = kListCap + 16;
   __m512d s0 = _mm512_setzero_pd(), s1 = s0, s2 = s0, q0 = s0, q1 = s0, q2 = s0, q3 = s0, q4 = s0, q5 = s0;
-  for (int32_t j = 0; j < kmax; ++j) {
-    const __m256i jv = _mm256_set1_epi32(j);
-    const __mmask8 act = _mm256_cmpgt_epi32_mask(k, jv);
-    const __m256i idx = _mm256_add_epi32(stride, jv);
-    const __m256 gx = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.x, 4);
-    const __m256 gy = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.y, 4);
-    const __m256 gz = _mm256_mmask_i32gather_ps(_mm256_setzero_ps(), act, idx, lists.z, 4);
-    const __m512d dx = _mm512_sub_pd(_mm512_cvtps_pd(gx), qx);
-    const __m512d dy = _mm512_sub_pd(_mm512_cvtps_pd(gy), qy);
-    const __m512d dz = _mm512_sub_pd(_mm512_cvtps_pd(gz), qz);
-    s0 = _mm512_mask_add_pd(s0, act, s0, dx);
-    s1 = _mm512_mask_add_pd(s1, act, s1, dy);
-    s2 = _mm512_mask_add_pd(s2, act, s2, dz);
-    q0 = _mm512_mask_add_pd(q0, act, q0, _mm512_mul_pd(dx, dx));
-    q1 = _mm512_mask_add_pd(q1, act, q1, _mm512_mul_pd(dx, dy));
-    q2 = _mm512_mask_add_pd(q2, act, q2, _mm512_mul_pd(dx, dz));
-    q3 = _mm512_mask_add_pd(q3, act, q3, _mm512_mul_pd(dy, dy));
-    q4 = _mm512_mask_add_pd(q4, act, q4, _mm512_mul_pd(dy, dz));
-    q5 = _mm512_mask_add_pd(q5, act, q5, _mm512_mul_pd(dz, dz));
+  for (int32_t j = 0; j < kmax; j += 8) {
+    __m256 rows[8], cx[8], cy[8], cz[8];
+    const std::size_t o = static_cast<std::size_t>(j);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kStride + o);
+    Transpose8(rows, cx);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kStride + o);
+    Transpose8(rows, cy);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
+    Transpose8(rows, cz);
+    for (int t = 0; t < 8; ++t) {
+      const __mmask8 act = _mm256_cmpgt_epi32_mask(k, _mm256_set1_epi32(j + t));
+      const __m512d dx = _mm512_sub_pd(_mm512_cvtps_pd(cx[t]), qx);
+      const __m512d dy = _mm512_sub_pd(_mm512_cvtps_pd(cy[t]), qy);
+      const __m512d dz = _mm512_sub_pd(_mm512_cvtps_pd(cz[t]), qz);
+      s0 = _mm512_mask_add_pd(s0, act, s0, dx);
+      s1 = _mm512_mask_add_pd(s1, act, s1, dy);
+      s2 = _mm512_mask_add_pd(s2, act, s2, dz);
+      q0 = _mm512_mask_add_pd(q0, act, q0, _mm512_mul_pd(dx, dx));
+      q1 = _mm512_mask_add_pd(q1, act, q1, _mm512_mul_pd(dx, dy));
+      q2 = _mm512_mask_add_pd(q2, act, q2, _mm512_mul_pd(dx, dz));
+      q3 = _mm512_mask_add_pd(q3, act, q3, _mm512_mul_pd(dy, dy));
+      q4 = _mm512_mask_add_pd(q4, act, q4, _mm512_mul_pd(dy, dz));
+      q5 = _mm512_mask_add_pd(q5, act, q5, _mm512_mul_pd(dz, dz));
+    }
   }
   _mm512_storeu_pd(lists.sums[0], s0);
   _mm512_storeu_pd(lists.sums[1], s1);
@@ -217,6 +243,9 @@ void EstimateNormalsGroupedAvx512(Cloud& cloud, const NormalsConfig& cfg, const 
     // Stack scratch: no allocation inside tasks.
     NormalCandidates cand;
     NeighbourLists lists;
+    // Rows are read up to the longest list of a batch: keep the tails finite (old coordinates
+    // or zeros), masked out anyway.
+    std::memset(static_cast<void*>(&lists), 0, sizeof(lists));
     for (std::size_t g = b; g < e;) {
       const uint32_t i0 = order[g];
       float lo[3] = {x[i0], y[i0], z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
