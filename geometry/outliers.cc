@@ -5,9 +5,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#ifdef TONGS_SOR_STATS
-#include <atomic>
-#endif
 
 #include "geometry/error.h"
 #include "geometry/simd.h"
@@ -24,9 +21,6 @@
 #endif
 
 namespace tongs {
-#ifdef TONGS_SOR_STATS
-std::atomic<long> g_sor_stats[8];
-#endif
 
 void OutlierConfig::Validate(std::string_view p) const {
   TONGS_CHECK(mean_k >= 1 && mean_k <= 1024, p, "mean_k must be in [1, 1024], got ", mean_k);
@@ -139,31 +133,35 @@ float MeanPerPoint(const SpatialIndex& index, const Vec3f& q, int k, std::size_t
 // Grouped kernel.
 //
 // Points are visited in the index's sorted order (by (y, z) row, then x cell), cut greedily
-// into groups of at most kMaxGroup consecutive points whose bounding box edge stays within
-// kGroupExtentCells index cells. One gather per group copies every indexed point that may lie
-// within half_diagonal + R of the group's box centre (SpatialIndex::ForEachRun, a superset) into
-// contiguous columns. For each query q of the group, every point within R of q is among these
-// candidates, so if at least kk candidates have d2 <= R^2, the kk smallest candidate distances
-// are exactly the kk nearest distances of the whole cloud (any point outside has d2 > R^2). The
-// mean is order-independent (MeanOfSqrt's fixed-point sum), and ties at the k-th distance give
-// equal values, so any exact selection of the kk smallest values reproduces the reference bit
-// for bit. A query with fewer than kk candidates within R (sparse surroundings, or a gather that
-// overflowed) takes the per-point path. R follows the data: 1.2 x the largest k-th distance of
-// the previous group (cost: the candidates grow with R^2; a failure costs a per-point query).
+// into groups of at most kMaxGroup consecutive points whose bounding box spans at most one index
+// cell in y and z and kGroupExtentXCells cells in x. One gather per group
+// (SpatialIndex::ForEachRunInBox, a superset) copies every indexed point of the box
+// [lo - R, hi + R] into contiguous columns. For each query q of the group, every point within R
+// of q is among these candidates, so if at least kk candidates have d2 <= R^2, the kk smallest
+// candidate distances are exactly the kk nearest distances of the whole cloud (any point outside
+// has d2 > R^2). The mean is order-independent (MeanOfSqrt's fixed-point sum), and ties at the
+// k-th distance give equal values, so any exact selection of the kk smallest values reproduces
+// the reference bit for bit. A query with fewer than kk candidates within R (sparser
+// surroundings than the previous group's) gathers its own ball of 1.6 R, and if that fails too
+// (isolated points, overflow) takes the per-point path. R follows the data: 1.2 x the largest
+// k-th distance of the previous group, capped at kMaxRadiusCells cells (the candidates grow
+// with R^2; a failure costs one more gather or a best-first Knn).
 //
 // Selection: the portable kernel compacts the d2 <= R^2 values and runs nth_element; the AVX-512
 // kernel computes 16 distances per instruction, compacts them with vcompressps and finds the
-// k-th smallest by bisection on the IEEE bit pattern (monotonic for d2 >= 0) with compare +
-// popcount over the ~80 compacted values, stopping as soon as a threshold holds exactly kk
+// k-th smallest over the ~80-90 compacted values with compare + popcount counts: four
+// interpolation steps (on a surface the count within r grows like d2), then bisection on the
+// IEEE bit pattern (monotonic for d2 >= 0), stopping as soon as a threshold holds exactly kk
 // values; the sum of the kk smallest is then sum(v < t) + (kk - count(v < t)) * F(t).
+//
+// Measured (2026-12-13, milk_cartoon voxelized, 90883 points, 1 thread, CPU): per-point path
+// 158 ms, grouped over one-cell sphere gathers 46 ms, box gathers over 3 x-cells 28 ms, plus
+// interpolation and the own-ball retry ~26 ms; x extents 1 / 2 / 3 cells and growth 1.1 / 1.2
+// were compared, 3 and 1.2 are best (growth 1.1 doubles the failures).
 constexpr std::size_t kMaxGroup = 64;
-#ifndef TONGS_SOR_EXT
-#define TONGS_SOR_EXT 3.0f
-#define TONGS_SOR_GROW 1.2f
-#endif
-constexpr float kGroupExtentXCells = TONGS_SOR_EXT;  // group box edge along x (the sorted axis) [index cells]
+constexpr float kGroupExtentXCells = 3.0f;  // group box edge along x (the sorted axis) [index cells]
 constexpr std::size_t kMaxCand = 2048;
-constexpr float kRadiusGrowth = TONGS_SOR_GROW;
+constexpr float kRadiusGrowth = 1.2f;
 constexpr float kMaxRadiusCells = 3.0f;  // R cap [index cells]: beyond it the per-point path is cheaper
 
 struct alignas(64) CandidateBlock {
@@ -224,9 +222,6 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
     _mm512_storeu_ps(s.v + m, _mm512_maskz_compress_ps(in, d2));
     m += static_cast<std::size_t>(__builtin_popcount(in));
   }
-#ifdef TONGS_SOR_STATS
-  g_sor_stats[5] += m;
-#endif
   if (m < kk) return false;
   _mm512_storeu_ps(s.v + m, _mm512_set1_ps(std::numeric_limits<float>::infinity()));  // pad: above any t
   const std::size_t nv = (m + 15) / 16;
@@ -255,9 +250,6 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
       mid = lo + (hi - lo) / 2;
     }
     const std::size_t cnt = count_le(mid);
-#ifdef TONGS_SOR_STATS
-    g_sor_stats[6] += 1;
-#endif
     if (cnt == kk) {  // exactly the kk smallest are <= mid
       lo = hi = mid;
       break;
@@ -399,10 +391,6 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
         const Vec3f q(c.x[i], c.y[i], c.z[i]);
         float mean = 0.0f, kth = 0.0f;
         const bool selected = !overflow && select(cand, q, kk, t_max, sel, mean, kth);
-#ifdef TONGS_SOR_STATS
-        g_sor_stats[0] += 1; g_sor_stats[1] += !selected; g_sor_stats[2] += cand.n; g_sor_stats[3] += overflow;
-        g_sor_stats[4] += (j == g);
-#endif
         if (!selected) {
           // Fewer than kk within R (sparser surroundings than the previous group's): one own
           // gather of the ball of 1.6 R around q usually holds them; else the per-point path.

@@ -461,6 +461,63 @@ TEST(Preprocess, BitIdenticalSerialAndTwoThreads) {
   }
 }
 
+// The whole pipeline against a composition of the reference paths: voxel grid by std::map,
+// SOR through the per-point kNN path (held to the brute force above), RANSAC's serial
+// reference, plane removal, normals through the per-point path (the order the fast kernel
+// reproduces). Every real cloud, both modes, serial and 2 threads: kept points, their order,
+// normals and curvature bit-identical.
+Cloud PreprocessByReferencePaths(const Cloud& in, const PreprocessConfig& cfg) {
+  Cloud c = in;
+  std::vector<uint8_t> keep;
+  CropToWorkspace(c, cfg.workspace, SerialExecutor(), keep);
+  c = VoxelDownsampleReference(c, cfg.voxel.leaf_m);
+  if (cfg.outliers.enabled && c.size() >= 2) {
+    OutlierWorkspace ow;
+    MeanNeighbourDistancesPerPoint(c.view(), cfg.outliers, SerialExecutor(), ow);
+    double sum = 0, sq = 0;
+    for (float m : ow.mean_dist) {
+      sum += m;
+      sq += static_cast<double>(m) * m;
+    }
+    const double n = static_cast<double>(c.size());
+    const double thr = sum / n + cfg.outliers.stddev_mul * std::sqrt(std::max((sq - sum * sum / n) / (n - 1), 0.0));
+    keep.assign(c.size(), 0);
+    for (std::size_t i = 0; i < c.size(); ++i) keep[i] = static_cast<double>(ow.mean_dist[i]) <= thr;
+    c.Compact(keep);
+  }
+  if (cfg.plane.enabled) {
+    const PlaneFit fit = FitPlaneRansacReference(c.view(), c.viewpoints[0], cfg.plane, cfg.seed);
+    if (cfg.plane.remove && fit.found && MarkPlanePoints(c.view(), fit, cfg.plane, SerialExecutor(), keep) > 0)
+      c.Compact(keep);
+  }
+  SpatialIndex index;
+  index.Build(c.view(), cfg.normals.IndexCell());
+  if (EstimateNormalsPerPoint(c, cfg.normals, index, SerialExecutor(), keep) > 0) c.Compact(keep);
+  return c;
+}
+
+TEST(Preprocess, EveryRealCloudMatchesTheReferencePaths) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    const Cloud in = ReadCloud(Cloud_(name));
+    for (PreprocessMode mode : {PreprocessMode::kImproved, PreprocessMode::kGpd}) {
+      PreprocessConfig cfg = PreprocessConfigFor(mode);
+      cfg.workspace = TestConfig().workspace;
+      cfg.seed = 42;
+      if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;
+      const Cloud ref = PreprocessByReferencePaths(in, cfg);
+      for (const Executor* ex : {&serial, &tbb}) {
+        Cloud c = in;
+        PreprocessWorkspace ws;
+        Preprocess(c, cfg, *ex, ws);
+        ExpectSameColumns(c, ref, true);
+      }
+    }
+  }
+}
+
 TEST(Preprocess, SteadyStateReusesStorage) {
   const Cloud in = ReadCloud(Cloud_("table_mug.pcd"));
   PreprocessConfig cfg = TestConfig();

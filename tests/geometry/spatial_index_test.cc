@@ -57,6 +57,49 @@ TEST(SpatialIndex, RadiusMatchesBruteForceSynthetic) {
   }
 }
 
+// ForEachRunInBox: the runs hold every point inside the box (a superset is allowed), each point
+// at most once, runs in ascending stored position (the order the normals kernel relies on).
+TEST(SpatialIndex, BoxRunsCoverTheBoxInStoredOrder) {
+  const Cloud c = SyntheticCloud(20000, 13);
+  for (float cell : {0.003f, 0.015f, 0.05f}) {
+    SpatialIndex index;
+    index.Build(c.view(), cell);
+    const std::vector<uint32_t>& order = index.sorted_index();
+    for (int s = 0; s < 200; ++s) {
+      const std::size_t qi = RandomBelow(static_cast<uint32_t>(c.size()), 17, s);
+      Vec3f q = c.point(qi);
+      if (!q.allFinite()) q = Vec3f(0.01f, 0.0f, 0.0f);
+      const float h = 0.002f + 0.08f * RandomUniform(19, s, 0);
+      const Vec3f lo = q - Vec3f(h, 0.5f * h, 2.0f * h), hi = q + Vec3f(0.3f * h, h, h);
+      std::vector<uint8_t> seen(c.size(), 0);
+      std::size_t last_end = 0;
+      bool first = true;
+      index.ForEachRunInBox(lo, hi, [&](const float* px, const float*, const float*, std::size_t b, std::size_t e) {
+        ASSERT_LT(b, e);
+        if (!first) {
+          ASSERT_LE(last_end, b);
+        }
+        first = false;
+        last_end = e;
+        for (std::size_t j = b; j < e; ++j) {
+          ASSERT_EQ(px[j], c.x[order[j]]);
+          ++seen[order[j]];
+        }
+      });
+      for (std::size_t i = 0; i < c.size(); ++i) {
+        ASSERT_LE(seen[i], 1);
+        const Vec3f p = c.point(i);
+        if (!p.allFinite()) continue;
+        const bool inside = p.x() >= lo.x() && p.x() <= hi.x() && p.y() >= lo.y() && p.y() <= hi.y() &&
+                            p.z() >= lo.z() && p.z() <= hi.z();
+        if (inside) {
+          ASSERT_EQ(seen[i], 1) << "cell " << cell << " point " << i;
+        }
+      }
+    }
+  }
+}
+
 TEST(SpatialIndex, SortedByDistanceAndDistances) {
   const Cloud c = SyntheticCloud(5000, 3);
   SpatialIndex index;
