@@ -1,6 +1,7 @@
 #include "geometry/voxel.h"
 
 #include <algorithm>
+#include <bit>
 #include <limits>
 #include <map>
 #include <tuple>
@@ -58,47 +59,99 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
   const Extent e = ComputeExtent(c, leaf_m);
   ws.key.resize(n);
   ws.key_tmp.resize(n);
-  ws.order.resize(n);
-  ws.order_tmp.resize(n);
-  // Keys per point (parallel, slot i).
-  exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t end) {
-    for (std::size_t i = b; i < end; ++i) {
-      const uint64_t ix = static_cast<uint64_t>(VoxelCoord(c.x[i], e.min[0], leaf_m));
-      const uint64_t iy = static_cast<uint64_t>(VoxelCoord(c.y[i], e.min[1], leaf_m));
-      const uint64_t iz = static_cast<uint64_t>(VoxelCoord(c.z[i], e.min[2], leaf_m));
-      ws.key[i] = ix + static_cast<uint64_t>(e.dims[0]) * (iy + static_cast<uint64_t>(e.dims[1]) * iz);
-      ws.order[i] = static_cast<uint32_t>(i);
+  // Sorted (key, index) pairs end up in `sorted`: key_at(j), index_at(j).
+  const uint64_t* sorted = nullptr;
+  const uint32_t* sorted_order = nullptr;
+  const uint64_t voxels = static_cast<uint64_t>(e.dims[0]) * static_cast<uint64_t>(e.dims[1]) *
+                          static_cast<uint64_t>(e.dims[2]);
+  const bool packed = voxels <= (uint64_t{1} << 32) && n <= std::numeric_limits<uint32_t>::max();
+  if (packed) {
+    // Keys below 2^32 (a 3 m x 3 m x 1.5 m box at 3 mm needs 29 bits): one 64-bit word per point,
+    // key << 32 | index, radix-sorted on the key bits only. Same order as the general path (LSD
+    // radix is stable and the words start in index order), a third of its memory traffic: one
+    // array of 8 bytes instead of 8 + 4, and 2 passes of up to 13 bits for keys of up to 26 bits
+    // (3 passes of 10-11 beyond). Measured on milk_cartoon (210753 points, 26-bit keys): see
+    // bench/RESULTS_geometry.md.
+    exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t end) {
+      for (std::size_t i = b; i < end; ++i) {
+        const uint64_t ix = static_cast<uint64_t>(VoxelCoord(c.x[i], e.min[0], leaf_m));
+        const uint64_t iy = static_cast<uint64_t>(VoxelCoord(c.y[i], e.min[1], leaf_m));
+        const uint64_t iz = static_cast<uint64_t>(VoxelCoord(c.z[i], e.min[2], leaf_m));
+        const uint64_t key = ix + static_cast<uint64_t>(e.dims[0]) * (iy + static_cast<uint64_t>(e.dims[1]) * iz);
+        ws.key[i] = key << 32 | static_cast<uint64_t>(i);
+      }
+    });
+    const int bits = std::bit_width(voxels - 1);
+    const int passes = (bits + 12) / 13;
+    const int digit = passes > 0 ? (bits + passes - 1) / passes : 0;
+    const std::size_t buckets = std::size_t{1} << digit;
+    ws.hist.resize(buckets);
+    uint64_t* src = ws.key.data();
+    uint64_t* dst = ws.key_tmp.data();
+    for (int p = 0; p < passes; ++p) {
+      const int shift = 32 + p * digit;
+      const uint64_t mask = buckets - 1;
+      std::fill(ws.hist.begin(), ws.hist.end(), 0u);
+      for (std::size_t i = 0; i < n; ++i) ++ws.hist[(src[i] >> shift) & mask];
+      uint32_t sum = 0;
+      for (std::size_t bk = 0; bk < buckets; ++bk) {
+        const uint32_t h = ws.hist[bk];
+        ws.hist[bk] = sum;
+        sum += h;
+      }
+      for (std::size_t i = 0; i < n; ++i) dst[ws.hist[(src[i] >> shift) & mask]++] = src[i];
+      std::swap(src, dst);
     }
-  });
-  // Stable LSD radix sort of (key, index) by key, 11-bit digits, only as many passes as the
-  // largest key needs (a 1 m cube at 3 mm: 26 bits, 3 passes). Stability keeps each voxel's
-  // points in index order, so centroid sums have a fixed order.
-  uint64_t max_key = 0;
-  for (std::size_t i = 0; i < n; ++i) max_key = std::max(max_key, ws.key[i]);
-  constexpr int kBits = 11;
-  constexpr std::size_t kBuckets = std::size_t{1} << kBits;
-  ws.hist.resize(kBuckets);
-  for (int shift = 0; shift < 64 && (shift == 0 || (max_key >> shift) != 0); shift += kBits) {
-    std::fill(ws.hist.begin(), ws.hist.end(), 0u);
-    for (std::size_t i = 0; i < n; ++i) ++ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)];
-    uint32_t sum = 0;
-    for (std::size_t b = 0; b < kBuckets; ++b) {
-      const uint32_t h = ws.hist[b];
-      ws.hist[b] = sum;
-      sum += h;
+    sorted = src;
+  } else {
+    ws.order.resize(n);
+    ws.order_tmp.resize(n);
+    // Keys per point (parallel, slot i).
+    exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t end) {
+      for (std::size_t i = b; i < end; ++i) {
+        const uint64_t ix = static_cast<uint64_t>(VoxelCoord(c.x[i], e.min[0], leaf_m));
+        const uint64_t iy = static_cast<uint64_t>(VoxelCoord(c.y[i], e.min[1], leaf_m));
+        const uint64_t iz = static_cast<uint64_t>(VoxelCoord(c.z[i], e.min[2], leaf_m));
+        ws.key[i] = ix + static_cast<uint64_t>(e.dims[0]) * (iy + static_cast<uint64_t>(e.dims[1]) * iz);
+        ws.order[i] = static_cast<uint32_t>(i);
+      }
+    });
+    // Stable LSD radix sort of (key, index) by key, 11-bit digits, only as many passes as the
+    // largest key needs. Stability keeps each voxel's points in index order, so centroid sums
+    // have a fixed order.
+    uint64_t max_key = 0;
+    for (std::size_t i = 0; i < n; ++i) max_key = std::max(max_key, ws.key[i]);
+    constexpr int kBits = 11;
+    constexpr std::size_t kBuckets = std::size_t{1} << kBits;
+    ws.hist.resize(kBuckets);
+    for (int shift = 0; shift < 64 && (shift == 0 || (max_key >> shift) != 0); shift += kBits) {
+      std::fill(ws.hist.begin(), ws.hist.end(), 0u);
+      for (std::size_t i = 0; i < n; ++i) ++ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)];
+      uint32_t sum = 0;
+      for (std::size_t bk = 0; bk < kBuckets; ++bk) {
+        const uint32_t h = ws.hist[bk];
+        ws.hist[bk] = sum;
+        sum += h;
+      }
+      for (std::size_t i = 0; i < n; ++i) {
+        const uint32_t dst = ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)]++;
+        ws.key_tmp[dst] = ws.key[i];
+        ws.order_tmp[dst] = ws.order[i];
+      }
+      ws.key.swap(ws.key_tmp);
+      ws.order.swap(ws.order_tmp);
     }
-    for (std::size_t i = 0; i < n; ++i) {
-      const uint32_t dst = ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)]++;
-      ws.key_tmp[dst] = ws.key[i];
-      ws.order_tmp[dst] = ws.order[i];
-    }
-    ws.key.swap(ws.key_tmp);
-    ws.order.swap(ws.order_tmp);
+    sorted = ws.key.data();
+    sorted_order = ws.order.data();
   }
+  auto key_at = [&](std::size_t j) { return packed ? sorted[j] >> 32 : sorted[j]; };
+  auto index_at = [&](std::size_t j) {
+    return packed ? static_cast<uint32_t>(sorted[j]) : sorted_order[j];
+  };
   // Voxel boundaries in sorted order.
   ws.voxel_start.clear();
   for (std::size_t j = 0; j < n; ++j)
-    if (j == 0 || ws.key[j] != ws.key[j - 1]) ws.voxel_start.push_back(static_cast<uint32_t>(j));
+    if (j == 0 || key_at(j) != key_at(j - 1)) ws.voxel_start.push_back(static_cast<uint32_t>(j));
   const std::size_t m = ws.voxel_start.size();
   ws.voxel_start.push_back(static_cast<uint32_t>(n));
   ws.ox.resize(m); ws.oy.resize(m); ws.oz.resize(m); ws.oview.resize(m);
@@ -108,14 +161,14 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
       double sx = 0, sy = 0, sz = 0;
       const uint32_t s = ws.voxel_start[v], t = ws.voxel_start[v + 1];
       for (uint32_t j = s; j < t; ++j) {
-        const uint32_t i = ws.order[j];
+        const uint32_t i = index_at(j);
         sx += c.x[i]; sy += c.y[i]; sz += c.z[i];
       }
       const double inv = 1.0 / (t - s);
       ws.ox[v] = static_cast<float>(sx * inv);
       ws.oy[v] = static_cast<float>(sy * inv);
       ws.oz[v] = static_cast<float>(sz * inv);
-      ws.oview[v] = c.view_index[ws.order[s]];
+      ws.oview[v] = c.view_index[index_at(s)];
     }
   });
   c.Resize(m);

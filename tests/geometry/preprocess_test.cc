@@ -67,6 +67,29 @@ TEST(Voxel, MatchesReferenceOnRealClouds) {
   }
 }
 
+// Both sort paths of VoxelDownsample: keys below 2^32 (packed key | index words) and wider
+// ones (a 6 m cube at 3 mm needs 2000^3 > 2^32 voxels), each against the std::map reference.
+TEST(Voxel, PackedAndWideKeysMatchReference) {
+  for (float extent_m : {0.4f, 6.0f}) {
+    SCOPED_TRACE(extent_m);
+    Cloud c;
+    for (int i = 0; i < 30000; ++i) {
+      const float u = RandomUniform(21, i, 0), v = RandomUniform(21, i, 1), w = RandomUniform(21, i, 2);
+      // Half spread over the cube, half in a 5 cm cluster (several points per voxel).
+      const float s = i % 2 ? extent_m : 0.05f;
+      c.PushBack(Vec3f(s * u, s * v, s * w), static_cast<uint16_t>(i % 3));
+    }
+    c.viewpoints = {Vec3f::Zero(), Vec3f(1, 0, 0), Vec3f(0, 1, 0)};
+    const Cloud ref = VoxelDownsampleReference(c, 0.003f);
+    for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+      Cloud fast = c;
+      VoxelWorkspace ws;
+      EXPECT_EQ(VoxelDownsample(fast, 0.003f, ex, ws), ref.size());
+      ExpectSameColumns(fast, ref, false);
+    }
+  }
+}
+
 TEST(Voxel, KrylonOccupiedCellsMatchGpdDistinctCells) {
   // GPD SPEC (b): krylon.pcd, 3 mm: 2373 occupied cells (GPD outputs 3366 points because of its
   // set comparator, NOTE 2; a correct grid outputs each cell once).
