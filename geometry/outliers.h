@@ -19,7 +19,10 @@ struct OutlierConfig {
   bool enabled = true;       ///< run the filter
   int mean_k = 50;           ///< neighbours per point [] (PCL tutorial value)
   double stddev_mul = 1.0;   ///< threshold in standard deviations [] (PCL tutorial value)
-  float index_cell_m = 0.01f;  ///< grid cell of the kNN index [m]; speed only, not results
+  /// Grid cell of the kNN index [m]; speed only, not results. 15 mm: the grouped kernel's gathers
+  /// (a row of 1 x 1 x 3 cells plus R around it) measured 5-10 % faster than at 10 mm, which
+  /// suited the per-point path (bench/RESULTS_geometry.md).
+  float index_cell_m = 0.015f;
   template <class V>
   void VisitFields(V& v) {
     v("enabled", enabled);
