@@ -50,6 +50,21 @@ Extent ComputeExtent(const Cloud& c, float leaf_m) {
   return e;
 }
 
+// Packed words key << 32 | index of points [b, e) (keys below 2^32, so every coordinate and the
+// linear key fit 32 bits; each coordinate is VoxelCoord's floor((v - min) / leaf), exact in any
+// width). Cloned per ISA: with AVX2 / AVX-512 the floor and the division run 8 / 16 wide.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void PackedKeys(
+    const float* __restrict x, const float* __restrict y, const float* __restrict z, std::size_t b, std::size_t e,
+    float min_x, float min_y, float min_z, uint32_t dim_x, uint32_t dim_y, float leaf_m, uint64_t* __restrict out) {
+  for (std::size_t i = b; i < e; ++i) {
+    const uint32_t ix = static_cast<uint32_t>(static_cast<int32_t>(std::floor((x[i] - min_x) / leaf_m)));
+    const uint32_t iy = static_cast<uint32_t>(static_cast<int32_t>(std::floor((y[i] - min_y) / leaf_m)));
+    const uint32_t iz = static_cast<uint32_t>(static_cast<int32_t>(std::floor((z[i] - min_z) / leaf_m)));
+    const uint32_t key = ix + dim_x * (iy + dim_y * iz);
+    out[i] = static_cast<uint64_t>(key) << 32 | static_cast<uint64_t>(i);
+  }
+}
+
 }  // namespace
 
 std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelWorkspace& ws) {
@@ -73,13 +88,8 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
     // (3 passes of 10-11 beyond). Measured on milk_cartoon (210753 points, 26-bit keys): see
     // bench/RESULTS_geometry.md.
     exec.ForEach(n, kGrain, [&](std::size_t b, std::size_t end) {
-      for (std::size_t i = b; i < end; ++i) {
-        const uint64_t ix = static_cast<uint64_t>(VoxelCoord(c.x[i], e.min[0], leaf_m));
-        const uint64_t iy = static_cast<uint64_t>(VoxelCoord(c.y[i], e.min[1], leaf_m));
-        const uint64_t iz = static_cast<uint64_t>(VoxelCoord(c.z[i], e.min[2], leaf_m));
-        const uint64_t key = ix + static_cast<uint64_t>(e.dims[0]) * (iy + static_cast<uint64_t>(e.dims[1]) * iz);
-        ws.key[i] = key << 32 | static_cast<uint64_t>(i);
-      }
+      PackedKeys(c.x.data(), c.y.data(), c.z.data(), b, end, e.min[0], e.min[1], e.min[2],
+                 static_cast<uint32_t>(e.dims[0]), static_cast<uint32_t>(e.dims[1]), leaf_m, ws.key.data());
     });
     const int bits = std::bit_width(voxels - 1);
     const int passes = (bits + 12) / 13;
@@ -150,8 +160,17 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
   };
   // Voxel boundaries in sorted order.
   ws.voxel_start.clear();
-  for (std::size_t j = 0; j < n; ++j)
-    if (j == 0 || key_at(j) != key_at(j - 1)) ws.voxel_start.push_back(static_cast<uint32_t>(j));
+  if (packed) {
+    uint64_t prev = ~uint64_t{0};
+    for (std::size_t j = 0; j < n; ++j) {
+      const uint64_t key = sorted[j] >> 32;
+      if (key != prev) ws.voxel_start.push_back(static_cast<uint32_t>(j));
+      prev = key;
+    }
+  } else {
+    for (std::size_t j = 0; j < n; ++j)
+      if (j == 0 || key_at(j) != key_at(j - 1)) ws.voxel_start.push_back(static_cast<uint32_t>(j));
+  }
   const std::size_t m = ws.voxel_start.size();
   ws.voxel_start.push_back(static_cast<uint32_t>(n));
   ws.ox.resize(m); ws.oy.resize(m); ws.oz.resize(m); ws.oview.resize(m);
