@@ -18,7 +18,7 @@ void VoxelWorkspace::Reserve(std::size_t n) {
   key.reserve(n); key_tmp.reserve(n);
   order.reserve(n); order_tmp.reserve(n);
   voxel_start.reserve(n + 1);
-  hist.reserve(2048);
+  hist.reserve(std::size_t{1} << 13);  // the packed sort's largest digit (13 bits)
   ox.reserve(PadToBlock(n)); oy.reserve(PadToBlock(n)); oz.reserve(PadToBlock(n));
   oview.reserve(n);
 }
