@@ -110,12 +110,14 @@ void RunK(benchmark::State& state, std::string name, int k, float cell_m) {
 
 // Same-binary before/after of MeanNeighbourDistances (k = 50): "per_point" is the formulation
 // before the grouped kernel, "grouped" the default (AVX-512 where available), "grouped_portable"
-// the grouped kernel with the portable selection. threads = 1 (serial) or 2 (TBB).
+// the grouped kernel with the portable selection. threads = 1 (serial) or 2 (TBB). per_point runs
+// with the 10 mm index cell it had as default (the grouped kernel's default is 15 mm).
 enum class MeanPath { kPerPoint, kGrouped, kGroupedPortable };
 void RunMean(benchmark::State& state, std::string name, MeanPath path, int threads) {
   const Cloud& c = Voxelized(name);
   const Executor ex(threads == 1 ? Backend::kSerial : Backend::kTbb, threads);
   OutlierConfig cfg;
+  if (path == MeanPath::kPerPoint) cfg.index_cell_m = 0.01f;  // its default before the grouped kernel
   OutlierWorkspace ws;
   ws.Reserve(c.size());
   ForcePortableGeometryForTest(path == MeanPath::kGroupedPortable);
