@@ -159,6 +159,9 @@ float MeanPerPoint(const SpatialIndex& index, const Vec3f& q, int k, std::size_t
 // interpolation and the own-ball retry ~26 ms; x extents 1 / 2 / 3 cells and growth 1.1 / 1.2
 // were compared, 3 and 1.2 are best (growth 1.1 doubles the failures).
 constexpr std::size_t kMaxGroup = 64;
+// Sorted positions per task: each task starts with one per-point query (no R known yet), ~7x a
+// grouped query, so grains are larger than the per-point path's (90883 points: 89 tasks).
+constexpr std::size_t kGroupedGrain = 1024;
 constexpr float kGroupExtentXCells = 3.0f;  // group box edge along x (the sorted axis) [index cells]
 constexpr std::size_t kMaxCand = 2048;
 constexpr float kRadiusGrowth = 1.2f;
@@ -333,7 +336,7 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
   const float extent_x = kGroupExtentXCells * ws.index.cell_m();
   const float extent_yz = ws.index.cell_m();
   const float max_radius = kMaxRadiusCells * ws.index.cell_m();
-  exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
+  exec.ForEach(m, kGroupedGrain, [&](std::size_t b, std::size_t e) {
     // Stack scratch: no allocation inside tasks.
     CandidateBlock cand, own;
     SelectScratch sel;
