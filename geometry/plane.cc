@@ -56,19 +56,33 @@ Hypothesis MakeHypothesis(const CloudView& c, const Vec3f& vp, uint64_t seed, ui
   return h;
 }
 
-// Inliers of hypothesis h among the scoring subset j -> point floor(j * n / m), j < m, given
-// as contiguous columns sx/sy/sz (gathered once per call: no 64-bit division per point and
-// hypothesis, and a loop the compiler vectorises; same points, same float expression).
-uint32_t Score(const float* sx, const float* sy, const float* sz, const Hypothesis& h, std::size_t m, float thr,
-               float max_below) {
-  if (!h.ok) return 0;
+// Inliers and points below of plane (n, d) among the scoring subset j -> point floor(j * n / m),
+// j < m, given as contiguous columns sx/sy/sz (gathered once per call: no 64-bit division per
+// point and hypothesis; same points, same float expression). Cloned per ISA: the AVX-512 clone
+// scores 16 points per instruction (256 hypotheses x 14706 points on table_mug: see
+// bench/RESULTS_geometry.md). fp-contract=off keeps n0 x + n1 y + n2 z + d unfused in every clone,
+// so every clone rounds as the portable code does.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+__attribute__((target_clones("avx512f", "avx2", "default"))) void CountBand(
+    const float* __restrict sx, const float* __restrict sy, const float* __restrict sz, std::size_t m, float n0,
+    float n1, float n2, float d, float thr, uint32_t* count_out, uint32_t* below_out) {
   uint32_t count = 0, below = 0;
-  const float n0 = h.n[0], n1 = h.n[1], n2 = h.n[2], d = h.d;
   for (std::size_t j = 0; j < m; ++j) {
     const float dist = n0 * sx[j] + n1 * sy[j] + n2 * sz[j] + d;
     count += std::fabs(dist) <= thr ? 1u : 0u;
     below += dist < -thr ? 1u : 0u;
   }
+  *count_out = count;
+  *below_out = below;
+}
+#pragma GCC pop_options
+
+uint32_t Score(const float* sx, const float* sy, const float* sz, const Hypothesis& h, std::size_t m, float thr,
+               float max_below) {
+  if (!h.ok) return 0;
+  uint32_t count = 0, below = 0;
+  CountBand(sx, sy, sz, m, h.n[0], h.n[1], h.n[2], h.d, thr, &count, &below);
   return static_cast<double>(below) <= static_cast<double>(max_below) * static_cast<double>(m - count) ? count : 0;
 }
 
