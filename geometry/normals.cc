@@ -1,8 +1,22 @@
 #include "geometry/normals.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
+
+#if defined(__x86_64__) || defined(_M_X64)
+#include <immintrin.h>
+#define TONGS_GEOMETRY_X86 1
+// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
+// -Wuninitialized reports at every inlined use: a header false positive.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#else
+#define TONGS_GEOMETRY_X86 0
+#endif
 
 namespace tongs {
 
@@ -13,8 +27,8 @@ void NormalsConfig::Validate(std::string_view p) const {
               index_cell_m);
 }
 
-std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index, const Executor& exec,
-                            std::vector<uint8_t>& ok) {
+std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
+                                    const Executor& exec, std::vector<uint8_t>& ok) {
   const std::size_t n = cloud.size();
   TONGS_CHECK(index.source_size() == n, "EstimateNormals: index built over ", index.source_size(),
               " points, cloud has ", n);
@@ -45,6 +59,286 @@ std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const Spatia
   std::size_t bad = 0;
   for (std::size_t i = 0; i < n; ++i) bad += !ok[i];
   return bad;
+}
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Grouped AVX-512 kernel, bit-identical to EstimateNormalsPerPoint.
+//
+// Order argument. ForEachInRadius visits the rows met in ascending (iz, iy), i.e. ascending row
+// number, and each row's run in ascending stored position, so the neighbours of a point are
+// summed in ascending stored (sorted) position, whatever the runs' exact bounds. Any superset of
+// the ball filtered by the same float test SquaredDistance(p_j, q) <= r*r and kept in ascending
+// stored position therefore yields the same sequence, and the same double sums.
+//
+// Kernel. Points are taken in stored order and cut into groups of consecutive points (one index
+// row, at most kGroupExtentXCells cells along x); one ForEachRunInBox gather per group copies
+// the box [lo - r, hi + r] (ascending stored position) into contiguous columns. Each query
+// filters it 16 lanes at a time and compacts its neighbours (vcompressps) into its own list.
+// Eight queries are then summed in lock step, one query per double lane: step j adds neighbour
+// j of every lane whose list is that long (masked adds leave the other lanes unchanged), so
+// each lane performs exactly the scalar sequence of additions and products, in order. The
+// covariance and its eigen-decomposition (NormalFromSums) run in the portable code for all
+// paths. A query with more than kListCap neighbours, or a group whose gather overflows, takes
+// the per-point path.
+constexpr std::size_t kGrain = 256;
+constexpr std::size_t kMaxGroup = 64;
+constexpr float kGroupExtentXCells = 2.0f;
+constexpr std::size_t kMaxCand = 3072;
+constexpr std::size_t kLanes = 8;
+constexpr std::size_t kListCap = 768;
+
+struct alignas(64) NormalCandidates {
+  float x[kMaxCand + 16];
+  float y[kMaxCand + 16];
+  float z[kMaxCand + 16];
+  std::size_t n = 0;
+};
+
+struct alignas(64) NeighbourLists {
+  float x[kLanes * (kListCap + 16)];
+  float y[kLanes * (kListCap + 16)];
+  float z[kLanes * (kListCap + 16)];
+  int32_t k[kLanes];       // neighbours per lane (0 for unused or overflowed lanes)
+  double sums[9][kLanes];  // s[0..2], ss[0..5] per lane
+};
+
+// The per-point computation of one point (the reference order), used by the kernel's fallback.
+bool NormalPerPoint(const Cloud& cloud, const SpatialIndex& index, float r, int min_neighbors, std::size_t i,
+                    Vec3f& nrm, float& curv) {
+  const float* x = cloud.x.data();
+  const float* y = cloud.y.data();
+  const float* z = cloud.z.data();
+  const Vec3f p(x[i], y[i], z[i]);
+  const std::size_t v = cloud.view_index[i];
+  const Vec3f& vp = v < cloud.viewpoints.size() ? cloud.viewpoints[v] : cloud.viewpoints[0];
+  return EstimateNormalAt(
+      p, vp, min_neighbors,
+      [&](auto&& add) { index.ForEachInRadius(p, r, [&](uint32_t j, float) { add(x[j], y[j], z[j]); }); }, nrm, curv);
+}
+
+#if TONGS_GEOMETRY_X86
+// fp-contract=off: the products and sums must round exactly as the portable expressions do.
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#define TONGS_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl")))
+
+// Compacts the candidates within r of q into lane `lane` of `lists`; returns the count (may
+// exceed kListCap: then the list is incomplete and the caller falls back).
+TONGS_AVX512 std::size_t FilterAvx512(const NormalCandidates& c, const Vec3f& q, float r2, NeighbourLists& lists,
+                                      std::size_t lane) {
+  const __m512 qx = _mm512_set1_ps(q.x()), qy = _mm512_set1_ps(q.y()), qz = _mm512_set1_ps(q.z());
+  const __m512 rv = _mm512_set1_ps(r2);
+  float* lx = lists.x + lane * (kListCap + 16);
+  float* ly = lists.y + lane * (kListCap + 16);
+  float* lz = lists.z + lane * (kListCap + 16);
+  std::size_t cnt = 0;
+  for (std::size_t j = 0; j < c.n; j += 16) {
+    const __mmask16 tail = j + 16 <= c.n ? __mmask16(0xFFFF) : static_cast<__mmask16>((1u << (c.n - j)) - 1u);
+    const __m512 x = _mm512_loadu_ps(c.x + j), y = _mm512_loadu_ps(c.y + j), z = _mm512_loadu_ps(c.z + j);
+    const __m512 dx = _mm512_sub_ps(x, qx), dy = _mm512_sub_ps(y, qy), dz = _mm512_sub_ps(z, qz);
+    // SquaredDistance(): (dx*dx + dy*dy) + dz*dz, no FMA.
+    const __m512 d2 = _mm512_add_ps(_mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)), _mm512_mul_ps(dz, dz));
+    const __mmask16 in = _mm512_mask_cmp_ps_mask(tail, d2, rv, _CMP_LE_OQ);
+    if (cnt <= kListCap) {  // slack of 16 behind each list
+      _mm512_storeu_ps(lx + cnt, _mm512_maskz_compress_ps(in, x));
+      _mm512_storeu_ps(ly + cnt, _mm512_maskz_compress_ps(in, y));
+      _mm512_storeu_ps(lz + cnt, _mm512_maskz_compress_ps(in, z));
+    }
+    cnt += static_cast<std::size_t>(__builtin_popcount(in));
+  }
+  return cnt;
+}
+
+// 8 x 8 transpose: out[t][l] = in[l][t].
+TONGS_AVX512 inline void Transpose8(const __m256 in[8], __m256 out[8]) {
+  const __m256 t0 = _mm256_unpacklo_ps(in[0], in[1]), t1 = _mm256_unpackhi_ps(in[0], in[1]);
+  const __m256 t2 = _mm256_unpacklo_ps(in[2], in[3]), t3 = _mm256_unpackhi_ps(in[2], in[3]);
+  const __m256 t4 = _mm256_unpacklo_ps(in[4], in[5]), t5 = _mm256_unpackhi_ps(in[4], in[5]);
+  const __m256 t6 = _mm256_unpacklo_ps(in[6], in[7]), t7 = _mm256_unpackhi_ps(in[6], in[7]);
+  const __m256 u0 = _mm256_shuffle_ps(t0, t2, 0x44), u1 = _mm256_shuffle_ps(t0, t2, 0xEE);
+  const __m256 u2 = _mm256_shuffle_ps(t1, t3, 0x44), u3 = _mm256_shuffle_ps(t1, t3, 0xEE);
+  const __m256 u4 = _mm256_shuffle_ps(t4, t6, 0x44), u5 = _mm256_shuffle_ps(t4, t6, 0xEE);
+  const __m256 u6 = _mm256_shuffle_ps(t5, t7, 0x44), u7 = _mm256_shuffle_ps(t5, t7, 0xEE);
+  out[0] = _mm256_permute2f128_ps(u0, u4, 0x20);
+  out[1] = _mm256_permute2f128_ps(u1, u5, 0x20);
+  out[2] = _mm256_permute2f128_ps(u2, u6, 0x20);
+  out[3] = _mm256_permute2f128_ps(u3, u7, 0x20);
+  out[4] = _mm256_permute2f128_ps(u0, u4, 0x31);
+  out[5] = _mm256_permute2f128_ps(u1, u5, 0x31);
+  out[6] = _mm256_permute2f128_ps(u2, u6, 0x31);
+  out[7] = _mm256_permute2f128_ps(u3, u7, 0x31);
+}
+
+// Lock-step shifted sums of the lanes' lists (EstimateNormalAt's loop, one query per lane).
+// Neighbours j..j+7 of every lane are loaded as rows and transposed, so that step j + t has
+// neighbour j + t of each lane in one vector; lanes whose list ended are masked out.
+TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
+  const __m256i k = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(lists.k));
+  int32_t kmax = 0;
+  for (std::size_t l = 0; l < kLanes; ++l) kmax = std::max(kmax, lists.k[l]);
+  const __m512d qx = _mm512_cvtps_pd(_mm256_loadu_ps(px));
+  const __m512d qy = _mm512_cvtps_pd(_mm256_loadu_ps(py));
+  const __m512d qz = _mm512_cvtps_pd(_mm256_loadu_ps(pz));
+  constexpr std::size_t kStride = kListCap + 16;
+  __m512d s0 = _mm512_setzero_pd(), s1 = s0, s2 = s0, q0 = s0, q1 = s0, q2 = s0, q3 = s0, q4 = s0, q5 = s0;
+  for (int32_t j = 0; j < kmax; j += 8) {
+    __m256 rows[8], cx[8], cy[8], cz[8];
+    const std::size_t o = static_cast<std::size_t>(j);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kStride + o);
+    Transpose8(rows, cx);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kStride + o);
+    Transpose8(rows, cy);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
+    Transpose8(rows, cz);
+    for (int t = 0; t < 8; ++t) {
+      const __mmask8 act = _mm256_cmpgt_epi32_mask(k, _mm256_set1_epi32(j + t));
+      const __m512d dx = _mm512_sub_pd(_mm512_cvtps_pd(cx[t]), qx);
+      const __m512d dy = _mm512_sub_pd(_mm512_cvtps_pd(cy[t]), qy);
+      const __m512d dz = _mm512_sub_pd(_mm512_cvtps_pd(cz[t]), qz);
+      s0 = _mm512_mask_add_pd(s0, act, s0, dx);
+      s1 = _mm512_mask_add_pd(s1, act, s1, dy);
+      s2 = _mm512_mask_add_pd(s2, act, s2, dz);
+      q0 = _mm512_mask_add_pd(q0, act, q0, _mm512_mul_pd(dx, dx));
+      q1 = _mm512_mask_add_pd(q1, act, q1, _mm512_mul_pd(dx, dy));
+      q2 = _mm512_mask_add_pd(q2, act, q2, _mm512_mul_pd(dx, dz));
+      q3 = _mm512_mask_add_pd(q3, act, q3, _mm512_mul_pd(dy, dy));
+      q4 = _mm512_mask_add_pd(q4, act, q4, _mm512_mul_pd(dy, dz));
+      q5 = _mm512_mask_add_pd(q5, act, q5, _mm512_mul_pd(dz, dz));
+    }
+  }
+  _mm512_storeu_pd(lists.sums[0], s0);
+  _mm512_storeu_pd(lists.sums[1], s1);
+  _mm512_storeu_pd(lists.sums[2], s2);
+  _mm512_storeu_pd(lists.sums[3], q0);
+  _mm512_storeu_pd(lists.sums[4], q1);
+  _mm512_storeu_pd(lists.sums[5], q2);
+  _mm512_storeu_pd(lists.sums[6], q3);
+  _mm512_storeu_pd(lists.sums[7], q4);
+  _mm512_storeu_pd(lists.sums[8], q5);
+}
+
+#undef TONGS_AVX512
+#pragma GCC pop_options
+
+void EstimateNormalsGroupedAvx512(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
+                                  const Executor& exec, std::vector<uint8_t>& ok) {
+  const float r = cfg.radius_m;
+  const float r2 = r * r;
+  const float* x = cloud.x.data();
+  const float* y = cloud.y.data();
+  const float* z = cloud.z.data();
+  const std::vector<uint32_t>& order = index.sorted_index();
+  const std::size_t m = order.size();
+  const float extent_x = kGroupExtentXCells * index.cell_m(), extent_yz = index.cell_m();
+  auto store = [&](std::size_t i, bool good, const Vec3f& nrm, float curv) {
+    ok[i] = good;
+    cloud.nx[i] = nrm.x();
+    cloud.ny[i] = nrm.y();
+    cloud.nz[i] = nrm.z();
+    cloud.curvature[i] = curv;
+  };
+  exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
+    // Stack scratch: no allocation inside tasks.
+    NormalCandidates cand;
+    NeighbourLists lists;
+    // Rows are read up to the longest list of a batch: keep the tails finite (old coordinates
+    // or zeros), masked out anyway.
+    std::memset(static_cast<void*>(&lists), 0, sizeof(lists));
+    for (std::size_t g = b; g < e;) {
+      const uint32_t i0 = order[g];
+      float lo[3] = {x[i0], y[i0], z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
+      std::size_t ge = g + 1;
+      for (; ge < e && ge - g < kMaxGroup; ++ge) {
+        const uint32_t i = order[ge];
+        const float p[3] = {x[i], y[i], z[i]};
+        float nlo[3], nhi[3];
+        for (int a = 0; a < 3; ++a) {
+          nlo[a] = std::min(lo[a], p[a]);
+          nhi[a] = std::max(hi[a], p[a]);
+        }
+        if (nhi[0] - nlo[0] > extent_x || nhi[1] - nlo[1] > extent_yz || nhi[2] - nlo[2] > extent_yz) break;
+        std::copy(nlo, nlo + 3, lo);
+        std::copy(nhi, nhi + 3, hi);
+      }
+      // Every point within r of a query lies in [lo - r, hi + r] (inflated against rounding).
+      const float reach = r * 1.001f + 1e-6f;
+      cand.n = 0;
+      bool overflow = false;
+      index.ForEachRunInBox(Vec3f(lo[0] - reach, lo[1] - reach, lo[2] - reach),
+                            Vec3f(hi[0] + reach, hi[1] + reach, hi[2] + reach),
+                            [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
+                              const std::size_t len = re - rb;
+                              if (overflow || cand.n + len > kMaxCand) {
+                                overflow = true;
+                                return;
+                              }
+                              std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
+                              std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
+                              std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
+                              cand.n += len;
+                            });
+      for (std::size_t j0 = g; j0 < ge; j0 += kLanes) {
+        const std::size_t lanes = std::min(kLanes, ge - j0);
+        alignas(32) float qx[kLanes] = {}, qy[kLanes] = {}, qz[kLanes] = {};
+        bool fallback[kLanes] = {};
+        for (std::size_t l = 0; l < kLanes; ++l) {
+          lists.k[l] = 0;
+          if (l >= lanes) continue;
+          const uint32_t i = order[j0 + l];
+          qx[l] = x[i]; qy[l] = y[i]; qz[l] = z[i];
+          if (overflow) {
+            fallback[l] = true;
+            continue;
+          }
+          const std::size_t cnt = FilterAvx512(cand, Vec3f(qx[l], qy[l], qz[l]), r2, lists, l);
+          if (cnt > kListCap) fallback[l] = true;
+          else lists.k[l] = static_cast<int32_t>(cnt);
+        }
+        SumLanesAvx512(lists, qx, qy, qz);
+        for (std::size_t l = 0; l < lanes; ++l) {
+          const uint32_t i = order[j0 + l];
+          Vec3f nrm;
+          float curv;
+          bool good;
+          if (fallback[l]) {
+            good = NormalPerPoint(cloud, index, r, cfg.min_neighbors, i, nrm, curv);
+          } else {
+            const double s[3] = {lists.sums[0][l], lists.sums[1][l], lists.sums[2][l]};
+            const double ss[6] = {lists.sums[3][l], lists.sums[4][l], lists.sums[5][l],
+                                  lists.sums[6][l], lists.sums[7][l], lists.sums[8][l]};
+            const std::size_t v = cloud.view_index[i];
+            const Vec3f& vp = v < cloud.viewpoints.size() ? cloud.viewpoints[v] : cloud.viewpoints[0];
+            good = NormalFromSums(Vec3f(qx[l], qy[l], qz[l]), vp, cfg.min_neighbors, s, ss, lists.k[l], nrm, curv);
+          }
+          store(i, good, nrm, curv);
+        }
+      }
+      g = ge;
+    }
+  });
+}
+#endif  // TONGS_GEOMETRY_X86
+
+}  // namespace
+
+std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index, const Executor& exec,
+                            std::vector<uint8_t>& ok) {
+#if TONGS_GEOMETRY_X86
+  const std::size_t n = cloud.size();
+  // The grouped kernel covers the indexed (finite) points; clouds with non-finite points take
+  // the per-point path, which handles them.
+  if (GeometryUseAvx512() && index.source_size() == n && index.size() == n && n > 0) {
+    ok.resize(n);
+    EstimateNormalsGroupedAvx512(cloud, cfg, index, exec, ok);
+    cloud.set_has_normals(true);
+    std::size_t bad = 0;
+    for (std::size_t i = 0; i < n; ++i) bad += !ok[i];
+    return bad;
+  }
+#endif
+  return EstimateNormalsPerPoint(cloud, cfg, index, exec, ok);
 }
 
 void EstimateNormalsReference(const Cloud& cloud, const NormalsConfig& cfg, Cloud& out) {

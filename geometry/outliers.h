@@ -19,7 +19,10 @@ struct OutlierConfig {
   bool enabled = true;       ///< run the filter
   int mean_k = 50;           ///< neighbours per point [] (PCL tutorial value)
   double stddev_mul = 1.0;   ///< threshold in standard deviations [] (PCL tutorial value)
-  float index_cell_m = 0.01f;  ///< grid cell of the kNN index [m]; speed only, not results
+  /// Grid cell of the kNN index [m]; speed only, not results. 15 mm: the grouped kernel's gathers
+  /// (a row of 1 x 1 x 3 cells plus R around it) measured 5-10 % faster than at 10 mm, which
+  /// suited the per-point path (bench/RESULTS_geometry.md).
+  float index_cell_m = 0.015f;
   template <class V>
   void VisitFields(V& v) {
     v("enabled", enabled);
@@ -38,9 +41,16 @@ struct OutlierWorkspace {
 };
 
 /// Mean kNN distance of every point into ws.mean_dist (parallel, index-keyed slots). Points
-/// with fewer than mean_k neighbours average over those they have (0 if none).
+/// with fewer than mean_k neighbours average over those they have (0 if none). Groups of nearby
+/// points share one candidate gather and select their k nearest from it (AVX-512 where the CPU
+/// has it, portable otherwise); exact, so the result equals the per-point path bit for bit.
 void MeanNeighbourDistances(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
                             OutlierWorkspace& ws);
+
+/// The previous formulation (one hint-radius pass or best-first Knn per point), same results as
+/// MeanNeighbourDistances; kept for tests and same-binary benchmarks.
+void MeanNeighbourDistancesPerPoint(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
+                                    OutlierWorkspace& ws);
 
 /// Removes outliers from cloud (stable order); returns the number removed.
 std::size_t RemoveStatisticalOutliers(Cloud& cloud, const OutlierConfig& config, const Executor& exec,

@@ -10,6 +10,7 @@
 #include "geometry/error.h"
 #include "geometry/io/cloud_io.h"
 #include "geometry/random.h"
+#include "geometry/simd.h"
 
 namespace tongs {
 namespace {
@@ -62,6 +63,29 @@ TEST(Voxel, MatchesReferenceOnRealClouds) {
       EXPECT_EQ(m, ref.size());
       ExpectSameColumns(fast, ref, false);
       EXPECT_LT(m, in.size());
+    }
+  }
+}
+
+// Both sort paths of VoxelDownsample: keys below 2^32 (packed key | index words) and wider
+// ones (a 6 m cube at 3 mm needs 2000^3 > 2^32 voxels), each against the std::map reference.
+TEST(Voxel, PackedAndWideKeysMatchReference) {
+  for (float extent_m : {0.4f, 6.0f}) {
+    SCOPED_TRACE(extent_m);
+    Cloud c;
+    for (int i = 0; i < 30000; ++i) {
+      const float u = RandomUniform(21, i, 0), v = RandomUniform(21, i, 1), w = RandomUniform(21, i, 2);
+      // Half spread over the cube, half in a 5 cm cluster (several points per voxel).
+      const float s = i % 2 ? extent_m : 0.05f;
+      c.PushBack(Vec3f(s * u, s * v, s * w), static_cast<uint16_t>(i % 3));
+    }
+    c.viewpoints = {Vec3f::Zero(), Vec3f(1, 0, 0), Vec3f(0, 1, 0)};
+    const Cloud ref = VoxelDownsampleReference(c, 0.003f);
+    for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+      Cloud fast = c;
+      VoxelWorkspace ws;
+      EXPECT_EQ(VoxelDownsample(fast, 0.003f, ex, ws), ref.size());
+      ExpectSameColumns(fast, ref, false);
     }
   }
 }
@@ -132,6 +156,87 @@ TEST(Outliers, DenseBlobAndIsolatedPointsMatchBruteForce) {
     EXPECT_EQ(ws.keep, ref);
   }
   EXPECT_GT(ref_removed, 0u);
+}
+
+// The grouped SOR kernel (AVX-512 and portable selection) against the per-point path (the
+// formulation before it, itself held to the brute force above): mean distances bit-identical on
+// every voxelized real cloud, serial and with 2 threads, for the default k and a small and a
+// large one.
+TEST(Outliers, GroupedKernelMatchesPerPointOnRealClouds) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig pc = TestConfig();
+    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, pc.workspace, serial, keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, serial, vw);
+    for (int k : {50, 8, 200}) {
+      SCOPED_TRACE(k);
+      OutlierConfig cfg;
+      cfg.mean_k = k;
+      OutlierWorkspace ref_ws;
+      MeanNeighbourDistancesPerPoint(c.view(), cfg, serial, ref_ws);
+      for (bool portable : {false, true}) {
+        ForcePortableGeometryForTest(portable);
+        for (const Executor* ex : {&serial, &tbb}) {
+          OutlierWorkspace ws;
+          MeanNeighbourDistances(c.view(), cfg, *ex, ws);
+          ASSERT_EQ(ws.mean_dist.size(), ref_ws.mean_dist.size());
+          EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c.size() * sizeof(float)))
+              << "portable " << portable << " threads " << ex->threads();
+        }
+      }
+      ForcePortableGeometryForTest(false);
+    }
+  }
+}
+
+// Synthetic corner cases for the grouped kernel: a regular grid (many exact distance ties at the
+// k-th neighbour), a dense blob (gathers overflow), isolated points, duplicates, a cloud smaller
+// than k, and non-finite points; both selections against the brute-force reference.
+TEST(Outliers, GroupedKernelTiesBlobsAndTinyClouds) {
+  Cloud grid;
+  for (int i = 0; i < 25; ++i)
+    for (int j = 0; j < 25; ++j)
+      for (int l = 0; l < 3; ++l) grid.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.003f * l));
+  for (int k = 0; k < 2500; ++k)
+    grid.PushBack(Vec3f(0.2f + 1e-4f * static_cast<float>(k % 5), 0.2f + 1e-4f * static_cast<float>((k / 5) % 5),
+                        1e-4f * static_cast<float>(k % 11)));
+  for (int k = 0; k < 20; ++k) grid.PushBack(Vec3f(0.01f, 0.01f, 0.003f));  // duplicates
+  for (int k = 0; k < 9; ++k) grid.PushBack(Vec3f(0.5f + 0.07f * k, -0.4f, 0.3f));
+  Cloud tiny;
+  for (int k = 0; k < 30; ++k) tiny.PushBack(Vec3f(0.002f * k, 0.001f * (k % 4), 0.0f));
+  Cloud nonfinite = tiny;
+  nonfinite.PushBack(Vec3f(std::nanf(""), 0.0f, 0.0f));
+  for (const Cloud* c : {&grid, &tiny, &nonfinite}) {
+    for (int k : {50, 10}) {
+      OutlierConfig cfg;
+      cfg.mean_k = k;
+      OutlierWorkspace ref_ws;
+      MeanNeighbourDistancesPerPoint(c->view(), cfg, SerialExecutor(), ref_ws);
+      const std::vector<uint8_t> ref_mask =
+          c != &nonfinite ? StatisticalOutlierMaskReference(c->view(), cfg) : std::vector<uint8_t>();
+      for (bool portable : {false, true}) {
+        ForcePortableGeometryForTest(portable);
+        for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+          OutlierWorkspace ws;
+          MeanNeighbourDistances(c->view(), cfg, ex, ws);
+          EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c->size() * sizeof(float)))
+              << "n " << c->size() << " k " << k << " portable " << portable;
+          if (c != &nonfinite) {
+            Cloud f = *c;
+            RemoveStatisticalOutliers(f, cfg, ex, ws);
+            EXPECT_EQ(ws.keep, ref_mask);
+          }
+        }
+      }
+      ForcePortableGeometryForTest(false);
+    }
+  }
 }
 
 TEST(Outliers, RemovesInjectedFarPoints) {
@@ -249,6 +354,68 @@ TEST(Normals, MatchBruteForceReference) {
   }
 }
 
+// The grouped AVX-512 normals kernel against the per-point formulation: normals, curvature and
+// ok flags bit-identical on every real cloud (3 mm voxels, with the table: GPD mode's input),
+// serial and with 2 threads; with the portable path forced, EstimateNormals is the per-point one.
+TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig pc = TestConfig();
+    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, pc.workspace, serial, keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, serial, vw);
+    NormalsConfig cfg;
+    SpatialIndex index;
+    index.Build(c.view(), cfg.IndexCell());
+    Cloud ref = c;
+    std::vector<uint8_t> ref_ok;
+    const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, serial, ref_ok);
+    for (bool portable : {false, true}) {
+      ForcePortableGeometryForTest(portable);
+      for (const Executor* ex : {&serial, &tbb}) {
+        Cloud fast = c;
+        std::vector<uint8_t> ok;
+        EXPECT_EQ(EstimateNormals(fast, cfg, index, *ex, ok), ref_bad);
+        EXPECT_EQ(ok, ref_ok);
+        ExpectSameColumns(fast, ref, true);
+      }
+    }
+    ForcePortableGeometryForTest(false);
+  }
+}
+
+// Dense neighbourhoods: more than the kernel's per-query list holds (768) and gathers that
+// overflow; isolated points with too few neighbours. Still bit-identical to the per-point path.
+TEST(Normals, GroupedKernelDenseAndSparse) {
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.001f * static_cast<float>((i * j) % 5)));
+  for (int k = 0; k < 4000; ++k)  // a 1 cm blob of 4000 points
+    c.PushBack(Vec3f(0.3f + 0.01f * RandomUniform(11, k, 0), 0.01f * RandomUniform(11, k, 1),
+                     0.01f * RandomUniform(11, k, 2)));
+  for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(-0.5f - 0.1f * k, 0.2f, 0.1f));
+  c.viewpoints = {Vec3f(0.1f, 0.1f, 1.0f)};
+  NormalsConfig cfg;
+  SpatialIndex index;
+  index.Build(c.view(), cfg.IndexCell());
+  Cloud ref = c;
+  std::vector<uint8_t> ref_ok;
+  const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, SerialExecutor(), ref_ok);
+  EXPECT_EQ(ref_bad, 5u);
+  for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+    Cloud fast = c;
+    std::vector<uint8_t> ok;
+    EXPECT_EQ(EstimateNormals(fast, cfg, index, ex, ok), ref_bad);
+    EXPECT_EQ(ok, ref_ok);
+    ExpectSameColumns(fast, ref, true);
+  }
+}
+
 TEST(Normals, AnalyticSurfaces) {
   // A plane seen from above and a sphere seen from outside.
   Cloud c;
@@ -313,6 +480,63 @@ TEST(Preprocess, BitIdenticalSerialAndTwoThreads) {
       }
       // The workspace index covers the output cloud.
       EXPECT_EQ(wb.index.source_size(), b.size());
+    }
+  }
+}
+
+// The whole pipeline against a composition of the reference paths: voxel grid by std::map,
+// SOR through the per-point kNN path (held to the brute force above), RANSAC's serial
+// reference, plane removal, normals through the per-point path (the order the fast kernel
+// reproduces). Every real cloud, both modes, serial and 2 threads: kept points, their order,
+// normals and curvature bit-identical.
+Cloud PreprocessByReferencePaths(const Cloud& in, const PreprocessConfig& cfg) {
+  Cloud c = in;
+  std::vector<uint8_t> keep;
+  CropToWorkspace(c, cfg.workspace, SerialExecutor(), keep);
+  c = VoxelDownsampleReference(c, cfg.voxel.leaf_m);
+  if (cfg.outliers.enabled && c.size() >= 2) {
+    OutlierWorkspace ow;
+    MeanNeighbourDistancesPerPoint(c.view(), cfg.outliers, SerialExecutor(), ow);
+    double sum = 0, sq = 0;
+    for (float m : ow.mean_dist) {
+      sum += m;
+      sq += static_cast<double>(m) * m;
+    }
+    const double n = static_cast<double>(c.size());
+    const double thr = sum / n + cfg.outliers.stddev_mul * std::sqrt(std::max((sq - sum * sum / n) / (n - 1), 0.0));
+    keep.assign(c.size(), 0);
+    for (std::size_t i = 0; i < c.size(); ++i) keep[i] = static_cast<double>(ow.mean_dist[i]) <= thr;
+    c.Compact(keep);
+  }
+  if (cfg.plane.enabled) {
+    const PlaneFit fit = FitPlaneRansacReference(c.view(), c.viewpoints[0], cfg.plane, cfg.seed);
+    if (cfg.plane.remove && fit.found && MarkPlanePoints(c.view(), fit, cfg.plane, SerialExecutor(), keep) > 0)
+      c.Compact(keep);
+  }
+  SpatialIndex index;
+  index.Build(c.view(), cfg.normals.IndexCell());
+  if (EstimateNormalsPerPoint(c, cfg.normals, index, SerialExecutor(), keep) > 0) c.Compact(keep);
+  return c;
+}
+
+TEST(Preprocess, EveryRealCloudMatchesTheReferencePaths) {
+  const Executor serial(Backend::kSerial, 1);
+  const Executor tbb(Backend::kTbb, 2);
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    const Cloud in = ReadCloud(Cloud_(name));
+    for (PreprocessMode mode : {PreprocessMode::kImproved, PreprocessMode::kGpd}) {
+      PreprocessConfig cfg = PreprocessConfigFor(mode);
+      cfg.workspace = TestConfig().workspace;
+      cfg.seed = 42;
+      if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;
+      const Cloud ref = PreprocessByReferencePaths(in, cfg);
+      for (const Executor* ex : {&serial, &tbb}) {
+        Cloud c = in;
+        PreprocessWorkspace ws;
+        Preprocess(c, cfg, *ex, ws);
+        ExpectSameColumns(c, ref, true);
+      }
     }
   }
 }
