@@ -11,7 +11,8 @@
 // contains every GPD orientation. +-45 deg covers approach directions between the surface normal
 // and the curvature axis; beyond that the fingers close across the curvature axis at grazing
 // angles, where the single-view cloud rarely supports a grasp. 5 x 8 = 40 orientations per
-// sample keep 1,000 samples within the 10 ms budget on 2 cores (bench/RESULTS_kernels_candidates.md).
+// sample: 1,000 samples take ~20 ms on 2 cores today, twice issue 3's 10 ms budget
+// (bench/RESULTS_kernels_candidates.md).
 #pragma once
 
 #include <cstddef>
