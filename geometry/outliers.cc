@@ -229,7 +229,7 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
   _mm512_storeu_ps(s.v + m, _mm512_set1_ps(std::numeric_limits<float>::infinity()));  // pad: above any t
   const std::size_t nv = (m + 15) / 16;
   const int32_t* bits = reinterpret_cast<const int32_t*>(s.v);
-  auto count_le = [&](uint32_t t) {
+  auto count_le = [&](uint32_t t) TONGS_AVX512 {  // clang does not pass target attributes into lambdas
     const __m512i tv = _mm512_set1_epi32(static_cast<int32_t>(t));
     std::size_t cnt = 0;
     for (std::size_t v = 0; v < nv; ++v)
