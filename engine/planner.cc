@@ -1,7 +1,6 @@
 #include "engine/planner.h"
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -320,29 +319,21 @@ void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_
   const std::size_t first = per_candidate ? begin : (begin < end ? b.sample_index[begin] : 0);
   const std::size_t last = per_candidate ? end : (begin < end ? b.sample_index[end - 1] + std::size_t{1} : 0);
   TONGS_CHECK(last - first <= rows.size(), "planner: ", last - first, " neighbour rows > workspace ", rows.size());
-  // Row of candidate i (by sample for originals), and the candidate whose sample point a row uses.
-  auto row_of = [&](std::size_t i) { return per_candidate ? i : std::size_t{b.sample_index[i]}; };
   exec.ForEach(last - first, 1, [&](std::size_t rb, std::size_t re) {
     for (std::size_t r = rb; r < re; ++r) {
-      std::vector<uint64_t>& row = rows[r];
-      row.clear();
-      const std::size_t want = first + r;
-      // Originals: the first candidate of sample `want` in [begin, end), if any (candidates are
-      // ordered by sample); per candidate: the candidate itself.
-      std::size_t i = per_candidate ? want : std::size_t{end};
+      const std::size_t row = first + r;
+      std::size_t i = row;  // per candidate: the candidate itself
       if (!per_candidate) {
-        const auto* lo = std::lower_bound(b.sample_index.data() + begin, b.sample_index.data() + end,
-                                          static_cast<uint32_t>(want));
-        i = static_cast<std::size_t>(lo - b.sample_index.data());
+        // The first candidate of sample `row` in [begin, end), if any (candidates are ordered by sample).
+        const uint32_t* at = std::lower_bound(b.sample_index.data() + begin, b.sample_index.data() + end,
+                                              static_cast<uint32_t>(row));
+        i = static_cast<std::size_t>(at - b.sample_index.data());
+        if (i == end || b.sample_index[i] != row) {
+          rows[r].clear();
+          continue;
+        }
       }
-      if (i < end && row_of(i) == want) {
-        // Nearest first, ties by index (GPD SPEC (c)): the key's integer order is (d2, index) order,
-        // since the bit pattern of a non-negative float is monotonic in its value.
-        pre.index.ForEachInRadius(Vec3f(b.sx[i], b.sy[i], b.sz[i]), radius, [&](uint32_t j, float d2) {
-          row.push_back(static_cast<uint64_t>(std::bit_cast<uint32_t>(d2)) << 32 | j);
-        });
-        std::sort(row.begin(), row.end());
-      }
+      pre.index.SortedRadiusKeys(Vec3f(b.sx[i], b.sy[i], b.sz[i]), radius, rows[r]);  // nearest first
     }
   });
   out.Clear();

@@ -140,10 +140,14 @@ void SpatialIndex::RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& 
     return;
   }
   std::vector<uint64_t>& keys = ThreadScratch();
+  SortedRadiusKeys(q, r, keys);
+  for (uint64_t k : keys) out.push_back(static_cast<uint32_t>(k));
+}
+
+void SpatialIndex::SortedRadiusKeys(const Vec3f& q, float r, std::vector<uint64_t>& keys) const {
   keys.clear();
   ForEachInRadius(q, r, [&](uint32_t i, float d2) { keys.push_back(DistKey(d2, i)); });
   std::sort(keys.begin(), keys.end());
-  for (uint64_t k : keys) out.push_back(static_cast<uint32_t>(k));
 }
 
 void SpatialIndex::RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& out, std::vector<float>& out_d2,

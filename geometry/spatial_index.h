@@ -53,6 +53,11 @@ class SpatialIndex {
   /// part: by index ascending, or by (squared distance, index) when sort_by_distance.
   void RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& out,
                     bool sort_by_distance = false) const;
+  /// Fills `keys` (cleared first) with the points within r of q as (squared distance, index) keys
+  /// in (d2, index) order, nearest first: RadiusSearch's sort_by_distance order, in the caller's
+  /// buffer (for parallel callers that must not grow a thread-local one). Index of a key:
+  /// static_cast<uint32_t>(key).
+  void SortedRadiusKeys(const Vec3f& q, float r, std::vector<uint64_t>& keys) const;
   /// As above, also appending the squared distances [m^2] (same order) to `out_d2`.
   void RadiusSearch(const Vec3f& q, float r, std::vector<uint32_t>& out, std::vector<float>& out_d2,
                     bool sort_by_distance = false) const;
