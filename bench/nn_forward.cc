@@ -31,22 +31,29 @@ namespace bench_nn {
 namespace HWY_NAMESPACE {
 namespace hn = hwy::HWY_NAMESPACE;
 
-// 24 independent FMA chains (covers latency 4 x 2 pipes x 3 with room): returns a value that
-// depends on every FMA so the loop cannot be removed. FLOPs = iters * 24 * lanes * 2.
+// Independent FMA chains, as many as the target's registers hold with the two constants: 24 on
+// AVX-512 (32 registers; latency 4 x 2 pipes x 3), 12 on the 16-register targets (AVX2: latency
+// 4-5 x 2 pipes needs 10; 24 would spill and measure the stores, about half the peak on Zen 3).
+// Returns a value that depends on every FMA so the loop cannot be removed.
+#if HWY_TARGET <= HWY_AVX3
+constexpr int kChains = 24;
+#else
+constexpr int kChains = 12;
+#endif
 float FmaChains(int64_t iters, float seed) {
   const hn::ScalableTag<float> d;
-  constexpr int kN = 24;
-  hn::Vec<decltype(d)> acc[kN];
-  for (int i = 0; i < kN; ++i) acc[i] = hn::Set(d, seed + static_cast<float>(i));
+  hn::Vec<decltype(d)> acc[kChains];
+  for (int i = 0; i < kChains; ++i) acc[i] = hn::Set(d, seed + static_cast<float>(i));
   const auto m = hn::Set(d, 0.999999f), a = hn::Set(d, 1e-7f);
   for (int64_t it = 0; it < iters; ++it) {
 #pragma GCC unroll 32
-    for (int i = 0; i < kN; ++i) acc[i] = hn::MulAdd(acc[i], m, a);
+    for (int i = 0; i < kChains; ++i) acc[i] = hn::MulAdd(acc[i], m, a);
   }
   auto s = acc[0];
-  for (int i = 1; i < kN; ++i) s = hn::Add(s, acc[i]);
+  for (int i = 1; i < kChains; ++i) s = hn::Add(s, acc[i]);
   return hn::GetLane(s);
 }
+int64_t Chains() { return kChains; }
 int64_t Lanes() { return static_cast<int64_t>(hn::Lanes(hn::ScalableTag<float>())); }
 
 }  // namespace HWY_NAMESPACE
@@ -59,6 +66,7 @@ namespace tongs {
 namespace bench_nn {
 HWY_EXPORT(FmaChains);
 HWY_EXPORT(Lanes);
+HWY_EXPORT(Chains);
 
 const LeNet& Net() {
   static const LeNet net(test::Conformance::Get().weights);
@@ -82,8 +90,8 @@ const ImageBatch& Images(std::size_t n) {
 double PeakGflops(int threads) {
   static double cache[3] = {0, 0, 0};
   if (cache[threads] > 0) return cache[threads];
-  const int64_t iters = 20'000'000;
-  const double flops = iters * 24.0 * HWY_DYNAMIC_DISPATCH(Lanes)() * 2.0;
+  const int64_t iters = 40'000'000 / HWY_DYNAMIC_DISPATCH(Chains)() * 12;
+  const double flops = static_cast<double>(iters) * HWY_DYNAMIC_DISPATCH(Chains)() * HWY_DYNAMIC_DISPATCH(Lanes)() * 2.0;
   std::vector<double> gflops(threads, 0.0);
   std::atomic<float> sink{0};
   auto run = [&](int t) {

@@ -24,11 +24,13 @@ using V = hn::Vec<D>;
 
 // Register blocking. AVX-512 has 32 vector registers: conv1 5 oc x 5 vectors = 25 accumulators
 // (80 pixels per block, 3360 = 42 blocks), conv2 5 x 3 = 15 (48 pixels, 672 = 14 blocks),
-// ip1 6 images x 4 unit vectors = 24. The 16-register targets use 5 x 2 and 3 x 2.
+// ip1 6 images x 4 unit vectors = 24 (one 64-unit slab row per k). The 16-register targets use
+// 5 x 2 for the convolutions and 4 images x 2 unit vectors for ip1, over a k-block of 96 rows of
+// a slab (24 KiB, L1-resident while the slab's 64 units are swept in vectors of 2).
 #if HWY_TARGET <= HWY_AVX3
-constexpr int kVec1 = 5, kVec2 = 3, kIpImages = 6, kIpUnits = 4;
+constexpr int kVec1 = 5, kVec2 = 3, kIpImages = 6, kIpUnits = 4, kIpKBlock = kIp1KBlock;
 #else
-constexpr int kVec1 = 2, kVec2 = 2, kIpImages = 3, kIpUnits = 2;
+constexpr int kVec1 = 2, kVec2 = 2, kIpImages = 4, kIpUnits = 2, kIpKBlock = 96;
 #endif
 
 // One layer: out[oc][p] = bias[oc] + sum_k w[oc][k] * in[p + off[k]] for p < npos, in the
@@ -65,54 +67,60 @@ HWY_NOINLINE void ConvLayer(const float* HWY_RESTRICT in, const int* HWY_RESTRIC
   }
 }
 
-// ip1 over kI images for features [k0, k1): hid[i][u] (+)= sum_k f[i][k] * w[k][u].
+// ip1 over kI images, units [u, u + kIpUnits * L) of one slab, features [k0, k1):
+// hid[i][u] (+)= sum_k f[i][k] * w[k][u]. slab: the slab's [7200][64] weights; hid: the slab's
+// first unit of image 0.
 template <int kI>
-HWY_NOINLINE void Ip1Block(const float* HWY_RESTRICT w, const float* HWY_RESTRICT feat,
+HWY_NOINLINE void Ip1Block(const float* HWY_RESTRICT slab, std::size_t u, const float* HWY_RESTRICT feat,
                            float* HWY_RESTRICT hid, int k0, int k1) {
   const D d;
   const std::size_t L = hn::Lanes(d);
-  for (std::size_t u = 0; u < kHidPad; u += kIpUnits * L) {
-    V acc[kI][kIpUnits];
-    for (int i = 0; i < kI; ++i)
-      for (int v = 0; v < kIpUnits; ++v)
-        acc[i][v] = k0 == 0 ? hn::Zero(d) : hn::Load(d, hid + i * kHidPad + u + v * L);
-    for (int k = k0; k < k1; ++k) {
-      const float* HWY_RESTRICT wk = w + static_cast<std::size_t>(k) * kHidPad + u;
-      V wv[kIpUnits];
-      for (int v = 0; v < kIpUnits; ++v) wv[v] = hn::Load(d, wk + v * L);
-      for (int i = 0; i < kI; ++i) {
-        const V f = hn::Set(d, feat[static_cast<std::size_t>(i) * S::kFlat + k]);
-        for (int v = 0; v < kIpUnits; ++v) acc[i][v] = hn::MulAdd(f, wv[v], acc[i][v]);
-      }
+  V acc[kI][kIpUnits];
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kIpUnits; ++v)
+      acc[i][v] = k0 == 0 ? hn::Zero(d) : hn::Load(d, hid + i * kHidPad + u + v * L);
+  for (int k = k0; k < k1; ++k) {
+    const float* HWY_RESTRICT wk = slab + static_cast<std::size_t>(k) * kIp1Slab + u;
+    V wv[kIpUnits];
+    for (int v = 0; v < kIpUnits; ++v) wv[v] = hn::Load(d, wk + v * L);
+    for (int i = 0; i < kI; ++i) {
+      const V f = hn::Set(d, feat[static_cast<std::size_t>(i) * S::kFlat + k]);
+      for (int v = 0; v < kIpUnits; ++v) acc[i][v] = hn::MulAdd(f, wv[v], acc[i][v]);
     }
-    for (int i = 0; i < kI; ++i)
-      for (int v = 0; v < kIpUnits; ++v) hn::Store(acc[i][v], d, hid + i * kHidPad + u + v * L);
   }
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kIpUnits; ++v) hn::Store(acc[i][v], d, hid + i * kHidPad + u + v * L);
 }
 
 template <int kI>
-void Ip1Rest(const float* w, const float* feat, float* hid, int rest, int k0, int k1) {
+void Ip1Rest(const float* slab, std::size_t u, const float* feat, float* hid, int rest, int k0, int k1) {
   if constexpr (kI > 0) {
-    if (rest == kI) return Ip1Block<kI>(w, feat, hid, k0, k1);
-    Ip1Rest<kI - 1>(w, feat, hid, rest, k0, k1);
+    if (rest == kI) return Ip1Block<kI>(slab, u, feat, hid, k0, k1);
+    Ip1Rest<kI - 1>(slab, u, feat, hid, rest, k0, k1);
   }
 }
 
-// ip1 + bias + ReLU for m images (features stride 7200, hidden stride 512). k-blocked so a
-// 480 KiB slab of weights is reused by every image of the chunk; each (image, unit) still sums
-// k in order, so the result does not depend on m or on the image's position in the chunk.
+// ip1 + bias + ReLU for m images (features stride 7200, hidden stride 512). Per 64-unit slab,
+// k-blocked so the block's rows of weights stay in cache while every image of the chunk passes
+// over them; each (image, unit) still sums k in order, so the result does not depend on m, on
+// the image's position in the chunk or on the blocking.
 void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
-  for (int k0 = 0; k0 < S::kFlat; k0 += kIp1KBlock) {
-    const int k1 = std::min(S::kFlat, k0 + kIp1KBlock);
-    std::size_t i = 0;
-    for (; i + kIpImages <= m; i += kIpImages)
-      Ip1Block<kIpImages>(P.ip1.data(), feat + i * S::kFlat, hid + i * kHidPad, k0, k1);
-    if (i < m)
-      Ip1Rest<kIpImages - 1>(P.ip1.data(), feat + i * S::kFlat, hid + i * kHidPad,
-                             static_cast<int>(m - i), k0, k1);
-  }
   const D d;
   const std::size_t L = hn::Lanes(d);
+  for (std::size_t s = 0; s < kHidPad / kIp1Slab; ++s) {
+    const float* slab = P.ip1.data() + s * S::kFlat * kIp1Slab;
+    float* hs = hid + s * kIp1Slab;
+    for (int k0 = 0; k0 < S::kFlat; k0 += kIpKBlock) {
+      const int k1 = std::min(S::kFlat, k0 + kIpKBlock);
+      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L) {
+        std::size_t i = 0;
+        for (; i + kIpImages <= m; i += kIpImages)
+          Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
+        if (i < m)
+          Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
+      }
+    }
+  }
   for (std::size_t i = 0; i < m; ++i)
     for (std::size_t u = 0; u < kHidPad; u += L) {
       float* h = hid + i * kHidPad + u;
@@ -305,9 +313,10 @@ LeNet::LeNet(LeNetWeights weights) : packed_(std::make_unique<Packed>()) {
     for (int kr = 0; kr < S::kK; ++kr)
       for (int kc = 0; kc < S::kK; ++kc)
         P.off2[(ic * S::kK + kr) * S::kK + kc] = static_cast<int>(ic * ni::kIn2Plane) + kr * S::kP1Size + kc;
-  P.ip1.assign(static_cast<std::size_t>(S::kFlat) * ni::kHidPad, 0.0f);
+  P.ip1.assign(static_cast<std::size_t>(S::kFlat) * ni::kHidPad, 0.0f);  // [8][7200][64]
   for (std::size_t k = 0; k < static_cast<std::size_t>(S::kFlat); ++k)
-    std::memcpy(&P.ip1[k * ni::kHidPad], &w.ip1_w[k * S::kHidden], S::kHidden * sizeof(float));
+    for (std::size_t u = 0; u < static_cast<std::size_t>(S::kHidden); ++u)
+      P.ip1[(u / ni::kIp1Slab * S::kFlat + k) * ni::kIp1Slab + u % ni::kIp1Slab] = w.ip1_w[k * S::kHidden + u];
   P.ip1_bias_pad.assign(ni::kHidPad, 0.0f);
   std::copy(w.ip1_b.begin(), w.ip1_b.end(), P.ip1_bias_pad.begin());
   ni::PackInt8(P);

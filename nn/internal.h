@@ -33,8 +33,11 @@ inline constexpr std::size_t kC2Pos = S::kC2Size * S::kP1Size;          // 672
 inline constexpr int kK2 = S::kC1 * kTaps;                              // 500
 // ip1: units padded to 512 so every target's unit blocks divide it.
 inline constexpr std::size_t kHidPad = 512;
-// ip1 k-block: 240 features x 512 units x 4 B = 480 KiB of weights stay in L2 while every image
-// of the chunk passes over them.
+// ip1 weights are packed in slabs of 64 units, [512/64][7200][64], so a pass over k reads
+// contiguous 256-byte rows (a [7200][512] layout strides 2 KiB per k, which aliases into two L1
+// sets and halved ip1's speed on Zen 3). k-block of the AVX-512 path: 240 rows x 256 B = 60 KiB
+// of one slab stay in cache while every image of the chunk passes over them.
+inline constexpr std::size_t kIp1Slab = 64;
 inline constexpr int kIp1KBlock = 240;
 inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
 
@@ -51,7 +54,7 @@ struct LeNet::Packed {
   LeNetWeights w;                 // original layouts (reference path, ip2)
   AlignedVec<float> w1;           // [20/5][375][5]   k = ic*25 + kr*5 + kc
   AlignedVec<float> w2;           // [50/5][500][5]
-  AlignedVec<float> ip1;          // [7200][512]     zero-padded units
+  AlignedVec<float> ip1;          // [512/64][7200][64] zero-padded units (kIp1Slab)
   AlignedVec<float> ip1_bias_pad; // [512]
   int off1[nn_internal::kK1];     // input offset of tap k in conv1 (ic*3600 + kr*60 + kc)
   int off2[nn_internal::kK2];     // ... in conv2 (ic*784 + kr*28 + kc)
