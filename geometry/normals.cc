@@ -1,6 +1,7 @@
 #include "geometry/normals.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 
@@ -64,7 +65,7 @@ std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& cfg, cons
 namespace {
 
 // ---------------------------------------------------------------------------------------------
-// Grouped AVX-512 kernel, bit-identical to EstimateNormalsPerPoint.
+// Grouped kernel (AVX-512, or AVX2 with 8 lanes), bit-identical to EstimateNormalsPerPoint.
 //
 // Order argument. ForEachInRadius visits the rows met in ascending (iz, iy), i.e. ascending row
 // number, and each row's run in ascending stored position, so the neighbours of a point are
@@ -75,7 +76,8 @@ namespace {
 // Kernel. Points are taken in stored order and cut into groups of consecutive points (one index
 // row, at most kGroupExtentXCells cells along x); one ForEachRunInBox gather per group copies
 // the box [lo - r, hi + r] (ascending stored position) into contiguous columns. Each query
-// filters it 16 lanes at a time and compacts its neighbours (vcompressps) into its own list.
+// filters it 16 lanes at a time and compacts its neighbours (vcompressps; on AVX2 8 lanes and a
+// permutation from a table) into its own list.
 // Eight queries are then summed in lock step, one query per double lane: step j adds neighbour
 // j of every lane whose list is that long (masked adds leave the other lanes unchanged), so
 // each lane performs exactly the scalar sequence of additions and products, in order. The
@@ -123,6 +125,7 @@ bool NormalPerPoint(const Cloud& cloud, const SpatialIndex& index, float r, int 
 #pragma GCC push_options
 #pragma GCC optimize("fp-contract=off")
 #define TONGS_AVX512 __attribute__((target("avx512f,avx512bw,avx512dq,avx512vl")))
+#define TONGS_AVX2 __attribute__((target("avx2")))
 
 // Compacts the candidates within r of q into lane `lane` of `lists`; returns the count (may
 // exceed kListCap: then the list is incomplete and the caller falls back).
@@ -151,8 +154,8 @@ TONGS_AVX512 std::size_t FilterAvx512(const NormalCandidates& c, const Vec3f& q,
   return cnt;
 }
 
-// 8 x 8 transpose: out[t][l] = in[l][t].
-TONGS_AVX512 inline void Transpose8(const __m256 in[8], __m256 out[8]) {
+// 8 x 8 transpose: out[t][l] = in[l][t] (AVX only; inlined into both kernels).
+TONGS_AVX2 inline void Transpose8(const __m256 in[8], __m256 out[8]) {
   const __m256 t0 = _mm256_unpacklo_ps(in[0], in[1]), t1 = _mm256_unpackhi_ps(in[0], in[1]);
   const __m256 t2 = _mm256_unpacklo_ps(in[2], in[3]), t3 = _mm256_unpackhi_ps(in[2], in[3]);
   const __m256 t4 = _mm256_unpacklo_ps(in[4], in[5]), t5 = _mm256_unpackhi_ps(in[4], in[5]);
@@ -219,11 +222,110 @@ TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const f
   _mm512_storeu_pd(lists.sums[8], q5);
 }
 
+// ---- AVX2 (16 registers, no masks, no vcompressps): the same two steps, bit for bit ----
+
+// vcompressps for 8 lanes: for each 8-bit mask, the indices of its set lanes in order, packed
+// 4 bits each (lane indices need 3), the unused tail zero.
+constexpr std::array<uint32_t, 256> MakeCompressTable() {
+  std::array<uint32_t, 256> t{};
+  for (uint32_t m = 0; m < 256; ++m) {
+    uint32_t packed = 0, k = 0;
+    for (uint32_t l = 0; l < 8; ++l)
+      if (m & (1u << l)) packed |= l << (4 * k++);
+    t[m] = packed;
+  }
+  return t;
+}
+constexpr std::array<uint32_t, 256> kCompress = MakeCompressTable();
+
+TONGS_AVX2 inline __m256i CompressIndices(unsigned mask) {
+  const __m256i packed = _mm256_set1_epi32(static_cast<int32_t>(kCompress[mask]));
+  return _mm256_and_si256(_mm256_srlv_epi32(packed, _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28)),
+                          _mm256_set1_epi32(7));
+}
+
+// FilterAvx512 with 8 lanes: the same test, the same order of the kept candidates.
+TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, float r2, NeighbourLists& lists,
+                                  std::size_t lane) {
+  const __m256 qx = _mm256_set1_ps(q.x()), qy = _mm256_set1_ps(q.y()), qz = _mm256_set1_ps(q.z());
+  const __m256 rv = _mm256_set1_ps(r2);
+  float* lx = lists.x + lane * (kListCap + 16);
+  float* ly = lists.y + lane * (kListCap + 16);
+  float* lz = lists.z + lane * (kListCap + 16);
+  std::size_t cnt = 0;
+  for (std::size_t j = 0; j < c.n; j += 8) {
+    const __m256 x = _mm256_loadu_ps(c.x + j), y = _mm256_loadu_ps(c.y + j), z = _mm256_loadu_ps(c.z + j);
+    const __m256 dx = _mm256_sub_ps(x, qx), dy = _mm256_sub_ps(y, qy), dz = _mm256_sub_ps(z, qz);
+    // SquaredDistance(): (dx*dx + dy*dy) + dz*dz, no FMA.
+    const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+    unsigned in = static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(d2, rv, _CMP_LE_OQ)));
+    if (j + 8 > c.n) in &= (1u << (c.n - j)) - 1u;  // lanes past the gather (slack) are not candidates
+    if (cnt <= kListCap) {  // slack of 16 behind each list
+      const __m256i idx = CompressIndices(in);
+      _mm256_storeu_ps(lx + cnt, _mm256_permutevar8x32_ps(x, idx));
+      _mm256_storeu_ps(ly + cnt, _mm256_permutevar8x32_ps(y, idx));
+      _mm256_storeu_ps(lz + cnt, _mm256_permutevar8x32_ps(z, idx));
+    }
+    cnt += static_cast<std::size_t>(__builtin_popcount(in));
+  }
+  return cnt;
+}
+
+// SumLanesAvx512 with the 8 double lanes as two vectors of 4: a lane whose list ended keeps its
+// sums (blend), so each lane performs exactly the scalar sequence of additions, in order.
+TONGS_AVX2 void SumLanesAvx2(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
+  int32_t kmax = 0;
+  for (std::size_t l = 0; l < kLanes; ++l) kmax = std::max(kmax, lists.k[l]);
+  const __m256i k[2] = {_mm256_cvtepi32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(lists.k))),
+                        _mm256_cvtepi32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(lists.k + 4)))};
+  __m256d q[2][3];
+  for (int h = 0; h < 2; ++h) {
+    q[h][0] = _mm256_cvtps_pd(_mm_loadu_ps(px + 4 * h));
+    q[h][1] = _mm256_cvtps_pd(_mm_loadu_ps(py + 4 * h));
+    q[h][2] = _mm256_cvtps_pd(_mm_loadu_ps(pz + 4 * h));
+  }
+  constexpr std::size_t kStride = kListCap + 16;
+  __m256d s[2][9];
+  for (auto& half : s)
+    for (__m256d& v : half) v = _mm256_setzero_pd();
+  for (int32_t j = 0; j < kmax; j += 8) {
+    __m256 rows[8], cx[8], cy[8], cz[8];
+    const std::size_t o = static_cast<std::size_t>(j);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kStride + o);
+    Transpose8(rows, cx);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kStride + o);
+    Transpose8(rows, cy);
+    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
+    Transpose8(rows, cz);
+    for (int t = 0; t < 8; ++t) {
+      const __m256i step = _mm256_set1_epi64x(j + t);
+      for (int h = 0; h < 2; ++h) {
+        const __m256d act = _mm256_castsi256_pd(_mm256_cmpgt_epi64(k[h], step));
+        const __m256d dx = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cx[t], 1) : _mm256_castps256_ps128(cx[t])), q[h][0]);
+        const __m256d dy = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cy[t], 1) : _mm256_castps256_ps128(cy[t])), q[h][1]);
+        const __m256d dz = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cz[t], 1) : _mm256_castps256_ps128(cz[t])), q[h][2]);
+        const __m256d terms[9] = {dx, dy, dz, _mm256_mul_pd(dx, dx), _mm256_mul_pd(dx, dy), _mm256_mul_pd(dx, dz),
+                                  _mm256_mul_pd(dy, dy), _mm256_mul_pd(dy, dz), _mm256_mul_pd(dz, dz)};
+        for (int r = 0; r < 9; ++r) s[h][r] = _mm256_blendv_pd(s[h][r], _mm256_add_pd(s[h][r], terms[r]), act);
+      }
+    }
+  }
+  for (int r = 0; r < 9; ++r) {
+    _mm256_storeu_pd(lists.sums[r], s[0][r]);
+    _mm256_storeu_pd(lists.sums[r] + 4, s[1][r]);
+  }
+}
+
+#undef TONGS_AVX2
 #undef TONGS_AVX512
 #pragma GCC pop_options
 
-void EstimateNormalsGroupedAvx512(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
-                                  const Executor& exec, std::vector<uint8_t>& ok) {
+using FilterFn = std::size_t (*)(const NormalCandidates&, const Vec3f&, float, NeighbourLists&, std::size_t);
+using SumLanesFn = void (*)(NeighbourLists&, const float*, const float*, const float*);
+
+// The grouped kernel over one ISA's Filter and SumLanes.
+void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud, const NormalsConfig& cfg,
+                            const SpatialIndex& index, const Executor& exec, std::vector<uint8_t>& ok) {
   const float r = cfg.radius_m;
   const float r2 = r * r;
   const float* x = cloud.x.data();
@@ -292,11 +394,11 @@ void EstimateNormalsGroupedAvx512(Cloud& cloud, const NormalsConfig& cfg, const 
             fallback[l] = true;
             continue;
           }
-          const std::size_t cnt = FilterAvx512(cand, Vec3f(qx[l], qy[l], qz[l]), r2, lists, l);
+          const std::size_t cnt = filter(cand, Vec3f(qx[l], qy[l], qz[l]), r2, lists, l);
           if (cnt > kListCap) fallback[l] = true;
           else lists.k[l] = static_cast<int32_t>(cnt);
         }
-        SumLanesAvx512(lists, qx, qy, qz);
+        sum_lanes(lists, qx, qy, qz);
         for (std::size_t l = 0; l < lanes; ++l) {
           const uint32_t i = order[j0 + l];
           Vec3f nrm;
@@ -329,9 +431,13 @@ std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const Spatia
   const std::size_t n = cloud.size();
   // The grouped kernel covers the indexed (finite) points; clouds with non-finite points take
   // the per-point path, which handles them.
-  if (GeometryUseAvx512() && index.source_size() == n && index.size() == n && n > 0) {
+  const GeometryIsa isa = GeometryIsaLevel();
+  if (isa != GeometryIsa::kPortable && index.source_size() == n && index.size() == n && n > 0) {
     ok.resize(n);
-    EstimateNormalsGroupedAvx512(cloud, cfg, index, exec, ok);
+    if (isa == GeometryIsa::kAvx512)
+      EstimateNormalsGrouped(FilterAvx512, SumLanesAvx512, cloud, cfg, index, exec, ok);
+    else
+      EstimateNormalsGrouped(FilterAvx2, SumLanesAvx2, cloud, cfg, index, exec, ok);
     cloud.set_has_normals(true);
     std::size_t bad = 0;
     for (std::size_t i = 0; i < n; ++i) bad += !ok[i];

@@ -50,6 +50,14 @@ void ExpectSameColumns(const Cloud& a, const Cloud& b, bool normals) {
   }
 }
 
+// Kernel sets to hold against each other: a cap above this CPU's level runs the CPU's best set
+// (the loop then repeats it), so every set the CPU has is covered.
+constexpr GeometryIsa kIsas[] = {GeometryIsa::kAvx512, GeometryIsa::kAvx2, GeometryIsa::kPortable};
+const char* IsaName() {  // the set that runs now
+  const GeometryIsa run = GeometryIsaLevel();
+  return run == GeometryIsa::kAvx512 ? "avx512" : run == GeometryIsa::kAvx2 ? "avx2" : "portable";
+}
+
 TEST(Voxel, MatchesReferenceOnRealClouds) {
   const Executor tbb(Backend::kTbb, 2);
   for (const char* name : kAllClouds) {
@@ -354,9 +362,10 @@ TEST(Normals, MatchBruteForceReference) {
   }
 }
 
-// The grouped AVX-512 normals kernel against the per-point formulation: normals, curvature and
-// ok flags bit-identical on every real cloud (3 mm voxels, with the table: GPD mode's input),
-// serial and with 2 threads; with the portable path forced, EstimateNormals is the per-point one.
+// The grouped normals kernels (AVX-512, AVX2) against the per-point formulation: normals,
+// curvature and ok flags bit-identical on every real cloud (3 mm voxels, with the table: GPD
+// mode's input), serial and with 2 threads; with the portable path forced, EstimateNormals is
+// the per-point one.
 TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
   const Executor serial(Backend::kSerial, 1);
   const Executor tbb(Backend::kTbb, 2);
@@ -375,8 +384,9 @@ TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
     Cloud ref = c;
     std::vector<uint8_t> ref_ok;
     const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, serial, ref_ok);
-    for (bool portable : {false, true}) {
-      ForcePortableGeometryForTest(portable);
+    for (GeometryIsa isa : kIsas) {
+      ForceGeometryIsaForTest(isa);
+      SCOPED_TRACE(IsaName());
       for (const Executor* ex : {&serial, &tbb}) {
         Cloud fast = c;
         std::vector<uint8_t> ok;
@@ -385,7 +395,7 @@ TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
         ExpectSameColumns(fast, ref, true);
       }
     }
-    ForcePortableGeometryForTest(false);
+    ForceGeometryIsaForTest(GeometryIsa::kAvx512);
   }
 }
 
@@ -407,13 +417,18 @@ TEST(Normals, GroupedKernelDenseAndSparse) {
   std::vector<uint8_t> ref_ok;
   const std::size_t ref_bad = EstimateNormalsPerPoint(ref, cfg, index, SerialExecutor(), ref_ok);
   EXPECT_EQ(ref_bad, 5u);
-  for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
-    Cloud fast = c;
-    std::vector<uint8_t> ok;
-    EXPECT_EQ(EstimateNormals(fast, cfg, index, ex, ok), ref_bad);
-    EXPECT_EQ(ok, ref_ok);
-    ExpectSameColumns(fast, ref, true);
+  for (GeometryIsa isa : kIsas) {
+    ForceGeometryIsaForTest(isa);
+    SCOPED_TRACE(IsaName());
+    for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
+      Cloud fast = c;
+      std::vector<uint8_t> ok;
+      EXPECT_EQ(EstimateNormals(fast, cfg, index, ex, ok), ref_bad);
+      EXPECT_EQ(ok, ref_ok);
+      ExpectSameColumns(fast, ref, true);
+    }
   }
+  ForceGeometryIsaForTest(GeometryIsa::kAvx512);
 }
 
 TEST(Normals, AnalyticSurfaces) {
