@@ -1,7 +1,6 @@
 #include "geometry/normals.h"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstring>
 
@@ -10,6 +9,8 @@
 
 #if defined(__x86_64__) || defined(_M_X64)
 #include <immintrin.h>
+
+#include "geometry/simd_avx2.h"
 #define TONGS_GEOMETRY_X86 1
 // GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
 // -Wuninitialized reports at every inlined use: a header false positive.
@@ -224,26 +225,6 @@ TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const f
 
 // ---- AVX2 (16 registers, no masks, no vcompressps): the same two steps, bit for bit ----
 
-// vcompressps for 8 lanes: for each 8-bit mask, the indices of its set lanes in order, packed
-// 4 bits each (lane indices need 3), the unused tail zero.
-constexpr std::array<uint32_t, 256> MakeCompressTable() {
-  std::array<uint32_t, 256> t{};
-  for (uint32_t m = 0; m < 256; ++m) {
-    uint32_t packed = 0, k = 0;
-    for (uint32_t l = 0; l < 8; ++l)
-      if (m & (1u << l)) packed |= l << (4 * k++);
-    t[m] = packed;
-  }
-  return t;
-}
-constexpr std::array<uint32_t, 256> kCompress = MakeCompressTable();
-
-TONGS_AVX2 inline __m256i CompressIndices(unsigned mask) {
-  const __m256i packed = _mm256_set1_epi32(static_cast<int32_t>(kCompress[mask]));
-  return _mm256_and_si256(_mm256_srlv_epi32(packed, _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28)),
-                          _mm256_set1_epi32(7));
-}
-
 // FilterAvx512 with 8 lanes: the same test, the same order of the kept candidates.
 TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, float r2, NeighbourLists& lists,
                                   std::size_t lane) {
@@ -261,7 +242,7 @@ TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, flo
     unsigned in = static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(d2, rv, _CMP_LE_OQ)));
     if (j + 8 > c.n) in &= (1u << (c.n - j)) - 1u;  // lanes past the gather (slack) are not candidates
     if (cnt <= kListCap) {  // slack of 16 behind each list
-      const __m256i idx = CompressIndices(in);
+      const __m256i idx = CompressIndices8(in);
       _mm256_storeu_ps(lx + cnt, _mm256_permutevar8x32_ps(x, idx));
       _mm256_storeu_ps(ly + cnt, _mm256_permutevar8x32_ps(y, idx));
       _mm256_storeu_ps(lz + cnt, _mm256_permutevar8x32_ps(z, idx));

@@ -11,6 +11,8 @@
 
 #if defined(__x86_64__) || defined(_M_X64)
 #include <immintrin.h>
+
+#include "geometry/simd_avx2.h"
 #define TONGS_GEOMETRY_X86 1
 // GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
 // -Wuninitialized reports at every inlined use: a header false positive.
@@ -152,7 +154,8 @@ float MeanPerPoint(const SpatialIndex& index, const Vec3f& q, int k, std::size_t
 // k-th smallest over the ~80-90 compacted values with compare + popcount counts: four
 // interpolation steps (on a surface the count within r grows like d2), then bisection on the
 // IEEE bit pattern (monotonic for d2 >= 0), stopping as soon as a threshold holds exactly kk
-// values; the sum of the kk smallest is then sum(v < t) + (kk - count(v < t)) * F(t).
+// values; the sum of the kk smallest is then sum(v < t) + (kk - count(v < t)) * F(t). The AVX2
+// kernel does the same with 8 lanes (a permutation table for the compaction).
 //
 // Measured (2026-12-13, milk_cartoon voxelized, 90883 points, 1 thread, CPU): per-point path
 // 158 ms, grouped over one-cell sphere gathers 46 ms, box gathers over 3 x-cells 28 ms, plus
@@ -197,6 +200,39 @@ bool SelectPortable(const CandidateBlock& c, const Vec3f& q, std::size_t kk, flo
   return true;
 }
 
+// The bit pattern of the kk-th smallest of the m compacted values (all >= 0, all <= t_max, as
+// IEEE bits monotonic in value), from count_le(t) = #values whose bits are <= t: the smallest t
+// in [0, bits(t_max)] with count_le(t) >= kk. Invariant: count(lo - 1) = c_below < kk <=
+// count(hi) = c_hi. The first steps interpolate linearly in value (on a surface the count within
+// r grows like r^2 = d2, so this lands next to the k-th value), the later ones bisect the bit
+// range (guaranteed progress, also with ties). Each step shrinks [lo, hi]. Shared by the SIMD
+// selections, which differ only in how they count.
+template <class CountLe>
+uint32_t KthSmallestBits(CountLe&& count_le, std::size_t kk, std::size_t m, float t_max) {
+  uint32_t lo = 0, hi = std::bit_cast<uint32_t>(t_max);
+  std::size_t c_below = 0, c_hi = m;
+  for (int step = 0; lo < hi; ++step) {
+    uint32_t mid;
+    if (step < 4) {
+      const float v_lo = std::bit_cast<float>(lo), v_hi = std::bit_cast<float>(hi);
+      const float frac = (static_cast<float>(kk - c_below) - 0.5f) / static_cast<float>(c_hi - c_below);
+      mid = std::clamp(std::bit_cast<uint32_t>(v_lo + frac * (v_hi - v_lo)), lo, hi - 1);
+    } else {
+      mid = lo + (hi - lo) / 2;
+    }
+    const std::size_t cnt = count_le(mid);
+    if (cnt == kk) return mid;  // exactly the kk smallest are <= mid
+    if (cnt > kk) {
+      hi = mid;
+      c_hi = cnt;
+    } else {
+      lo = mid + 1;
+      c_below = cnt;
+    }
+  }
+  return lo;
+}
+
 #if TONGS_GEOMETRY_X86
 // fp-contract=off: with AVX-512 enabled GCC would fuse the mul + add of the distance and of the
 // fixed-point conversion into FMAs, which round differently from the portable expressions.
@@ -237,35 +273,7 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
           __builtin_popcount(_mm512_cmple_epu32_mask(_mm512_loadu_si512(bits + 16 * v), tv)));
     return cnt;
   };
-  // Smallest t in [0, bits(t_max)] with count(v <= t) >= kk. Invariant: count(lo - 1) = c_below
-  // < kk <= count(hi) = c_hi. The first steps interpolate linearly in value (on a surface the
-  // count within r grows like r^2 = d2, so this lands next to the k-th value), the later ones
-  // bisect the bit range (guaranteed progress, also with ties). Each step shrinks [lo, hi].
-  uint32_t lo = 0, hi = std::bit_cast<uint32_t>(t_max);
-  std::size_t c_below = 0, c_hi = m;
-  for (int step = 0; lo < hi; ++step) {
-    uint32_t mid;
-    if (step < 4) {
-      const float v_lo = std::bit_cast<float>(lo), v_hi = std::bit_cast<float>(hi);
-      const float frac = (static_cast<float>(kk - c_below) - 0.5f) / static_cast<float>(c_hi - c_below);
-      mid = std::clamp(std::bit_cast<uint32_t>(v_lo + frac * (v_hi - v_lo)), lo, hi - 1);
-    } else {
-      mid = lo + (hi - lo) / 2;
-    }
-    const std::size_t cnt = count_le(mid);
-    if (cnt == kk) {  // exactly the kk smallest are <= mid
-      lo = hi = mid;
-      break;
-    }
-    if (cnt > kk) {
-      hi = mid;
-      c_hi = cnt;
-    } else {
-      lo = mid + 1;
-      c_below = cnt;
-    }
-  }
-  const uint32_t t = lo;
+  const uint32_t t = KthSmallestBits(count_le, kk, m, t_max);
   const __m512i tv = _mm512_set1_epi32(static_cast<int32_t>(t));
   __m512i acc = _mm512_setzero_si512();
   __m512 mn = _mm512_set1_ps(std::numeric_limits<float>::infinity());
@@ -288,6 +296,82 @@ TONGS_AVX512 bool SelectAvx512(const CandidateBlock& c, const Vec3f& q, std::siz
   return true;
 }
 
+// ---- AVX2: the AVX-512 selection with 8 lanes, a permutation table for vcompressps and
+// emulated double -> int64 conversions; bit-identical to the portable selection ----
+#define TONGS_AVX2 __attribute__((target("avx2")))
+
+// FixedDist of 4 values: the same double operations (sqrt, min, mul, add, truncation); the
+// truncated value is an integer in [0, 2^52) (kMaxDist * kFixScale + 0.5 < 2^52), so adding 2^52
+// places it exactly in the mantissa, and the bits minus those of 2^52 are the int64.
+TONGS_AVX2 inline __m256i FixedDist4(__m128 d2) {
+  const __m256d d = _mm256_min_pd(_mm256_sqrt_pd(_mm256_cvtps_pd(d2)), _mm256_set1_pd(kMaxDist));
+  const __m256d y = _mm256_add_pd(_mm256_mul_pd(d, _mm256_set1_pd(kFixScale)), _mm256_set1_pd(0.5));
+  const __m256d t = _mm256_round_pd(y, _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC);
+  const __m256d magic = _mm256_set1_pd(4503599627370496.0);  // 2^52
+  return _mm256_sub_epi64(_mm256_castpd_si256(_mm256_add_pd(t, magic)), _mm256_castpd_si256(magic));
+}
+
+// #values among nv vectors of 8 whose bits are <= t (all values >= 0 or +inf: their bits compare
+// as signed int32 as they do unsigned).
+TONGS_AVX2 std::size_t CountLeAvx2(const float* v, std::size_t nv, uint32_t t) {
+  const __m256i tv = _mm256_set1_epi32(static_cast<int32_t>(t));
+  std::size_t cnt = 0;
+  for (std::size_t j = 0; j < nv; ++j) {
+    const __m256i gt = _mm256_cmpgt_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(v + 8 * j)), tv);
+    cnt += 8 - static_cast<std::size_t>(__builtin_popcount(_mm256_movemask_ps(_mm256_castsi256_ps(gt))));
+  }
+  return cnt;
+}
+
+TONGS_AVX2 bool SelectAvx2(const CandidateBlock& c, const Vec3f& q, std::size_t kk, float t_max, SelectScratch& s,
+                           float& mean, float& kth_d2) {
+  const __m256 qx = _mm256_set1_ps(q.x()), qy = _mm256_set1_ps(q.y()), qz = _mm256_set1_ps(q.z());
+  const __m256 tm = _mm256_set1_ps(t_max);
+  std::size_t m = 0;
+  for (std::size_t j = 0; j < c.n; j += 8) {
+    const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(c.x + j), qx);
+    const __m256 dy = _mm256_sub_ps(_mm256_loadu_ps(c.y + j), qy);
+    const __m256 dz = _mm256_sub_ps(_mm256_loadu_ps(c.z + j), qz);
+    // SquaredDistance(): (dx*dx + dy*dy) + dz*dz, no FMA.
+    const __m256 d2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)), _mm256_mul_ps(dz, dz));
+    unsigned in = static_cast<unsigned>(_mm256_movemask_ps(_mm256_cmp_ps(d2, tm, _CMP_LE_OQ)));
+    if (j + 8 > c.n) in &= (1u << (c.n - j)) - 1u;  // lanes past the block are not candidates
+    _mm256_storeu_ps(s.v + m, _mm256_permutevar8x32_ps(d2, CompressIndices8(in)));
+    m += static_cast<std::size_t>(__builtin_popcount(in));
+  }
+  if (m < kk) return false;
+  _mm256_storeu_ps(s.v + m, _mm256_set1_ps(std::numeric_limits<float>::infinity()));  // pad: above any t
+  const std::size_t nv = (m + 7) / 8;
+  const uint32_t t = KthSmallestBits([&](uint32_t x) { return CountLeAvx2(s.v, nv, x); }, kk, m, t_max);
+  const __m256i tv = _mm256_set1_epi32(static_cast<int32_t>(t));
+  __m256i acc = _mm256_setzero_si256();
+  __m256 mn = _mm256_set1_ps(std::numeric_limits<float>::infinity());
+  std::size_t below = 0;
+  for (std::size_t j = 0; j < nv; ++j) {
+    const __m256 d = _mm256_loadu_ps(s.v + 8 * j);
+    mn = _mm256_min_ps(mn, d);
+    const __m256i lt = _mm256_cmpgt_epi32(tv, _mm256_castps_si256(d));  // bits(d) < t
+    below += static_cast<std::size_t>(__builtin_popcount(_mm256_movemask_ps(_mm256_castsi256_ps(lt))));
+    const __m256i lt_lo = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(lt));
+    const __m256i lt_hi = _mm256_cvtepi32_epi64(_mm256_extracti128_si256(lt, 1));
+    acc = _mm256_add_epi64(acc, _mm256_and_si256(lt_lo, FixedDist4(_mm256_castps256_ps128(d))));
+    acc = _mm256_add_epi64(acc, _mm256_and_si256(lt_hi, FixedDist4(_mm256_extractf128_ps(d, 1))));
+  }
+  alignas(32) int64_t part[4];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(part), acc);
+  alignas(32) float mins[8];
+  _mm256_store_ps(mins, mn);
+  float mn_all = mins[0];
+  for (int l = 1; l < 8; ++l) mn_all = std::min(mn_all, mins[l]);
+  const float tf = std::bit_cast<float>(t);
+  int64_t sum = part[0] + part[1] + part[2] + part[3] + static_cast<int64_t>(kk - below) * FixedDist(tf);
+  sum -= FixedDist(mn_all);  // MeanOfSqrt: the point itself (one minimum) is not a neighbour
+  kth_d2 = tf;
+  mean = static_cast<float>(static_cast<double>(sum) / kFixScale / static_cast<double>(kk - 1));
+  return true;
+}
+
+#undef TONGS_AVX2
 #undef TONGS_AVX512
 #pragma GCC pop_options
 #endif  // TONGS_GEOMETRY_X86
@@ -296,7 +380,11 @@ using SelectFn = bool (*)(const CandidateBlock&, const Vec3f&, std::size_t, floa
 
 SelectFn PickSelect() {
 #if TONGS_GEOMETRY_X86
-  if (GeometryUseAvx512()) return SelectAvx512;
+  switch (GeometryIsaLevel()) {
+    case GeometryIsa::kAvx512: return SelectAvx512;
+    case GeometryIsa::kAvx2: return SelectAvx2;
+    case GeometryIsa::kPortable: break;
+  }
 #endif
   return SelectPortable;
 }

@@ -166,7 +166,7 @@ TEST(Outliers, DenseBlobAndIsolatedPointsMatchBruteForce) {
   EXPECT_GT(ref_removed, 0u);
 }
 
-// The grouped SOR kernel (AVX-512 and portable selection) against the per-point path (the
+// The grouped SOR kernel (AVX-512, AVX2 and portable selections) against the per-point path (the
 // formulation before it, itself held to the brute force above): mean distances bit-identical on
 // every voxelized real cloud, serial and with 2 threads, for the default k and a small and a
 // large one.
@@ -188,17 +188,17 @@ TEST(Outliers, GroupedKernelMatchesPerPointOnRealClouds) {
       cfg.mean_k = k;
       OutlierWorkspace ref_ws;
       MeanNeighbourDistancesPerPoint(c.view(), cfg, serial, ref_ws);
-      for (bool portable : {false, true}) {
-        ForcePortableGeometryForTest(portable);
+      for (GeometryIsa isa : kIsas) {
+        ForceGeometryIsaForTest(isa);
         for (const Executor* ex : {&serial, &tbb}) {
           OutlierWorkspace ws;
           MeanNeighbourDistances(c.view(), cfg, *ex, ws);
           ASSERT_EQ(ws.mean_dist.size(), ref_ws.mean_dist.size());
           EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c.size() * sizeof(float)))
-              << "portable " << portable << " threads " << ex->threads();
+              << IsaName() << " threads " << ex->threads();
         }
       }
-      ForcePortableGeometryForTest(false);
+      ForceGeometryIsaForTest(GeometryIsa::kAvx512);
     }
   }
 }
@@ -228,13 +228,13 @@ TEST(Outliers, GroupedKernelTiesBlobsAndTinyClouds) {
       MeanNeighbourDistancesPerPoint(c->view(), cfg, SerialExecutor(), ref_ws);
       const std::vector<uint8_t> ref_mask =
           c != &nonfinite ? StatisticalOutlierMaskReference(c->view(), cfg) : std::vector<uint8_t>();
-      for (bool portable : {false, true}) {
-        ForcePortableGeometryForTest(portable);
+      for (GeometryIsa isa : kIsas) {
+        ForceGeometryIsaForTest(isa);
         for (const Executor& ex : {Executor(Backend::kSerial, 1), Executor(Backend::kTbb, 2)}) {
           OutlierWorkspace ws;
           MeanNeighbourDistances(c->view(), cfg, ex, ws);
           EXPECT_EQ(0, std::memcmp(ws.mean_dist.data(), ref_ws.mean_dist.data(), c->size() * sizeof(float)))
-              << "n " << c->size() << " k " << k << " portable " << portable;
+              << "n " << c->size() << " k " << k << " " << IsaName();
           if (c != &nonfinite) {
             Cloud f = *c;
             RemoveStatisticalOutliers(f, cfg, ex, ws);
@@ -242,7 +242,7 @@ TEST(Outliers, GroupedKernelTiesBlobsAndTinyClouds) {
           }
         }
       }
-      ForcePortableGeometryForTest(false);
+      ForceGeometryIsaForTest(GeometryIsa::kAvx512);
     }
   }
 }
