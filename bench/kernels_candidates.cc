@@ -123,12 +123,24 @@ void BM_Candidates(benchmark::State& state) {
       static_cast<double>(st.samples), benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
-// The same with the portable collision passes forced (no AVX-512: the avx2/SSE2 clones), to
-// compare both paths in one binary and one run.
+// The same with the portable collision passes forced (no vector kernels: the avx2/SSE2 clones),
+// to compare the paths in one binary and one run.
 void BM_CandidatesPortable(benchmark::State& state) {
-  ForcePortableCollisionForTest(true);
+  CapCollisionIsaForTest(CollisionIsa::kPortable);
   BM_Candidates(state);
-  ForcePortableCollisionForTest(false);
+  CapCollisionIsaForTest(CollisionIsa::kAvx512);
+}
+
+// The same capped at the AVX2 kernels (collision_avx2.cc): on an AVX-512 CPU the 8-lane path
+// beside the 16-lane one; on an AVX2 CPU the same path as BM_Candidates.
+void BM_CandidatesAvx2(benchmark::State& state) {
+  if (CpuCollisionIsa() < CollisionIsa::kAvx2) {
+    state.SkipWithError("CPU without AVX2");
+    return;
+  }
+  CapCollisionIsaForTest(CollisionIsa::kAvx2);
+  BM_Candidates(state);
+  CapCollisionIsaForTest(CollisionIsa::kAvx512);
 }
 
 void CandidateArgs(benchmark::internal::Benchmark* b) {
@@ -143,7 +155,13 @@ BENCHMARK(BM_SampleAndFrames)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->
 // efficiency, which the wall time on this shared, oversubscribed machine cannot.
 BENCHMARK(BM_Candidates)->Apply(CandidateArgs)->Unit(benchmark::kMillisecond)->UseRealTime()->MeasureProcessCPUTime()->MinTime(0.2);
 BENCHMARK(BM_CandidatesPortable)
-    ->ArgsProduct({{0, 4}, {0, 1}, {1}, {1, 2}})
+    ->ArgsProduct({{0, 1, 4}, {0, 1}, {1}, {1, 2}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MeasureProcessCPUTime()
+    ->MinTime(0.2);
+BENCHMARK(BM_CandidatesAvx2)
+    ->ArgsProduct({{0, 1, 4}, {0, 1}, {1}, {1, 2}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MeasureProcessCPUTime()

@@ -8,4 +8,5 @@ tongs_add_library(kernels SOURCES ${TONGS_KERNELS_SRC}
 # spatial_index.h SquaredDistance()): GCC contracts a*b + c into FMA by default even in ISO mode,
 # and the AVX-512 target implies FMA.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/collision.cc ${CMAKE_CURRENT_SOURCE_DIR}/collision_avx512.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/collision_avx2.cc
   PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

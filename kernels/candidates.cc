@@ -58,8 +58,8 @@ struct Worker {
   AlignedVec<float> slab[3];   // hand slab of the current hand axis
   AlignedVec<float> pslab[3];  // slab of a projected frame
   AlignedVec<float> z, x, y, cx, label[6];
-  AlignedVec<float> ncol[3];   // normals of the neighbourhood (AVX-512 pipeline)
-  AlignedVec<float> slab_z, slab_n[3];  // z = c.d and normals of the slab (AVX-512 pipeline)
+  AlignedVec<float> ncol[3];   // normals of the neighbourhood (vector pipeline)
+  AlignedVec<float> slab_z, slab_n[3];  // z = c.d and normals of the slab (vector pipeline)
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
     // kSimdPad of room past the last point: vector compaction stores whole blocks (collision.h).
@@ -85,8 +85,8 @@ struct CandidateWorkspace::Impl {
   std::unique_ptr<EmbreeDevice> device;
   std::unique_ptr<EmbreePointScene> scene;
   SpatialIndex grid;
-  SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (AVX-512, one hand axis)
-  AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (AVX-512 pipeline)
+  SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (vector pipeline, one hand axis)
+  AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (vector pipeline)
   CandidateBatch slots;
   std::vector<HandRotationFactors> rotations;  // per grid cell (ky * num_orientations + iz)
   std::vector<uint8_t> sample_ok;
@@ -239,23 +239,44 @@ std::size_t GatherByCallback(const CandidateConfig& cfg, const CloudView& cloud,
 }
 
 // Every orientation of a sample shares one hand axis (GPD's 2D grid, no projection) and the grid
-// backend is used: the AVX-512 pipeline then gathers the slab directly (ProcessSampleAvx512).
+// backend is used: the vector pipeline then gathers the slab directly (ProcessSampleSimd).
 bool OneHandAxis(const CandidateConfig& cfg, const SupportPlane& plane) {
   return cfg.collision.backend == NeighbourBackend::kGrid && cfg.grid.num_y_rotations == 1 &&
          !(cfg.projection.enabled && plane.valid);
 }
 
 #if defined(__x86_64__)
-// ProcessSample on the AVX-512 pipeline (collision_internal.h): the grid's runs are gathered with
-// their normals; slabs carry z and normals; projected orientations crop in their first pass.
-// GPD's 2D grid (one hand axis per sample) skips the ball: the local frame comes from its own
-// 1 cm query, and one pass over the hand ball's runs keeps only the slab (GatherSlabRunAvx512).
+// The kernel sets of the vector pipeline (collision_internal.h): one per ISA level, each the same
+// contracts and results, so ProcessSampleSimd is written once.
+struct Avx512Kernels {
+  static constexpr auto GatherBallRun = detail::GatherBallRunAvx512;
+  static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx512;
+  static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx512;
+  static constexpr auto SortIndices = detail::SortIndicesAvx512;
+  static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx512;
+  static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx512;
+};
+struct Avx2Kernels {
+  static constexpr auto GatherBallRun = detail::GatherBallRunAvx2;
+  static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx2;
+  static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx2;
+  static constexpr auto SortIndices = detail::SortIndicesAvx2;
+  static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx2;
+  static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx2;
+};
+
+// ProcessSample on the vector pipeline (collision_internal.h), K = the ISA's kernel set: the
+// grid's runs are gathered with their normals; slabs carry z and normals; projected orientations
+// crop in their first pass. GPD's 2D grid (one hand axis per sample) skips the ball: the local
+// frame comes from its own 1 cm query, and one pass over the hand ball's runs keeps only the slab
+// (GatherSlabRun).
 // The ball is still gathered, lazily, for any orientation that needs it (a projected one, an
 // axis differing in a bit) and to count it where no slab pass did, so every output and
 // statistic is the one of the general path.
-void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
-                         const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
-                         uint32_t sample) {
+template <class K>
+void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, const CloudView& cloud,
+                       const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
+                       uint32_t sample) {
   const int cells = cfg.grid.num_cells();
   const std::size_t base = si * static_cast<std::size_t>(cells);
   CandidateBatch& slots = ws.slots;
@@ -281,7 +302,7 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
     n = 0;
     if (grid) {
       ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
-        n = detail::GatherBallRunNormalsAvx512(sorted_points(px, py, pz), b, e, sv, r2, lrf_r2, ball_out, n, lrf, &nl);
+        n = K::GatherBallRunNormals(sorted_points(px, py, pz), b, e, sv, r2, lrf_r2, ball_out, n, lrf, &nl);
       });
     } else {
       std::size_t l = 0;
@@ -296,7 +317,7 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
     std::size_t unused = 0;
     const uint32_t* lidx = ws.lrf_grid.sorted_index().data();
     ws.lrf_grid.ForEachRun(s, nn_r, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
-      unused = detail::GatherBallRunAvx512(px, py, pz, lidx, b, e, sv, nn_r2, nn_r2, dx, dy, dz, w.idx.data(), unused,
+      unused = K::GatherBallRun(px, py, pz, lidx, b, e, sv, nn_r2, nn_r2, dx, dy, dz, w.idx.data(), unused,
                                            lrf, &nl);
     });
   } else {
@@ -307,7 +328,7 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
   // branches were ~8 % of a GPD-mode sample).
   const uint32_t* lrf_sorted = lrf;
   if (nl <= 128) {
-    detail::SortIndicesAvx512(lrf, nl, w.cidx.data());
+    K::SortIndices(lrf, nl, w.cidx.data());
     lrf_sorted = w.cidx.data();
   } else {
     std::sort(lrf, lrf + nl);
@@ -346,7 +367,7 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
       HandResult r;
       if (projected) {  // an axis of its own: cropped inside the evaluation's first pass
         if (!have_ball) gather_ball(-1.0f);
-        r = detail::EvaluateHandNormalsAvx512(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc);
+        r = K::EvaluateHandNormals(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc);
       } else {
         // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
         // differs in any bit, so the result never depends on the sharing.
@@ -355,20 +376,20 @@ void ProcessSampleAvx512(const CandidateConfig& cfg, const HandSearchParams& hp,
             slab_n = 0;
             ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b,
                                              std::size_t e) {
-              slab_n = detail::GatherSlabRunAvx512(hp, sorted_points(px, py, pz), b, e, sv, r2, ax.c, slab_out, slab_n,
+              slab_n = K::GatherSlabRun(hp, sorted_points(px, py, pz), b, e, sv, r2, ax.c, slab_out, slab_n,
                                                    &fused_n);
             });
             counted = true;
           } else {
             if (!have_ball) gather_ball(-1.0f);
-            slab_n = detail::CropToSlabNormalsAvx512(hp, ax.c, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, slab_out);
+            slab_n = K::CropToSlabNormals(hp, ax.c, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, slab_out);
           }
           slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
           slab_valid = true;
         }
         detail::BallView sl = slab;
         sl.n = slab_n;
-        r = detail::EvaluateHandNormalsAvx512(hp, ax, sl, w.slab_z.data(), pl, sc);
+        r = K::EvaluateHandNormals(hp, ax, sl, w.slab_z.data(), pl, sc);
       }
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);
@@ -384,7 +405,8 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
                    const SupportPlane& plane, CandidateWorkspace::Impl& ws, Worker& w, std::size_t si,
                    uint32_t sample) {
 #if defined(__x86_64__)
-  if (hp.avx512) return ProcessSampleAvx512(cfg, hp, cloud, plane, ws, w, si, sample);
+  if (hp.isa == CollisionIsa::kAvx512) return ProcessSampleSimd<Avx512Kernels>(cfg, hp, cloud, plane, ws, w, si, sample);
+  if (hp.isa == CollisionIsa::kAvx2) return ProcessSampleSimd<Avx2Kernels>(cfg, hp, cloud, plane, ws, w, si, sample);
 #endif
   const int cells = cfg.grid.num_cells();
   const std::size_t base = si * static_cast<std::size_t>(cells);
@@ -502,7 +524,7 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
   // Per-frame neighbour index over the cloud.
   if (config.collision.backend == NeighbourBackend::kGrid) {
     ws.grid.Build(cloud, hp.reach_m * 0.5f);
-    if (hp.avx512) {  // normals beside the sorted positions, so that the ball gather reads runs
+    if (hp.isa != CollisionIsa::kPortable) {  // normals beside the sorted positions: the ball gather reads runs
       const std::vector<uint32_t>& order = ws.grid.sorted_index();
       const float* cn[3] = {cloud.nx, cloud.ny, cloud.nz};
       for (int k = 0; k < 3; ++k) {

@@ -15,19 +15,26 @@
 namespace tongs {
 
 namespace {
-std::atomic<bool> g_force_portable{false};
+std::atomic<CollisionIsa> g_isa_cap{CollisionIsa::kAvx512};
+
+CollisionIsa DetectCollisionIsa() {
+#if defined(__x86_64__)
+  if (!__builtin_cpu_supports("popcnt")) return CollisionIsa::kPortable;
+  if (__builtin_cpu_supports("avx512f")) return CollisionIsa::kAvx512;
+  if (__builtin_cpu_supports("avx2")) return CollisionIsa::kAvx2;
+#endif
+  return CollisionIsa::kPortable;
+}
 }  // namespace
 
-void ForcePortableCollisionForTest(bool portable) { g_force_portable.store(portable); }
+void CapCollisionIsaForTest(CollisionIsa max) { g_isa_cap.store(max); }
+void ForcePortableCollisionForTest(bool portable) {
+  CapCollisionIsaForTest(portable ? CollisionIsa::kPortable : CollisionIsa::kAvx512);
+}
 
-bool detail::CpuHasAvx512Collision() {
-  if (g_force_portable.load(std::memory_order_relaxed)) return false;
-#if defined(__x86_64__)
-  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("popcnt");
-  return has;
-#else
-  return false;
-#endif
+CollisionIsa CpuCollisionIsa() {
+  static const CollisionIsa cpu = DetectCollisionIsa();
+  return std::min(cpu, g_isa_cap.load(std::memory_order_relaxed));
 }
 
 void CollisionConfig::Validate(std::string_view prefix) const {
@@ -131,7 +138,7 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
     p.lut_inv_w = static_cast<float>(1.0 / w);
     p.lut_n = nb;
   }
-  p.avx512 = detail::CpuHasAvx512Collision();
+  p.isa = CpuCollisionIsa();
   // Finger bins: width = placement spacing, boundaries in the middle of the gaps between one
   // side's intervals. Verified in float exactly as the kernel computes the bin (sub, then mul;
   // both monotonic), at both ends of every interval: then every point of an interval falls in
@@ -248,7 +255,10 @@ std::size_t GatherBallRun(const HandSearchParams& p, const float* px, const floa
                           std::size_t* nl) {
   const float sv[3] = {s.x(), s.y(), s.z()};
 #if defined(__x86_64__)
-  if (p.avx512) return detail::GatherBallRunAvx512(px, py, pz, pidx, b, e, sv, r2, lrf_r2, dx, dy, dz, idx, m, lrf, nl);
+  if (p.isa == CollisionIsa::kAvx512)
+    return detail::GatherBallRunAvx512(px, py, pz, pidx, b, e, sv, r2, lrf_r2, dx, dy, dz, idx, m, lrf, nl);
+  if (p.isa == CollisionIsa::kAvx2)
+    return detail::GatherBallRunAvx2(px, py, pz, pidx, b, e, sv, r2, lrf_r2, dx, dy, dz, idx, m, lrf, nl);
 #endif
   std::size_t l = *nl;
   for (std::size_t j = b; j < e; ++j) {  // branch-free compaction
@@ -269,7 +279,8 @@ std::size_t GatherBallRun(const HandSearchParams& p, const float* px, const floa
 std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* z, float* sdx,
                        float* sdy, float* sdz, uint32_t* sidx) {
 #if defined(__x86_64__)
-  if (p.avx512) return detail::CropToSlabAvx512(p, c, nb, sdx, sdy, sdz, sidx);
+  if (p.isa == CollisionIsa::kAvx512) return detail::CropToSlabAvx512(p, c, nb, sdx, sdy, sdz, sidx);
+  if (p.isa == CollisionIsa::kAvx2) return detail::CropToSlabAvx2(p, c, nb, sdx, sdy, sdz, sidx);
 #endif
   const float h = p.half_height_m, nh = -p.half_height_m;
   AxisCoords(c, nb.dx, nb.dy, nb.dz, nb.n, z);
@@ -287,7 +298,8 @@ std::size_t CropToSlab(const HandSearchParams& p, const float c[3], const Neighb
 HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab, const float* cnx,
                         const float* cny, const float* cnz, const HandPlane& plane, const HandScratch& sc) {
 #if defined(__x86_64__)
-  if (p.avx512) return detail::EvaluateHandAvx512(p, R, slab, cnx, cny, cnz, plane, sc);
+  if (p.isa == CollisionIsa::kAvx512) return detail::EvaluateHandAvx512(p, R, slab, cnx, cny, cnz, plane, sc);
+  if (p.isa == CollisionIsa::kAvx2) return detail::EvaluateHandAvx2(p, R, slab, cnx, cny, cnz, plane, sc);
 #endif
   HandResult res;
   const std::size_t n = slab.n;

@@ -19,9 +19,9 @@
 // EvaluateHandReference tests every cloud point against every box (gripper.h HandVolumes) at
 // every depth step. Both use the same float expressions for hand-frame coordinates, so their
 // decisions and depths are identical (tests/kernels/collision_test.cc). On CPUs with AVX-512F
-// the fast path runs 16-lane passes instead (collision_avx512.cc, chosen once per batch through
-// HandSearchParams::avx512; GenerateCandidates uses its normal-column pipeline), with the same
-// results bit for bit.
+// the fast path runs 16-lane passes instead (collision_avx512.cc), on CPUs with AVX2 8-lane ones
+// (collision_avx2.cc), chosen once per batch through HandSearchParams::isa; GenerateCandidates
+// runs either through one normal-column pipeline, with the same results bit for bit.
 //
 // Kernels never throw, print or allocate: buffers come from the caller.
 #pragma once
@@ -52,6 +52,10 @@ inline constexpr EnumEntry<DepthMode> kDepthModeNames[] = {
     {"deepen", DepthMode::kDeepen},              ///< GPD: deepen until collision
     {"conservative", DepthMode::kConservative},  ///< HCR'18 §3.2.4
 };
+
+/// Instruction-set level of the collision kernels: collision.cc (portable), collision_avx2.cc,
+/// collision_avx512.cc. Every level gives the same results bit for bit.
+enum class CollisionIsa : uint8_t { kPortable, kAvx2, kAvx512 };
 
 struct CollisionConfig {
   NeighbourBackend backend = NeighbourBackend::kGrid;  ///< fastest measured (RESULTS_kernels_candidates.md)
@@ -107,9 +111,9 @@ struct HandSearchParams {
   int lut_n = 0;
   float lut_e[2][kLutBins + 1];
   int8_t lut_a[2][kLutBins + 1], lut_b[2][kLutBins + 1];
-  /// Run the AVX-512 passes (collision_avx512.cc) instead of the portable ones: set by
-  /// MakeHandSearchParams from the CPU, once per batch. Same results either way.
-  bool avx512 = false;
+  /// Which passes run (AVX-512, AVX2 or portable): set by MakeHandSearchParams from the CPU
+  /// (CpuCollisionIsa, capped by CapCollisionIsaForTest), once per batch. Same results on all.
+  CollisionIsa isa = CollisionIsa::kPortable;
   /// Exact float forms of AntipodalGrasp's double normal tests (collision_avx512.cc Label):
   /// -n_y > cos(friction) iff n_y < label_ny_left; n_y > cos(friction) iff n_y > label_ny_right.
   float label_ny_left = 0, label_ny_right = 0;
@@ -191,8 +195,14 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
 HandResult EvaluateHandReference(const HandSearchParams& p, const HandAxes& R, const Vec3f& s,
                                  const CloudView& cloud, const HandPlane& plane);
 
-/// Tests only: true makes MakeHandSearchParams choose the portable path on every CPU (the
-/// AVX-512 path is otherwise used where the CPU has AVX-512F).
+/// The best collision level this CPU runs (AVX-512F: kAvx512, AVX2: kAvx2), capped by
+/// CapCollisionIsaForTest.
+CollisionIsa CpuCollisionIsa();
+
+/// Tests and benchmarks only: MakeHandSearchParams chooses at most `max` (kAvx512: the CPU's
+/// best again).
+void CapCollisionIsaForTest(CollisionIsa max);
+/// Tests only: CapCollisionIsaForTest(portable ? kPortable : kAvx512).
 void ForcePortableCollisionForTest(bool portable);
 
 /// The support plane seen from one hand frame (inactive when !check_plane or !valid).

@@ -1,5 +1,5 @@
-// Internal to kernels/collision*.cc: the scalar helpers both collision paths share, and the
-// AVX-512 fast path (collision_avx512.cc). Not a public header.
+// Internal to kernels/collision*.cc: the scalar helpers every collision path shares, and the
+// AVX-512 and AVX2 fast paths (collision_avx512.cc, collision_avx2.cc). Not a public header.
 #pragma once
 
 #include <algorithm>
@@ -58,12 +58,9 @@ inline float FloatBelow(double v) {
   return f;
 }
 
-/// True when this CPU runs the AVX-512 path (AVX-512F) and no test forced the portable one.
-bool CpuHasAvx512Collision();
-
 // AVX-512 versions of GatherBallRun, CropToSlab and EvaluateHand (collision_avx512.cc): same
 // contracts, same results bit for bit. Defined only on x86-64; called only when
-// CpuHasAvx512Collision().
+// CpuCollisionIsa() == kAvx512.
 std::size_t GatherBallRunAvx512(const float* px, const float* py, const float* pz, const uint32_t* pidx,
                                 std::size_t b, std::size_t e, const float s[3], float r2, float lrf_r2, float* dx,
                                 float* dy, float* dz, uint32_t* idx, std::size_t m, uint32_t* lrf, std::size_t* nl);
@@ -110,5 +107,26 @@ std::size_t CropToSlabNormalsAvx512(const HandSearchParams& p, const float c[3],
 /// Scratch: x, y, label[2], label[4].
 HandResult EvaluateHandNormalsAvx512(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
                                      const float* slab_z, const HandPlane& plane, const HandScratch& scratch);
+
+// AVX2 versions of everything above (collision_avx2.cc, 8 lanes): same contracts, same results
+// bit for bit. Defined only on x86-64; called only when CpuCollisionIsa() >= kAvx2.
+std::size_t GatherBallRunAvx2(const float* px, const float* py, const float* pz, const uint32_t* pidx, std::size_t b,
+                              std::size_t e, const float s[3], float r2, float lrf_r2, float* dx, float* dy, float* dz,
+                              uint32_t* idx, std::size_t m, uint32_t* lrf, std::size_t* nl);
+std::size_t CropToSlabAvx2(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx,
+                           float* sdy, float* sdz, uint32_t* sidx);
+HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab, const float* nx,
+                            const float* ny, const float* nz, const HandPlane& plane, const HandScratch& scratch);
+std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::size_t b, std::size_t e, const float s[3],
+                                     float r2, float lrf_r2, const BallColumns& out, std::size_t m, uint32_t* lrf,
+                                     std::size_t* nl);
+std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts, std::size_t b, std::size_t e,
+                              const float s[3], float r2, const float c[3], const SlabColumns& out, std::size_t m,
+                              std::size_t* ball_n);
+void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out);
+std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                  const SlabColumns& out);
+HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                   const float* slab_z, const HandPlane& plane, const HandScratch& scratch);
 
 }  // namespace tongs::detail

@@ -59,6 +59,24 @@ std::vector<Case> Cases() {
   return v;
 }
 
+// The collision levels this CPU runs, lowest first (portable, AVX2, AVX-512).
+std::vector<CollisionIsa> CpuLevels() {
+  std::vector<CollisionIsa> v;
+  for (CollisionIsa l : {CollisionIsa::kPortable, CollisionIsa::kAvx2, CollisionIsa::kAvx512})
+    if (l <= CpuCollisionIsa()) v.push_back(l);
+  return v;
+}
+const char* LevelName(CollisionIsa l) {
+  return l == CollisionIsa::kAvx512 ? "AVX-512" : l == CollisionIsa::kAvx2 ? "AVX2" : "portable";
+}
+// Caps the collision level for one scope (the cap is process-wide).
+struct IsaCap {
+  explicit IsaCap(CollisionIsa l) { CapCollisionIsaForTest(l); }
+  ~IsaCap() { CapCollisionIsaForTest(CollisionIsa::kAvx512); }
+  IsaCap(const IsaCap&) = delete;
+  IsaCap& operator=(const IsaCap&) = delete;
+};
+
 void RunCase(const Case& c, NeighbourBackend backend, const Executor& exec, CandidateBatch& out, uint64_t seed = 5) {
   CandidateConfig cfg = c.cfg;
   cfg.collision.backend = backend;
@@ -108,48 +126,81 @@ TEST(Collision, BackendsGiveIdenticalBatches) {
 
 TEST(Collision, SerialAndTwoThreadsBitIdentical) {
   const Executor tbb2(Backend::kTbb, 2);
-  for (const Case& c : Cases()) {
-    for (bool keep_invalid : {true, false}) {
-      Case k = c;
-      k.cfg.collision.keep_invalid = keep_invalid;
-      k.cfg.grain = 3;  // many chunks
-      CandidateBatch s, t;
-      RunCase(k, NeighbourBackend::kGrid, SerialExecutor(), s);
-      RunCase(k, NeighbourBackend::kGrid, tbb2, t);
-      EXPECT_EQ(test::DiffBatches(s, t), "") << c.name << " keep_invalid " << keep_invalid;
+  for (CollisionIsa level : CpuLevels()) {
+    const IsaCap cap(level);
+    ASSERT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, level);
+    for (const Case& c : Cases()) {
+      for (bool keep_invalid : {true, false}) {
+        Case k = c;
+        k.cfg.collision.keep_invalid = keep_invalid;
+        k.cfg.grain = 3;  // many chunks
+        CandidateBatch s, t;
+        RunCase(k, NeighbourBackend::kGrid, SerialExecutor(), s);
+        RunCase(k, NeighbourBackend::kGrid, tbb2, t);
+        EXPECT_EQ(test::DiffBatches(s, t), "") << c.name << " keep_invalid " << keep_invalid << " " << LevelName(level);
+      }
     }
   }
 }
 
-// The AVX-512 passes (collision_avx512.cc, chosen where the CPU has AVX-512F) against the
-// portable ones (ForcePortableCollisionForTest): bitwise, both modes, every backend's gather.
-TEST(Collision, Avx512AndPortablePathsBitIdentical) {
-  std::printf("[collision] AVX-512 path on this CPU: %s\n",
-              MakeHandSearchParams({}, {}, {}, {}).avx512 ? "yes" : "no (portable only)");
+// Every vector level the CPU has (collision_avx2.cc, collision_avx512.cc, capped through
+// CapCollisionIsaForTest) against the portable passes: bitwise, both modes, every backend's
+// gather (the grid's run pipeline, the brute force's callback one).
+TEST(Collision, IsaLevelsAndPortablePathsBitIdentical) {
+  const std::vector<CollisionIsa> levels = CpuLevels();
+  std::printf("[collision] collision levels on this CPU:");
+  for (CollisionIsa l : levels) std::printf(" %s", LevelName(l));
+  std::printf("\n");
+  if (levels.size() == 1) GTEST_SKIP() << "CPU without AVX2: the portable path only";
   for (const Case& c : Cases()) {
     const HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
     std::printf("[collision] %-32s finger bins %s\n", c.name, hp.bins_ok ? "yes" : "no (per-placement pass)");
     for (NeighbourBackend backend : {NeighbourBackend::kGrid, NeighbourBackend::kBruteForce}) {
-      CandidateBatch fast, portable;
-      RunCase(c, backend, SerialExecutor(), fast);
-      ForcePortableCollisionForTest(true);
-      RunCase(c, backend, SerialExecutor(), portable);
-      ForcePortableCollisionForTest(false);
-      EXPECT_EQ(test::DiffBatches(fast, portable), "") << c.name << " backend " << static_cast<int>(backend);
-      EXPECT_GT(fast.size, 0u);
+      CandidateBatch portable;
+      {
+        const IsaCap cap(CollisionIsa::kPortable);
+        RunCase(c, backend, SerialExecutor(), portable);
+      }
+      EXPECT_GT(portable.size, 0u);
+      for (std::size_t li = 1; li < levels.size(); ++li) {
+        const IsaCap cap(levels[li]);
+        ASSERT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, levels[li]);
+        CandidateBatch fast;
+        RunCase(c, backend, SerialExecutor(), fast);
+        EXPECT_EQ(test::DiffBatches(fast, portable), "")
+            << c.name << " backend " << static_cast<int>(backend) << " " << LevelName(levels[li]);
+      }
     }
   }
 }
 
+// ForcePortableCollisionForTest (the old switch) is the cap at kPortable, and lifting it gives
+// the CPU's best level back.
+TEST(Collision, ForcePortableCapsTheLevel) {
+  const CollisionIsa best = CpuCollisionIsa();
+  ForcePortableCollisionForTest(true);
+  EXPECT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, CollisionIsa::kPortable);
+  ForcePortableCollisionForTest(false);
+  EXPECT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, best);
+  CapCollisionIsaForTest(CollisionIsa::kAvx2);
+  EXPECT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, std::min(best, CollisionIsa::kAvx2));
+  CapCollisionIsaForTest(CollisionIsa::kAvx512);
+  EXPECT_EQ(CpuCollisionIsa(), best);
+}
+
 // The public per-orientation API (GatherBallRun, CropToSlab, EvaluateHand: the engine's recheck
-// path) on the AVX-512 path against the portable one and EvaluateHandReference, field by field,
-// bitwise. (GenerateCandidates runs its own AVX-512 pipeline, checked above.)
-TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
+// path) on every level the CPU has against EvaluateHandReference, field by field, bitwise.
+// (GenerateCandidates runs its own vector pipeline, checked above.)
+TEST(Collision, PublicHandApiLevelsMatchReference) {
   std::size_t orientations = 0, valid = 0;
+  const std::vector<CollisionIsa> levels = CpuLevels();
   for (const Case& c : Cases()) {
     const HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
-    HandSearchParams portable = hp;
-    portable.avx512 = false;
+    std::vector<HandSearchParams> params;
+    for (CollisionIsa l : levels) {
+      params.push_back(hp);
+      params.back().isa = l;
+    }
     const CloudView cloud = c.cloud->view();
     std::vector<uint32_t> idx_all(cloud.n), ball, lrf;
     std::iota(idx_all.begin(), idx_all.end(), 0u);
@@ -168,9 +219,9 @@ TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
       RadiusSearchBruteForce(cloud, s, nn_r, lrf);
       // GatherBallRun over the whole cloud as one run: the brute-force sets, in index order.
       std::size_t n = 0, nl = 0;
-      for (const HandSearchParams* q : {&hp, static_cast<const HandSearchParams*>(&portable)}) {
+      for (const HandSearchParams& q : params) {
         nl = 0;
-        n = GatherBallRun(*q, cloud.x, cloud.y, cloud.z, idx_all.data(), 0, cloud.n, s, hp.reach_m * hp.reach_m,
+        n = GatherBallRun(q, cloud.x, cloud.y, cloud.z, idx_all.data(), 0, cloud.n, s, hp.reach_m * hp.reach_m,
                           nn_r * nn_r, col[0].data(), col[1].data(), col[2].data(), idx.data(), 0, lrf_out.data(), &nl);
         ASSERT_EQ(n, ball.size());
         ASSERT_EQ(nl, lrf.size());
@@ -185,9 +236,9 @@ TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
         for (int iz = 0; iz < c.cfg.grid.num_orientations; ++iz) {
           const HandAxes ax = ToHandAxes(HandRotation(F, GridTheta(c.cfg.grid, iz), GridPhi(c.cfg.grid, ky)));
           const HandPlane pl = MakeHandPlane(hp, c.plane, ax, s);
-          HandResult r[2];
-          for (int path = 0; path < 2; ++path) {
-            const HandSearchParams& q = path == 0 ? hp : portable;
+          HandResult r[3];
+          for (std::size_t path = 0; path < params.size(); ++path) {
+            const HandSearchParams& q = params[path];
             const std::size_t m =
                 CropToSlab(q, ax.c, nb, z.data(), slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data());
             const Neighbourhood sl{slab[0].data(), slab[1].data(), slab[2].data(), slab_idx.data(), m};
@@ -197,8 +248,10 @@ TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
             r[path] = EvaluateHand(q, ax, sl, cloud.nx, cloud.ny, cloud.nz, pl, sc);
           }
           const HandResult ref = EvaluateHandReference(hp, ax, s, cloud, pl);
-          for (const HandResult& a : r) {
-            ASSERT_EQ(a.flags, ref.flags) << c.name << " sample " << si << " cell " << ky << "," << iz;
+          for (std::size_t path = 0; path < params.size(); ++path) {
+            const HandResult& a = r[path];
+            ASSERT_EQ(a.flags, ref.flags) << c.name << " sample " << si << " cell " << ky << "," << iz << " "
+                                          << LevelName(levels[path]);
             ASSERT_EQ(a.finger, ref.finger);
             ASSERT_EQ(a.step, ref.step);
             ASSERT_EQ(a.closing_count, ref.closing_count);
@@ -212,8 +265,8 @@ TEST(Collision, PublicHandApiAvx512MatchesPortableAndReference) {
       }
     }
   }
-  std::printf("[collision] public API: %zu orientations (%zu valid), AVX-512 == portable == reference\n", orientations,
-              valid);
+  std::printf("[collision] public API: %zu orientations (%zu valid), %zu levels == reference\n", orientations, valid,
+              levels.size());
   EXPECT_GT(valid, 100u);
 }
 

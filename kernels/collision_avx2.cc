@@ -1,0 +1,756 @@
+// AVX2 path of the collision kernels (collision.h): collision_avx512.cc's passes on 8 lanes, for
+// CPUs with AVX2 but no AVX-512 (Zen 3 and older Intel). Chosen once per batch
+// (HandSearchParams::isa, from CpuCollisionIsa()); same contracts and results bit for bit as the
+// portable and AVX-512 paths (tests/kernels/collision_test.cc).
+//
+// Formulation: as collision_avx512.cc (same float expressions: Dot()'s (e0 d0 + e1 d1) + e2 d2,
+// mul/add, no FMA, this TU compiles with -ffp-contract=off; SquaredDistance()'s
+// (dx dx + dy dy) + dz dz; order-preserving compaction; order-independent reductions), with what
+// AVX2 lacks built from what it has:
+//   - masks are compare vectors (all-ones lanes) ANDed together, turned into 8 bits by movemask
+//     for counts (popcount) and branches;
+//   - compaction (vcompressps) is a lane permutation from a 256-entry table of packed indices
+//     (CompressIndex) and one full unaligned store: up to 8 lanes past the new end are written,
+//     within the kSimdPad (16) lanes of room every output has (collision.h; in-place compaction
+//     writes at or before the block just read);
+//   - masked min / max blend the excluded lanes with +inf / -inf first; min_ps(v, acc) keeps
+//     acc on ties as _mm512_mask_min_ps(acc, k, v, acc) does;
+//   - tail blocks load with vmaskmovps (no read past a run's end; full blocks load plainly);
+//   - the finger-bin lookup (16 entries) is two in-lane-crossing permutes and a blend on bit 3.
+#include "kernels/collision_internal.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+
+#include <array>
+#include <limits>
+
+#pragma GCC diagnostic ignored "-Wpsabi"  // __m256 helpers are internal and inlined
+
+#define TONGS_AVX2 __attribute__((target("avx2,popcnt")))
+
+namespace tongs::detail {
+namespace {
+
+// For each 8-bit mask, the indices of its set lanes in order, packed 4 bits each (the tail zero).
+constexpr std::array<uint32_t, 256> MakeCompressTable() {
+  std::array<uint32_t, 256> t{};
+  for (uint32_t m = 0; m < 256; ++m) {
+    uint32_t packed = 0, k = 0;
+    for (uint32_t l = 0; l < 8; ++l)
+      if (m & (1u << l)) packed |= l << (4 * k++);
+    t[m] = packed;
+  }
+  return t;
+}
+constexpr std::array<uint32_t, 256> kCompressTable = MakeCompressTable();
+
+// The permutation that moves the lanes set in k to the front, in order.
+TONGS_AVX2 inline __m256i CompressIndex(unsigned k) {
+  const __m256i packed = _mm256_set1_epi32(static_cast<int32_t>(kCompressTable[k]));
+  return _mm256_and_si256(_mm256_srlv_epi32(packed, _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28)),
+                          _mm256_set1_epi32(7));
+}
+
+// Lanes i .. min(i + 8, n) of a block, as a compare-style mask, and whether the block is full.
+struct Block {
+  __m256 live;
+  bool full;
+};
+TONGS_AVX2 inline Block Live(std::size_t i, std::size_t n) {
+  const std::size_t k = n - i;
+  if (k >= 8) return {_mm256_castsi256_ps(_mm256_set1_epi32(-1)), true};
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  return {_mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(static_cast<int>(k)), lane)), false};
+}
+// The block's lanes of p (dead lanes 0, nothing read past them).
+TONGS_AVX2 inline __m256 Load(const float* p, const Block& b) {
+  return b.full ? _mm256_loadu_ps(p) : _mm256_maskload_ps(p, _mm256_castps_si256(b.live));
+}
+TONGS_AVX2 inline __m256i Load(const uint32_t* p, const Block& b) {
+  const int* q = reinterpret_cast<const int*>(p);
+  return b.full ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(q))
+                : _mm256_maskload_epi32(q, _mm256_castps_si256(b.live));
+}
+
+TONGS_AVX2 inline unsigned Bits(__m256 k) { return static_cast<unsigned>(_mm256_movemask_ps(k)); }
+TONGS_AVX2 inline std::size_t Count(unsigned k) { return static_cast<std::size_t>(_mm_popcnt_u32(k)); }
+TONGS_AVX2 inline __m256 And(__m256 a, __m256 b) { return _mm256_and_ps(a, b); }
+TONGS_AVX2 inline __m256 Gt(__m256 a, __m256 b) { return _mm256_cmp_ps(a, b, _CMP_GT_OQ); }
+TONGS_AVX2 inline __m256 Lt(__m256 a, __m256 b) { return _mm256_cmp_ps(a, b, _CMP_LT_OQ); }
+TONGS_AVX2 inline __m256 Ge(__m256 a, __m256 b) { return _mm256_cmp_ps(a, b, _CMP_GE_OQ); }
+TONGS_AVX2 inline __m256 Le(__m256 a, __m256 b) { return _mm256_cmp_ps(a, b, _CMP_LE_OQ); }
+// a < v < b, within the mask k.
+TONGS_AVX2 inline __m256 Inside(__m256 k, __m256 v, __m256 a, __m256 b) { return And(And(k, Gt(v, a)), Lt(v, b)); }
+
+// acc with the lanes of v selected by k folded in (the masked min / max of collision_avx512.cc).
+TONGS_AVX2 inline __m256 MinIn(__m256 acc, __m256 k, __m256 v) {
+  return _mm256_min_ps(_mm256_blendv_ps(_mm256_set1_ps(std::numeric_limits<float>::infinity()), v, k), acc);
+}
+TONGS_AVX2 inline __m256 MaxIn(__m256 acc, __m256 k, __m256 v) {
+  return _mm256_max_ps(_mm256_blendv_ps(_mm256_set1_ps(-std::numeric_limits<float>::infinity()), v, k), acc);
+}
+
+// Horizontal min / max (exact in any order), once per pass.
+TONGS_AVX2 inline float ReduceMin(__m256 v) {
+  alignas(32) float t[8];
+  _mm256_store_ps(t, v);
+  float m = t[0];
+  for (int i = 1; i < 8; ++i) m = t[i] < m ? t[i] : m;
+  return m;
+}
+TONGS_AVX2 inline float ReduceMax(__m256 v) {
+  alignas(32) float t[8];
+  _mm256_store_ps(t, v);
+  float m = t[0];
+  for (int i = 1; i < 8; ++i) m = t[i] > m ? t[i] : m;
+  return m;
+}
+
+// e . d with Dot()'s rounding sequence.
+TONGS_AVX2 inline __m256 Dot8(__m256 e0, __m256 e1, __m256 e2, __m256 x, __m256 y, __m256 z) {
+  return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e0, x), _mm256_mul_ps(e1, y)), _mm256_mul_ps(e2, z));
+}
+
+// Appends the lanes of v selected by the compaction permutation perm at out + m (one full store).
+TONGS_AVX2 inline void Append(float* out, std::size_t m, __m256i perm, __m256 v) {
+  _mm256_storeu_ps(out + m, _mm256_permutevar8x32_ps(v, perm));
+}
+TONGS_AVX2 inline void Append(uint32_t* out, std::size_t m, __m256i perm, __m256i v) {
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + m), _mm256_permutevar8x32_epi32(v, perm));
+}
+
+// Points of x[0, m) strictly inside (b, t).
+TONGS_AVX2 std::size_t CountInside(const float* x, std::size_t m, float b, float t) {
+  const __m256 vb = _mm256_set1_ps(b), vt = _mm256_set1_ps(t);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    c += Count(Bits(Inside(live.live, Load(x + q, live), vb, vt)));
+  }
+  return c;
+}
+
+// Lowest x of the points of (x, y)[0, m) strictly inside (llo, lhi) or (rlo, rhi) along y.
+TONGS_AVX2 float FingerMin(const float* x, const float* y, std::size_t m, float llo, float lhi, float rlo,
+                           float rhi) {
+  const __m256 vll = _mm256_set1_ps(llo), vlh = _mm256_set1_ps(lhi);
+  const __m256 vrl = _mm256_set1_ps(rlo), vrh = _mm256_set1_ps(rhi);
+  __m256 acc = _mm256_set1_ps(std::numeric_limits<float>::infinity());
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vy = Load(y + q, live);
+    const __m256 vx = Load(x + q, live);
+    const __m256 k = _mm256_or_ps(Inside(live.live, vy, vll, vlh), Inside(live.live, vy, vrl, vrh));
+    acc = MinIn(acc, k, vx);
+  }
+  return ReduceMin(acc);
+}
+
+// GPD's antipodal label of c closing-region points: collision_avx512.cc Label (the exact float
+// forms of AntipodalGrasp's double thresholds), 8 lanes.
+TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const float* y, const float* z,
+                                const float* nyh, std::size_t c, float ymin, float ymax) {
+  const double ext = p.antipodal.extremal_m;
+  const __m256 vl = _mm256_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
+  const __m256 vr = _mm256_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
+  const __m256 vnl = _mm256_set1_ps(p.label_ny_left), vnr = _mm256_set1_ps(p.label_ny_right);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m256 lx0 = _mm256_set1_ps(kInf), lx1 = _mm256_set1_ps(-kInf), lz0 = lx0, lz1 = lx1;
+  __m256 rx0 = lx0, rx1 = lx1, rz0 = lx0, rz1 = lx1;
+  std::size_t nl = 0, nr = 0;
+  for (std::size_t q = 0; q < c; q += 8) {
+    const Block live = Live(q, c);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 vz = Load(z + q, live);
+    const __m256 vny = Load(nyh + q, live);
+    const __m256 kl = And(And(live.live, Lt(vy, vl)), Lt(vny, vnl));
+    const __m256 kr = And(And(live.live, Gt(vy, vr)), Gt(vny, vnr));
+    const unsigned bl = Bits(kl), br = Bits(kr);
+    nl += Count(bl);
+    nr += Count(br);
+    if (bl) {
+      lx0 = MinIn(lx0, kl, vx);
+      lx1 = MaxIn(lx1, kl, vx);
+      lz0 = MinIn(lz0, kl, vz);
+      lz1 = MaxIn(lz1, kl, vz);
+    }
+    if (br) {
+      rx0 = MinIn(rx0, kr, vx);
+      rx1 = MaxIn(rx1, kr, vx);
+      rz0 = MinIn(rz0, kr, vz);
+      rz1 = MaxIn(rz1, kr, vz);
+    }
+  }
+  if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
+  if (nl == 0 || nr == 0) return AntipodalLabel::kHalf;
+  // Overlap box of the two viable sets in (approach, axis); both sides' counts inside (inclusive).
+  const __m256 bx = _mm256_set1_ps(std::max(ReduceMin(lx0), ReduceMin(rx0)));
+  const __m256 tx = _mm256_set1_ps(std::min(ReduceMax(lx1), ReduceMax(rx1)));
+  const __m256 bz = _mm256_set1_ps(std::max(ReduceMin(lz0), ReduceMin(rz0)));
+  const __m256 tz = _mm256_set1_ps(std::min(ReduceMax(lz1), ReduceMax(rz1)));
+  std::size_t cl = 0, cr = 0;
+  for (std::size_t q = 0; q < c; q += 8) {
+    const Block live = Live(q, c);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 vz = Load(z + q, live);
+    const __m256 vny = Load(nyh + q, live);
+    const __m256 in = And(And(And(And(live.live, Ge(vx, bx)), Le(vx, tx)), Ge(vz, bz)), Le(vz, tz));
+    cl += Count(Bits(And(And(in, Lt(vy, vl)), Lt(vny, vnl))));
+    cr += Count(Bits(And(And(in, Gt(vy, vr)), Gt(vny, vnr))));
+  }
+  const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
+  return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
+}
+
+// z = c.d and n_y = b.n of the closing-region points with slab indices ci, gathered from the slab
+// columns and the cloud's normals (EvaluateHandAvx2).
+TONGS_AVX2 void GatherLabelColumns(const HandAxes& R, const Neighbourhood& slab, const float* cnx, const float* cny,
+                                   const float* cnz, const uint32_t* ci, std::size_t c, float* z_s, float* ny_s) {
+  const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+  const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
+  const __m256 zero = _mm256_setzero_ps();
+  for (std::size_t q = 0; q < c; q += 8) {
+    const Block live = Live(q, c);
+    const __m256i vi = Load(ci + q, live);
+    const __m256 dx = _mm256_mask_i32gather_ps(zero, slab.dx, vi, live.live, 4);
+    const __m256 dy = _mm256_mask_i32gather_ps(zero, slab.dy, vi, live.live, 4);
+    const __m256 dz = _mm256_mask_i32gather_ps(zero, slab.dz, vi, live.live, 4);
+    const __m256i vc = _mm256_mask_i32gather_epi32(_mm256_setzero_si256(), reinterpret_cast<const int*>(slab.idx), vi,
+                                                   _mm256_castps_si256(live.live), 4);
+    const __m256 nx = _mm256_mask_i32gather_ps(zero, cnx, vc, live.live, 4);
+    const __m256 ny = _mm256_mask_i32gather_ps(zero, cny, vc, live.live, 4);
+    const __m256 nz = _mm256_mask_i32gather_ps(zero, cnz, vc, live.live, 4);
+    _mm256_storeu_ps(z_s + q, Dot8(c0, c1, c2, dx, dy, dz));
+    _mm256_storeu_ps(ny_s + q, Dot8(b0, b1, b2, nx, ny, nz));
+  }
+}
+
+// Entry j of a table of up to 16 floats (lo = entries 0-7, hi = 8-15) per lane, j in [0, 16).
+TONGS_AVX2 inline __m256 Lookup16(__m256 lo, __m256 hi, __m256i j) {
+  const __m256 a = _mm256_permutevar8x32_ps(lo, j), b = _mm256_permutevar8x32_ps(hi, j);
+  return _mm256_blendv_ps(a, b, _mm256_castsi256_ps(_mm256_slli_epi32(j, 28)));  // bit 3 -> sign
+}
+
+// collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
+// lies strictly inside placement j's left or right finger interval (HandSearchParams::bins_ok).
+TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
+  const __m256 vt0 = _mm256_set1_ps(p.top[0]), inv = _mm256_set1_ps(p.bin_inv_w);
+  const __m256 base_l = _mm256_set1_ps(p.bin_base[0]), base_r = _mm256_set1_ps(p.bin_base[1]);
+  alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi, zero-filled past num_fingers
+  for (int j = 0; j < 16; ++j) {
+    const bool in = j < p.num_fingers;
+    tab[0][j] = in ? p.left_lo[j] : 0.0f;
+    tab[1][j] = in ? p.left_hi[j] : 0.0f;
+    tab[2][j] = in ? p.right_lo[j] : 0.0f;
+    tab[3][j] = in ? p.right_hi[j] : 0.0f;
+  }
+  const __m256 llo0 = _mm256_load_ps(tab[0]), llo1 = _mm256_load_ps(tab[0] + 8);
+  const __m256 lhi0 = _mm256_load_ps(tab[1]), lhi1 = _mm256_load_ps(tab[1] + 8);
+  const __m256 rlo0 = _mm256_load_ps(tab[2]), rlo1 = _mm256_load_ps(tab[2] + 8);
+  const __m256 rhi0 = _mm256_load_ps(tab[3]), rhi1 = _mm256_load_ps(tab[3] + 8);
+  const __m256i zero = _mm256_setzero_si256(), last = _mm256_set1_epi32(p.num_fingers - 1);
+  const __m256i one = _mm256_set1_epi32(1);
+  __m256i bits = zero;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live);
+    const __m256 low = And(live.live, Lt(vx, vt0));
+    if (!Bits(low)) continue;
+    const __m256 vy = Load(y + q, live);
+    const __m256 ul = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_l), inv));
+    const __m256 ur = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_r), inv));
+    const __m256i jl = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ul), zero), last);
+    const __m256i jr = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ur), zero), last);
+    const __m256 kl = Inside(low, vy, Lookup16(llo0, llo1, jl), Lookup16(lhi0, lhi1, jl));
+    const __m256 kr = Inside(low, vy, Lookup16(rlo0, rlo1, jr), Lookup16(rhi0, rhi1, jr));
+    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kl), _mm256_sllv_epi32(one, jl)));
+    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kr), _mm256_sllv_epi32(one, jr)));
+  }
+  alignas(32) uint32_t t[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(t), bits);
+  uint32_t r = 0;
+  for (int i = 0; i < 8; ++i) r |= t[i];
+  return r;
+}
+
+// In-place compaction of the points of (x, y, z, n_y)[0, m) with ylo < y < yhi and xlo < x < xhi
+// (infinite bounds: no test); the extremes of y of the kept points when ymin != nullptr.
+TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, std::size_t m, float ylo, float yhi,
+                                     float xlo, float xhi, float* ymin, float* ymax) {
+  const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
+  const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
+    const unsigned bits = Bits(k);
+    if (!bits) continue;
+    const __m256 vz = Load(z + q, live);
+    const __m256 vn = Load(nyh + q, live);
+    ymn = MinIn(ymn, k, vy);
+    ymx = MaxIn(ymx, k, vy);
+    const __m256i perm = CompressIndex(bits);
+    Append(x, c, perm, vx);
+    Append(y, c, perm, vy);
+    Append(z, c, perm, vz);
+    Append(nyh, c, perm, vn);
+    c += Count(bits);
+  }
+  if (ymin) {
+    *ymin = ReduceMin(ymn);
+    *ymax = ReduceMax(ymx);
+  }
+  return c;
+}
+
+// Squared distance of d = p - s with SquaredDistance()'s rounding.
+TONGS_AVX2 inline __m256 Dist2(__m256 ex, __m256 ey, __m256 ez) {
+  return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ex, ex), _mm256_mul_ps(ey, ey)), _mm256_mul_ps(ez, ez));
+}
+
+}  // namespace
+
+TONGS_AVX2 std::size_t GatherBallRunAvx2(const float* px, const float* py, const float* pz, const uint32_t* pidx,
+                                         std::size_t b, std::size_t e, const float s[3], float r2, float lrf_r2,
+                                         float* dx, float* dy, float* dz, uint32_t* idx, std::size_t m, uint32_t* lrf,
+                                         std::size_t* nl) {
+  const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
+  const __m256 vr2 = _mm256_set1_ps(r2), vl2 = _mm256_set1_ps(lrf_r2);
+  std::size_t l = *nl;
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(px + j, live), sx);
+    const __m256 ey = _mm256_sub_ps(Load(py + j, live), sy);
+    const __m256 ez = _mm256_sub_ps(Load(pz + j, live), sz);
+    const __m256 d2 = Dist2(ex, ey, ez);
+    const __m256 in = And(live.live, Le(d2, vr2));
+    const unsigned bits = Bits(in);
+    if (!bits) continue;
+    const __m256i id = Load(pidx + j, live);
+    const __m256i perm = CompressIndex(bits);
+    Append(dx, m, perm, ex);
+    Append(dy, m, perm, ey);
+    Append(dz, m, perm, ez);
+    Append(idx, m, perm, id);
+    m += Count(bits);
+    const unsigned near = Bits(And(in, Le(d2, vl2)));
+    if (near) {
+      Append(lrf, l, CompressIndex(near), id);
+      l += Count(near);
+    }
+  }
+  *nl = l;
+  return m;
+}
+
+TONGS_AVX2 std::size_t CropToSlabAvx2(const HandSearchParams& p, const float c[3], const Neighbourhood& nb, float* sdx,
+                                      float* sdy, float* sdz, uint32_t* sidx) {
+  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
+  const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < nb.n; i += 8) {
+    const Block live = Live(i, nb.n);
+    const __m256 vx = Load(nb.dx + i, live);
+    const __m256 vy = Load(nb.dy + i, live);
+    const __m256 vz = Load(nb.dz + i, live);
+    const __m256 z = Dot8(c0, c1, c2, vx, vy, vz);
+    const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
+    if (!bits) continue;
+    const __m256i perm = CompressIndex(bits);
+    Append(sdx, m, perm, vx);
+    Append(sdy, m, perm, vy);
+    Append(sdz, m, perm, vz);
+    Append(sidx, m, perm, Load(nb.idx + i, live));
+    m += Count(bits);
+  }
+  return m;
+}
+
+TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes& R, const Neighbourhood& slab,
+                                       const float* cnx, const float* cny, const float* cnz, const HandPlane& plane,
+                                       const HandScratch& sc) {
+  HandResult res;
+  const std::size_t n = slab.n;
+  if (n == 0) return res;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  float* __restrict x = sc.x;
+  float* __restrict y = sc.y;
+  uint32_t* __restrict ci = sc.cidx;
+  const float t0 = p.top[0], x_cut = p.top[p.num_steps - 1];
+
+  // Pass 1: hand-frame coordinates, palm test at the initial bite, the lowest x, and the points
+  // below x_cut (collision_avx512.cc EvaluateHandAvx512).
+  std::size_t m1 = 0;
+  float min_x;
+  {
+    const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
+    const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
+    const __m256 vbot = _mm256_set1_ps(p.bottom[0]), vcut = _mm256_set1_ps(x_cut);
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    __m256 mn = _mm256_set1_ps(kInf);
+    for (std::size_t i = 0; i < n; i += 8) {
+      const Block live = Live(i, n);
+      const __m256 vx = Load(slab.dx + i, live);
+      const __m256 vy = Load(slab.dy + i, live);
+      const __m256 vz = Load(slab.dz + i, live);
+      const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
+      if (Bits(And(live.live, Lt(xi, vbot)))) {  // palm collides at the initial bite
+        res.flags = cand::kCollides;
+        return res;
+      }
+      mn = MinIn(mn, live.live, xi);
+      const unsigned keep = Bits(And(live.live, Lt(xi, vcut)));
+      if (!keep) continue;
+      const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
+      const __m256i perm = CompressIndex(keep);
+      Append(x, m1, perm, xi);
+      Append(y, m1, perm, yi);
+      Append(ci, m1, perm, _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(i)), lane));
+      m1 += Count(keep);
+    }
+    min_x = ReduceMin(mn);
+  }
+  if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
+
+  // Pass 2: per placement, the lowest x inside either finger.
+  const int nf = p.num_fingers;
+  int feasible[HandSearchParams::kMaxFingers];
+  int count = 0;
+  float fmin[HandSearchParams::kMaxFingers];
+  for (int j = 0; j < nf; ++j) {
+    fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
+    if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+  }
+  if (count == 0) {
+    res.flags = cand::kCollides;
+    return res;
+  }
+  const int jm = MiddleOf(feasible, count);
+
+  // Pass 3: the closing interval (y strictly between the fingers), compacted in place.
+  std::size_t m2 = 0;
+  {
+    const __m256 vlo = _mm256_set1_ps(p.close_lo[jm]), vhi = _mm256_set1_ps(p.close_hi[jm]);
+    for (std::size_t q = 0; q < m1; q += 8) {
+      const Block live = Live(q, m1);
+      const __m256 vx = Load(x + q, live);
+      const __m256 vy = Load(y + q, live);
+      const __m256i vi = Load(ci + q, live);
+      const unsigned bits = Bits(Inside(live.live, vy, vlo, vhi));
+      if (!bits) continue;
+      const __m256i perm = CompressIndex(bits);
+      Append(x, m2, perm, vx);
+      Append(y, m2, perm, vy);
+      Append(ci, m2, perm, vi);
+      m2 += Count(bits);
+    }
+  }
+
+  // Pass 4: approach depth (as the portable path).
+  int k = 0;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (min_x < p.bottom[kk] || fmin[jm] < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (conservative) {
+      const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+
+  // Pass 5: the closing region at the final depth, compacted in place; its width along y.
+  std::size_t c = 0;
+  float ymin, ymax;
+  {
+    const __m256 vb = _mm256_set1_ps(p.bottom[k]), vt = _mm256_set1_ps(p.top[k]);
+    __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
+    for (std::size_t q = 0; q < m2; q += 8) {
+      const Block live = Live(q, m2);
+      const __m256 vx = Load(x + q, live);
+      const __m256 vy = Load(y + q, live);
+      const __m256i vi = Load(ci + q, live);
+      const __m256 kin = Inside(live.live, vx, vb, vt);
+      const unsigned bits = Bits(kin);
+      if (!bits) continue;
+      ymn = MinIn(ymn, kin, vy);
+      ymx = MaxIn(ymx, kin, vy);
+      const __m256i perm = CompressIndex(bits);
+      Append(x, c, perm, vx);
+      Append(y, c, perm, vy);
+      Append(ci, c, perm, vi);
+      c += Count(bits);
+    }
+    res.closing_count = static_cast<uint32_t>(c);
+    if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+    ymin = ReduceMin(ymn);
+    ymax = ReduceMax(ymx);
+    res.width_m = ymax - ymin;
+  }
+  res.flags = cand::kValid;
+
+  // Antipodal label over the closing region (x, y compacted above; z and n_y gathered).
+  GatherLabelColumns(R, slab, cnx, cny, cnz, ci, c, sc.label[2], sc.label[4]);
+  res.flags |= AntipodalFlags(Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax));
+  return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The pipeline with normal columns (ProcessSample; collision_avx512.cc's second half).
+
+TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::size_t b, std::size_t e,
+                                                const float s[3], float r2, float lrf_r2, const BallColumns& out,
+                                                std::size_t m, uint32_t* lrf, std::size_t* nl) {
+  const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
+  const __m256 vr2 = _mm256_set1_ps(r2), vl2 = _mm256_set1_ps(lrf_r2);
+  std::size_t l = *nl;
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), sx);
+    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), sy);
+    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), sz);
+    const __m256 d2 = Dist2(ex, ey, ez);
+    const __m256 in = And(live.live, Le(d2, vr2));
+    const unsigned bits = Bits(in);
+    if (!bits) continue;
+    const __m256i id = Load(pts.idx + j, live);
+    const __m256i perm = CompressIndex(bits);
+    Append(out.dx, m, perm, ex);
+    Append(out.dy, m, perm, ey);
+    Append(out.dz, m, perm, ez);
+    Append(out.nx, m, perm, Load(pts.nx + j, live));
+    Append(out.ny, m, perm, Load(pts.ny + j, live));
+    Append(out.nz, m, perm, Load(pts.nz + j, live));
+    Append(out.idx, m, perm, id);
+    m += Count(bits);
+    const unsigned near = Bits(And(in, Le(d2, vl2)));
+    if (near) {
+      Append(lrf, l, CompressIndex(near), id);
+      l += Count(near);
+    }
+  }
+  *nl = l;
+  return m;
+}
+
+TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts, std::size_t b,
+                                         std::size_t e, const float s[3], float r2, const float c[3],
+                                         const SlabColumns& out, std::size_t m, std::size_t* ball_n) {
+  const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
+  const __m256 vr2 = _mm256_set1_ps(r2);
+  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
+  const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+  std::size_t nb = *ball_n;
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), sx);
+    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), sy);
+    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), sz);
+    const __m256 in = And(live.live, Le(Dist2(ex, ey, ez), vr2));
+    nb += Count(Bits(in));
+    const __m256 z = Dot8(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
+    const unsigned bits = Bits(Inside(in, z, vnh, vh));
+    if (!bits) continue;
+    const __m256i perm = CompressIndex(bits);
+    Append(out.dx, m, perm, ex);
+    Append(out.dy, m, perm, ey);
+    Append(out.dz, m, perm, ez);
+    Append(out.z, m, perm, z);
+    Append(out.nx, m, perm, Load(pts.nx + j, live));
+    Append(out.ny, m, perm, Load(pts.ny + j, live));
+    Append(out.nz, m, perm, Load(pts.nz + j, live));
+    m += Count(bits);
+  }
+  *ball_n = nb;
+  return m;
+}
+
+TONGS_AVX2 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out) {
+  // Rank sort as SortIndicesAvx512: out[#{j : v_j < v_i}] = v_i. AVX2 compares signed: both
+  // sides biased by 2^31 give the unsigned order.
+  const __m256i bias = _mm256_set1_epi32(static_cast<int>(0x80000000u));
+  for (std::size_t i = 0; i < n; ++i) {
+    const __m256i key = _mm256_xor_si256(_mm256_set1_epi32(static_cast<int>(v[i])), bias);
+    std::size_t rank = 0;
+    for (std::size_t j = 0; j < n; j += 8) {
+      const Block live = Live(j, n);
+      const __m256i vj = _mm256_xor_si256(Load(v + j, live), bias);
+      rank += Count(Bits(And(live.live, _mm256_castsi256_ps(_mm256_cmpgt_epi32(key, vj)))));
+    }
+    out[rank] = v[i];
+  }
+}
+
+TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                             const SlabColumns& out) {
+  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
+  const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+  std::size_t m = 0;
+  for (std::size_t i = 0; i < ball.n; i += 8) {
+    const Block live = Live(i, ball.n);
+    const __m256 vx = Load(ball.dx + i, live);
+    const __m256 vy = Load(ball.dy + i, live);
+    const __m256 vz = Load(ball.dz + i, live);
+    const __m256 z = Dot8(c0, c1, c2, vx, vy, vz);
+    const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
+    if (!bits) continue;
+    const __m256i perm = CompressIndex(bits);
+    Append(out.dx, m, perm, vx);
+    Append(out.dy, m, perm, vy);
+    Append(out.dz, m, perm, vz);
+    Append(out.z, m, perm, z);
+    Append(out.nx, m, perm, Load(ball.nx + i, live));
+    Append(out.ny, m, perm, Load(ball.ny + i, live));
+    Append(out.nz, m, perm, Load(ball.nz + i, live));
+    m += Count(bits);
+  }
+  return m;
+}
+
+namespace {
+
+// collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
+// pass 1 crops it to R's slab itself; otherwise `pts` is a slab with its z column.
+template <bool kCrop>
+TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                              const float* slab_z, const HandPlane& plane, const HandScratch& sc) {
+  HandResult res;
+  const std::size_t n = pts.n;
+  if (n == 0) return res;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  float* __restrict x = sc.x;
+  float* __restrict y = sc.y;
+  float* __restrict z = sc.label[2];
+  float* __restrict nyh = sc.label[4];
+  const float t0 = p.top[0], x_cut = p.top[p.num_steps - 1];
+
+  // Pass 1: (slab crop,) x, palm test, lowest x; y, z, n_y of the points below x_cut.
+  std::size_t m1 = 0;
+  float min_x;
+  {
+    const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
+    const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
+    const __m256 vbot = _mm256_set1_ps(p.bottom[0]), vcut = _mm256_set1_ps(x_cut);
+    __m256 mn = _mm256_set1_ps(kInf);
+    for (std::size_t i = 0; i < n; i += 8) {
+      Block live = Live(i, n);
+      const __m256 vx = Load(pts.dx + i, live);
+      const __m256 vy = Load(pts.dy + i, live);
+      const __m256 vz = Load(pts.dz + i, live);
+      __m256 zi;
+      __m256 in = live.live;
+      if constexpr (kCrop) {
+        const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+        const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+        zi = Dot8(c0, c1, c2, vx, vy, vz);
+        in = Inside(in, zi, vnh, vh);
+      } else {
+        zi = Load(slab_z + i, live);
+      }
+      const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
+      if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
+        res.flags = cand::kCollides;
+        return res;
+      }
+      mn = MinIn(mn, in, xi);
+      const unsigned keep = Bits(And(in, Lt(xi, vcut)));
+      if (!keep) continue;
+      const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
+      const __m256 ni = Dot8(b0, b1, b2, Load(pts.nx + i, live), Load(pts.ny + i, live), Load(pts.nz + i, live));
+      const __m256i perm = CompressIndex(keep);
+      Append(x, m1, perm, xi);
+      Append(y, m1, perm, yi);
+      Append(z, m1, perm, zi);
+      Append(nyh, m1, perm, ni);
+      m1 += Count(keep);
+    }
+    min_x = ReduceMin(mn);
+  }
+  if (!(min_x < t0)) return res;  // nothing below the fingertips: no grasp
+
+  // Pass 2: per placement, the lowest x inside either finger.
+  const int nf = p.num_fingers;
+  int feasible[HandSearchParams::kMaxFingers];
+  int count = 0;
+  float fmin_jm;
+  int jm;
+  if (p.bins_ok) {
+    const uint32_t hit = FingerHitsAtBite(p, x, y, m1);
+    for (int j = 0; j < nf; ++j)
+      if (!((hit >> j) & 1u) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+    if (count == 0) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+    jm = MiddleOf(feasible, count);
+    fmin_jm = FingerMin(x, y, m1, p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]);
+  } else {
+    float fmin[HandSearchParams::kMaxFingers];
+    for (int j = 0; j < nf; ++j) {
+      fmin[j] = FingerMin(x, y, m1, p.left_lo[j], p.left_hi[j], p.right_lo[j], p.right_hi[j]);
+      if (!(fmin[j] < t0) && !PlaneHitsHand(p, plane, j, 0)) feasible[count++] = j;
+    }
+    if (count == 0) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+    jm = MiddleOf(feasible, count);
+    fmin_jm = fmin[jm];
+  }
+
+  // Passes 3-5: the closing region (collision_avx512.cc: depth first for GPD's deepening; the
+  // interval compacted first for HCR'18's conservative count).
+  const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
+  int k = 0;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t m2 = m1;
+  if (conservative) m2 = CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, -kInf, kInf, nullptr, nullptr);
+  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (min_x < p.bottom[kk] || fmin_jm < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (conservative) {
+      const std::size_t cc = CountInside(x, m2, p.bottom[kk], p.top[kk]);
+      if (cnt > 0 && cc <= cnt) break;
+      cnt = cc;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+  float ymin, ymax;
+  const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
+                                     : CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+  res.closing_count = static_cast<uint32_t>(c);
+  if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+  res.width_m = ymax - ymin;
+  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax));
+  return res;
+}
+
+}  // namespace
+
+TONGS_AVX2 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+                                              const float* slab_z, const HandPlane& plane,
+                                              const HandScratch& scratch) {
+  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch)
+                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch);
+}
+
+}  // namespace tongs::detail
+#endif  // __x86_64__
