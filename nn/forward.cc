@@ -148,13 +148,13 @@ void Pool2(const float* HWY_RESTRICT c2, float* HWY_RESTRICT feat) {
 // Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
 // e == b + 1), receives every intermediate of the image.
 void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
-                  std::size_t e, Slot& s, int precision, int vnni, float* scores, float* logits,
+                  std::size_t e, Slot& s, int precision, int int8_path, float* scores, float* logits,
                   LeNetActivations* act) {
   const std::size_t m = e - b;
   for (std::size_t j = 0; j < m; ++j) {
     const uint8_t* img = images + (b + j) * stride;
     if (precision != static_cast<int>(Precision::kFp32)) {
-      Conv1Int8(P, img, s, vnni != 0, /*interleave=*/true);
+      Conv1Int8(P, img, s, int8_path, /*interleave=*/true);
     } else {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
@@ -162,7 +162,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
     }
     Pool1(s.c1.data(), s.p1.data());
     if (precision != static_cast<int>(Precision::kFp32)) {
-      Conv2Int8(P, s, vnni != 0);
+      Conv2Int8(P, s, int8_path);
     } else {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
     }
@@ -183,7 +183,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
     }
   }
   if (precision == static_cast<int>(Precision::kInt8Full)) {
-    Ip1Int8(P, s, m, vnni != 0);
+    Ip1Int8(P, s, m, int8_path);
   } else {
     Ip1(P, s.feat.data(), s.hid.data(), m);
   }
@@ -206,23 +206,23 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
 // layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
-void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int vnni, int reps) {
+void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
   const bool int8 = precision != static_cast<int>(Precision::kFp32);
   for (int r = 0; r < reps; ++r) {
     if (layer == 1) {
       if (int8) {
-        Conv1Int8(P, s.q1.data(), s, vnni != 0, /*interleave=*/false);
+        Conv1Int8(P, s.q1.data(), s, int8_path, /*interleave=*/false);
       } else {
         ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
     } else if (layer == 2) {
       if (int8) {
-        Conv2Int8(P, s, vnni != 0);
+        Conv2Int8(P, s, int8_path);
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }
     } else if (precision == static_cast<int>(Precision::kInt8Full)) {
-      Ip1Int8(P, s, kMaxGrain, vnni != 0);
+      Ip1Int8(P, s, kMaxGrain, int8_path);
     } else {
       Ip1(P, s.feat.data(), s.hid.data(), kMaxGrain);
     }
@@ -244,7 +244,7 @@ void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision
   precision = ResolvePrecision(precision);
   ws.Reserve(1, 1);
   HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
-                                 precision != Precision::kFp32 && CpuHasVnni() ? 1 : 0, reps);
+                                 static_cast<int>(CurrentInt8Path()), reps);
 }
 
 void Slot::Allocate() {
@@ -257,6 +257,7 @@ void Slot::Allocate() {
   q1.assign(kG1 * kQ1Plane * 4, 0);
   q2.assign(kG2 * kQ2Plane * 4, 0);
   qf.assign(kMaxGrain * S::kFlat, 0);
+  qfp.assign(kMaxGrain * S::kFlat / 2, 0);
 }
 
 namespace {
@@ -352,12 +353,12 @@ void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::s
   precision = ResolvePrecision(precision);
   ws.Reserve(n, exec.threads());
   LeNetWorkspace::Impl& impl = ws.impl();
-  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int int8_path = static_cast<int>(nn_internal::CurrentInt8Path());
   const LeNet::Packed& P = net.packed();
   exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
     const std::size_t slot = nn_internal::AcquireSlot(impl);
     HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(P, images, stride, b, e, impl.slots[slot],
-                                                    static_cast<int>(precision), vnni, scores + b,
+                                                    static_cast<int>(precision), int8_path, scores + b,
                                                     logits ? logits + 2 * b : nullptr, nullptr);
     nn_internal::ReleaseSlot(impl, slot);
   });
@@ -377,9 +378,9 @@ void ForwardActivations(const LeNet& net, const uint8_t* image, LeNetActivations
   Slot s;
   s.Allocate();
   float score;
-  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int int8_path = static_cast<int>(nn_internal::CurrentInt8Path());
   HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(net.packed(), image, 0, 0, 1, s,
-                                                  static_cast<int>(precision), vnni, &score,
+                                                  static_cast<int>(precision), int8_path, &score,
                                                   nullptr, &out);
 }
 

@@ -13,8 +13,20 @@
 // channel 4g + j at pixel pos; conv1's 15 channels get a zero 16th. The pixel layout is the
 // row-strided one of nn/internal.h.
 //
-// Integer sums are exact, so the VNNI kernel and the portable loop give bit-identical int32 and,
-// with the same float epilogue (this file is compiled with -ffp-contract=off), identical outputs.
+// Integer sums are exact, so the VNNI kernel, the AVX2 kernel and the portable loop give
+// bit-identical int32 and, with the same float epilogue (this file is compiled with
+// -ffp-contract=off), identical outputs.
+//
+// AVX2 has no u8 x s8 dot product that is exact (VPMADDUBSW saturates its int16 pair sums:
+// 255 * 127 * 2 > 32767), so the AVX2 kernels emulate VPDPBUSD with VPMADDWD (int16 x int16,
+// pairs summed into int32, exact: |255 * 127 * 2| < 2^31) on the same quad layout. A 32-byte
+// vector of 8 pixel quads (x0, x1, x2, x3), read as 16 int16 lanes, splits into
+//   even = v & 0x00ff  -> int32 lane i holds the int16 pair (x0, x2) of pixel i,
+//   odd  = v >> 8      -> (x1, x3),
+// and the weights are split once at pack time into sign-extended int16 pairs (q0, q2), (q1, q3),
+// so madd(even, (q0, q2)) + madd(odd, (q1, q3)) = x0 q0 + x1 q1 + x2 q2 + x3 q3, exactly the
+// int32 VPDPBUSD adds to a lane. Integer addition is associative, so the order of the terms does
+// not matter either: every path yields the same int32.
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -36,7 +48,7 @@
 namespace tongs::nn_internal {
 namespace {
 
-std::atomic<bool> g_force_portable{false};
+std::atomic<int> g_forced_path{-1};  // an Int8Path forced by a test, or -1
 
 int8_t QuantizeWeight(float w, float s) {
   const long q = std::lrint(w / s);
@@ -50,6 +62,26 @@ int32_t PackBytes(int8_t b0, int8_t b1, int8_t b2, int8_t b3) {
   int32_t v;
   std::memcpy(&v, &u, 4);
   return v;
+}
+
+// The AVX2 form of one packed s8 quad: lane 0 = int16 pair (q0, q2), lane 1 = (q1, q3), each
+// sign-extended to 16 bits (VPMADDWD multiplies signed int16).
+int32_t PackPair(int8_t lo, int8_t hi) {
+  const uint32_t u = static_cast<uint16_t>(int16_t{lo}) | static_cast<uint32_t>(static_cast<uint16_t>(int16_t{hi})) << 16;
+  int32_t v;
+  std::memcpy(&v, &u, 4);
+  return v;
+}
+void SplitQuad(int32_t quad, int32_t& even, int32_t& odd) {
+  int8_t q[4];
+  std::memcpy(q, &quad, 4);  // little-endian: byte j = channel (or feature) j of the quad
+  even = PackPair(q[0], q[2]);
+  odd = PackPair(q[1], q[3]);
+}
+// out[2i], out[2i + 1] = the pairs of quad in[i] (conv layers: same [oc/5][g][25][5] order).
+void SplitQuads(const AlignedVec<int32_t>& in, AlignedVec<int32_t>& out) {
+  out.assign(2 * in.size(), 0);
+  for (std::size_t i = 0; i < in.size(); ++i) SplitQuad(in[i], out[2 * i], out[2 * i + 1]);
 }
 
 // Quantizes one conv layer's weights: out [n_oc/5][groups][25][5] packed s8 quadruples.
@@ -153,7 +185,13 @@ inline std::size_t Ip1QIndex(int kq, std::size_t u) {
   return ((u / 64) * (S::kFlat / 4) + static_cast<std::size_t>(kq)) * 64 + u % 64;
 }
 
-// The ip1 epilogue shared by both kernels: ReLU(float(acc - z * wsum) * (sa * sw) + b).
+// ip1 AVX2 weights: [512/16 unit groups][1800 quads][2 (even, odd)][16 units]: one contiguous
+// 225 KiB slab per group, which stays in L2 while every image block of the chunk passes over it.
+inline std::size_t Ip1PIndex(int kq, int half, std::size_t u) {
+  return (((u / 16) * (S::kFlat / 4) + static_cast<std::size_t>(kq)) * 2 + half) * 16 + u % 16;
+}
+
+// The ip1 epilogue shared by all kernels: ReLU(float(acc - z * wsum) * (sa * sw) + b).
 inline float Ip1Epilogue(const LeNet::Packed& P, int32_t acc, std::size_t u, const ActQuant& a) {
   const float y = static_cast<float>(acc - a.zero * P.wsum_ip1[u]) * (a.scale * P.sip1[u]) + P.ip1_bias_pad[u];
   return y > 0.0f ? y : 0.0f;  // == _mm512_max_ps(y, 0) bit for bit (also for -0)
@@ -297,22 +335,240 @@ TONGS_VNNI void Ip1VnniAll(const LeNet::Packed& P, const uint8_t* qf, const ActQ
     for (; i < m; ++i) Ip1Vnni<1>(P, qf + i * S::kFlat, sa + i, hid + i * kHidPad, u0);
   }
 }
+
+// ---- AVX2 kernels (VPDPBUSD emulated with VPMADDWD, see the top of the file) ----
+#define TONGS_AVX2 __attribute__((target("avx2,fma")))
+
+// Makes an accumulator one opaque register value after each update. Without it GCC 12
+// reassociates the integer sums of the unrolled register block (legal for integers), computes
+// the products first and spills most of the 10 accumulators to the stack (16 ymm registers):
+// conv2 ran 1.3-1.6x slower that way on Zen 3.
+#define TONGS_KEEP_IN_REGISTER(v) __asm__("" : "+x"(v))
+
+// Byte offsets of the taps (g, kr, kc) in a quad buffer, in VNNI's (g, kr, kc) order.
+void TapOffsets(std::size_t q_plane, int row, int groups, int* off) {
+  for (int g = 0; g < groups; ++g)
+    for (int t = 0; t < kTaps; ++t)
+      off[g * kTaps + t] = static_cast<int>((g * q_plane + (t / 5) * row + t % 5) * 4);
+}
+
+// Register block: 5 output channels x kVec vectors of 8 pixels (10 accumulators for kVec = 2,
+// plus 4 split inputs and the byte mask: the 16 ymm registers). wp: [n_oc/5][K][5][2] pairs.
+// Measured on Zen 3 (conv1-shaped, thread CPU time, loaded machine): 5 x 2 beat 5 x 1 by 1.1-1.4x
+// and 5 x 3 (spills); an int16 input layout (one VPMADDWD per 16 MACs, no split, twice the
+// loads and bytes) was 1.3-1.5x slower than this split of the u8 quads.
+template <int kVec>
+TONGS_AVX2 void ConvInt8Avx2(const uint8_t* q, const int* off, int K, const int32_t* wp, int n_oc,
+                             std::size_t npos, const int32_t* offset, const float* scale,
+                             const float* bias, float* out, std::size_t out_plane) {
+  const __m256i lo8 = _mm256_set1_epi16(0x00ff);
+  for (std::size_t p = 0; p < npos; p += 8 * kVec)
+    for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
+      const int32_t* w = wp + static_cast<std::size_t>(ob) * K * kOcBlock * 2;
+      __m256i acc[kOcBlock][kVec];
+      for (int o = 0; o < kOcBlock; ++o)
+        for (int v = 0; v < kVec; ++v) acc[o][v] = _mm256_setzero_si256();
+      const uint8_t* base = q + p * 4;
+      for (int k = 0; k < K; ++k) {
+        const uint8_t* x = base + off[k];
+        const int32_t* wk = w + k * kOcBlock * 2;
+        __m256i xe[kVec], xo[kVec];
+        for (int v = 0; v < kVec; ++v) {
+          const __m256i xv = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x + 32 * v));
+          xe[v] = _mm256_and_si256(xv, lo8);  // (x0, x2) of each pixel
+          xo[v] = _mm256_srli_epi16(xv, 8);   // (x1, x3)
+        }
+        for (int o = 0; o < kOcBlock; ++o) {
+          const __m256i we = _mm256_set1_epi32(wk[2 * o]), wo = _mm256_set1_epi32(wk[2 * o + 1]);
+          for (int v = 0; v < kVec; ++v) {
+            acc[o][v] = _mm256_add_epi32(acc[o][v], _mm256_add_epi32(_mm256_madd_epi16(xe[v], we),
+                                                                     _mm256_madd_epi16(xo[v], wo)));
+            TONGS_KEEP_IN_REGISTER(acc[o][v]);
+          }
+        }
+      }
+      for (int o = 0; o < kOcBlock; ++o) {
+        const int oc = ob * kOcBlock + o;
+        const __m256i vo = _mm256_set1_epi32(offset[oc]);
+        const __m256 vs = _mm256_set1_ps(scale[oc]), vb = _mm256_set1_ps(bias[oc]);
+        for (int v = 0; v < kVec; ++v) {
+          const __m256 y = _mm256_add_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(acc[o][v], vo)), vs), vb);
+          _mm256_storeu_ps(out + oc * out_plane + p + 8 * v, y);
+        }
+      }
+    }
+}
+
+// Byte-interleaves 4 channels, 16 pixels at a time (3600 = 225 x 16): unpack (c0, c1) and
+// (c2, c3) to byte pairs, then the pairs to quads.
+TONGS_AVX2 void InterleaveInputAvx2(const uint8_t* img, uint8_t* q1) {
+  for (int g = 0; g < kG1; ++g) {
+    const uint8_t* c = img + static_cast<std::size_t>(4 * g) * kIn1Plane;
+    const bool has3 = 4 * g + 3 < S::kInChannels;  // channel 15 is the zero 16th
+    uint8_t* dst = q1 + g * kQ1Plane * 4;
+    for (std::size_t pos = 0; pos < kIn1Plane; pos += 16) {
+      const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + pos));
+      const __m128i b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + kIn1Plane + pos));
+      const __m128i d2 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 2 * kIn1Plane + pos));
+      const __m128i d3 = has3 ? _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 3 * kIn1Plane + pos))
+                              : _mm_setzero_si128();
+      const __m128i ab_lo = _mm_unpacklo_epi8(a, b), ab_hi = _mm_unpackhi_epi8(a, b);
+      const __m128i cd_lo = _mm_unpacklo_epi8(d2, d3), cd_hi = _mm_unpackhi_epi8(d2, d3);
+      __m128i* o = reinterpret_cast<__m128i*>(dst + pos * 4);
+      _mm_storeu_si128(o + 0, _mm_unpacklo_epi16(ab_lo, cd_lo));
+      _mm_storeu_si128(o + 1, _mm_unpackhi_epi16(ab_lo, cd_lo));
+      _mm_storeu_si128(o + 2, _mm_unpacklo_epi16(ab_hi, cd_hi));
+      _mm_storeu_si128(o + 3, _mm_unpackhi_epi16(ab_hi, cd_hi));
+    }
+  }
+}
+
+// Same result as ActRange (min and max are exact in any order; a -0 instead of +0 in lo or hi
+// changes nothing in MakeQuant); n % 8 == 0.
+TONGS_AVX2 ActQuant ActRangeAvx2(const float* x, std::size_t n) {
+  __m256 lo = _mm256_setzero_ps(), hi = _mm256_setzero_ps();
+  for (std::size_t i = 0; i < n; i += 8) {
+    const __m256 v = _mm256_loadu_ps(x + i);
+    lo = _mm256_min_ps(lo, v);
+    hi = _mm256_max_ps(hi, v);
+  }
+  __m128 l = _mm_min_ps(_mm256_castps256_ps128(lo), _mm256_extractf128_ps(lo, 1));
+  __m128 h = _mm_max_ps(_mm256_castps256_ps128(hi), _mm256_extractf128_ps(hi, 1));
+  l = _mm_min_ps(l, _mm_movehl_ps(l, l));
+  h = _mm_max_ps(h, _mm_movehl_ps(h, h));
+  l = _mm_min_ss(l, _mm_shuffle_ps(l, l, 1));
+  h = _mm_max_ss(h, _mm_shuffle_ps(h, h, 1));
+  return MakeQuant(_mm_cvtss_f32(l), _mm_cvtss_f32(h));
+}
+
+// QuantizeAct of 8 values as int32 in [0, 255] (cvtps rounds to nearest even, as lrint).
+TONGS_AVX2 inline __m256i QuantizeAvx2(__m256 x, __m256 vinv, __m256i off) {
+  const __m256i q = _mm256_add_epi32(_mm256_cvtps_epi32(_mm256_mul_ps(x, vinv)), off);
+  return _mm256_min_epi32(_mm256_max_epi32(q, _mm256_setzero_si256()), _mm256_set1_epi32(255));
+}
+
+TONGS_AVX2 void QuantizeActAvx2(const float* p1, const ActQuant& a, uint8_t* q2) {
+  const __m256 vinv = _mm256_set1_ps(a.inv);
+  const __m256i off = _mm256_set1_epi32(a.zero);
+  for (int g = 0; g < kG2; ++g)
+    for (std::size_t pos = 0; pos < kIn2Plane; pos += 8) {  // 784 = 98 x 8
+      __m256i v = _mm256_setzero_si256();
+      for (int j = 0; j < 4; ++j) {
+        const __m256i q = QuantizeAvx2(_mm256_loadu_ps(p1 + (4 * g + j) * kIn2Plane + pos), vinv, off);
+        v = _mm256_or_si256(v, _mm256_slli_epi32(q, 8 * j));
+      }
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(q2 + (g * kQ2Plane + pos) * 4), v);
+    }
+}
+
+// QuantizeAct of the 7200 ip1 inputs, written as the int16 pairs the AVX2 ip1 broadcasts:
+// qp[2 kq] = (q[4kq], q[4kq+2]), qp[2 kq + 1] = (q[4kq+1], q[4kq+3]). n % 16 == 0.
+TONGS_AVX2 void QuantizeFlatPairsAvx2(const float* x, std::size_t n, const ActQuant& a, int32_t* qp) {
+  const __m256 vinv = _mm256_set1_ps(a.inv);
+  const __m256i off = _mm256_set1_epi32(a.zero);
+  for (std::size_t i = 0; i < n; i += 16) {
+    // Per 128-bit half (q0 q1 q2 q3): lanes 0, 1 become (q0 | q2 << 16, q1 | q3 << 16).
+    __m256i a0 = QuantizeAvx2(_mm256_loadu_ps(x + i), vinv, off);
+    __m256i a1 = QuantizeAvx2(_mm256_loadu_ps(x + i + 8), vinv, off);
+    a0 = _mm256_or_si256(a0, _mm256_slli_epi32(_mm256_srli_si256(a0, 8), 16));
+    a1 = _mm256_or_si256(a1, _mm256_slli_epi32(_mm256_srli_si256(a1, 8), 16));
+    // [a0 quad 0, a1 quad 2 | a0 quad 1, a1 quad 3] -> quads 0, 1, 2, 3 in order.
+    const __m256i m = _mm256_permute4x64_epi64(_mm256_unpacklo_epi64(a0, a1), 0xd8);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(qp + i / 2), m);
+  }
+}
+
+// ip1 block: kI images x 2 vectors of 8 units over all 1800 feature quads (12 accumulators for
+// kI = 6, the unit pairs as memory operands).
+template <int kI>
+TONGS_AVX2 void Ip1Avx2(const LeNet::Packed& P, const int32_t* qp, const ActQuant* sa, float* hid,
+                        std::size_t u0) {
+  constexpr int kU = 2;
+  constexpr std::size_t kPairs = S::kFlat / 2;  // int32 pairs per image
+  __m256i acc[kI][kU];
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kU; ++v) acc[i][v] = _mm256_setzero_si256();
+  const int32_t* w = P.ip1p.data() + Ip1PIndex(0, 0, u0);
+  for (int kq = 0; kq < S::kFlat / 4; ++kq) {
+    const int32_t* wk = w + static_cast<std::size_t>(kq) * 32;
+    for (int i = 0; i < kI; ++i) {
+      const __m256i fe = _mm256_set1_epi32(qp[i * kPairs + 2 * kq]);
+      const __m256i fo = _mm256_set1_epi32(qp[i * kPairs + 2 * kq + 1]);
+      for (int v = 0; v < kU; ++v) {
+        const __m256i we = _mm256_load_si256(reinterpret_cast<const __m256i*>(wk + 8 * v));
+        const __m256i wo = _mm256_load_si256(reinterpret_cast<const __m256i*>(wk + 16 + 8 * v));
+        acc[i][v] = _mm256_add_epi32(acc[i][v], _mm256_add_epi32(_mm256_madd_epi16(fe, we), _mm256_madd_epi16(fo, wo)));
+        TONGS_KEEP_IN_REGISTER(acc[i][v]);
+      }
+    }
+  }
+  for (int i = 0; i < kI; ++i)
+    for (int v = 0; v < kU; ++v) {
+      const std::size_t u = u0 + 8 * v;
+      const __m256i a = _mm256_sub_epi32(acc[i][v], _mm256_mullo_epi32(_mm256_set1_epi32(sa[i].zero),
+          _mm256_load_si256(reinterpret_cast<const __m256i*>(P.wsum_ip1.data() + u))));
+      const __m256 sc = _mm256_mul_ps(_mm256_set1_ps(sa[i].scale), _mm256_load_ps(P.sip1.data() + u));
+      const __m256 y = _mm256_add_ps(_mm256_mul_ps(_mm256_cvtepi32_ps(a), sc), _mm256_load_ps(P.ip1_bias_pad.data() + u));
+      _mm256_store_ps(hid + static_cast<std::size_t>(i) * kHidPad + u, _mm256_max_ps(y, _mm256_setzero_ps()));
+    }
+}
+
+TONGS_AVX2 void Ip1Avx2All(const LeNet::Packed& P, const int32_t* qp, const ActQuant* sa, float* hid,
+                           std::size_t m) {
+  constexpr std::size_t kPairs = S::kFlat / 2;
+  for (std::size_t u0 = 0; u0 < kHidPad; u0 += 16) {
+    std::size_t i = 0;
+    for (; i + 6 <= m; i += 6) Ip1Avx2<6>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
+    for (; i + 4 <= m; i += 4) Ip1Avx2<4>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
+    for (; i + 2 <= m; i += 2) Ip1Avx2<2>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
+    for (; i < m; ++i) Ip1Avx2<1>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
+  }
+}
 #endif  // TONGS_NN_X86
 
 }  // namespace
 
-bool CpuHasVnni() {
-  if (g_force_portable.load(std::memory_order_relaxed)) return false;
+namespace {
+Int8Path DetectInt8Path() {
 #if TONGS_NN_X86
-  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                          __builtin_cpu_supports("avx512vnni");
-  return has;
-#else
-  return false;
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+      __builtin_cpu_supports("avx512vnni"))
+    return Int8Path::kVnni;
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Int8Path::kAvx2;
 #endif
+  return Int8Path::kPortable;
+}
+Int8Path DetectedInt8Path() {
+  static const Int8Path path = DetectInt8Path();
+  return path;
+}
+}  // namespace
+
+Int8Path CurrentInt8Path() {
+  const int forced = g_forced_path.load(std::memory_order_relaxed);
+  return forced >= 0 ? static_cast<Int8Path>(forced) : DetectedInt8Path();
 }
 
-void ForcePortableInt8ForTest(bool portable) { g_force_portable.store(portable); }
+bool CpuHasVnni() { return CurrentInt8Path() == Int8Path::kVnni; }
+
+// VNNI implies AVX2 (every AVX-512 CPU has it), and every CPU runs the portable loops.
+bool CpuSupportsInt8Path(Int8Path path) {
+  return static_cast<int>(path) <= static_cast<int>(DetectedInt8Path());
+}
+
+bool ForceInt8PathForTest(Int8Path path) {
+  if (!CpuSupportsInt8Path(path)) return false;
+  g_forced_path.store(static_cast<int>(path));
+  return true;
+}
+void ResetInt8PathForTest() { g_forced_path.store(-1); }
+void ForcePortableInt8ForTest(bool portable) {
+  if (portable) {
+    ForceInt8PathForTest(Int8Path::kPortable);
+  } else {
+    ResetInt8PathForTest();
+  }
+}
 
 void PackInt8(LeNet::Packed& P) {
   PackLayer(P.w.conv1_w, S::kC1, S::kInChannels, kG1, P.s1, nullptr, P.w1q);
@@ -337,17 +593,32 @@ void PackInt8(LeNet::Packed& P) {
     }
     P.wsum_ip1[u] = sum;
   }
+  // The AVX2 pairs of the same quads.
+  SplitQuads(P.w1q, P.w1p);
+  SplitQuads(P.w2q, P.w2p);
+  P.ip1p.assign(static_cast<std::size_t>(S::kFlat / 2) * kHidPad, 0);
+  for (std::size_t u = 0; u < kHidPad; ++u)
+    for (int kq = 0; kq < S::kFlat / 4; ++kq)
+      SplitQuad(P.ip1q[Ip1QIndex(kq, u)], P.ip1p[Ip1PIndex(kq, 0, u)], P.ip1p[Ip1PIndex(kq, 1, u)]);
 }
 
-void Ip1Int8(const LeNet::Packed& P, Slot& s, std::size_t m, bool vnni) {
+void Ip1Int8(const LeNet::Packed& P, Slot& s, std::size_t m, int path) {
   ActQuant sa[kMaxGrain];
 #if TONGS_NN_X86
-  if (vnni) {
+  if (path == static_cast<int>(Int8Path::kVnni)) {
     for (std::size_t j = 0; j < m; ++j) {
       sa[j] = ActRangeVnni(s.feat.data() + j * S::kFlat, S::kFlat);
       QuantizeFlatVnni(s.feat.data() + j * S::kFlat, S::kFlat, sa[j], s.qf.data() + j * S::kFlat);
     }
     Ip1VnniAll(P, s.qf.data(), sa, s.hid.data(), m);
+    return;
+  }
+  if (path == static_cast<int>(Int8Path::kAvx2)) {
+    for (std::size_t j = 0; j < m; ++j) {
+      sa[j] = ActRangeAvx2(s.feat.data() + j * S::kFlat, S::kFlat);
+      QuantizeFlatPairsAvx2(s.feat.data() + j * S::kFlat, S::kFlat, sa[j], s.qfp.data() + j * (S::kFlat / 2));
+    }
+    Ip1Avx2All(P, s.qfp.data(), sa, s.hid.data(), m);
     return;
   }
 #endif
@@ -360,12 +631,20 @@ void Ip1Int8(const LeNet::Packed& P, Slot& s, std::size_t m, bool vnni) {
     Ip1Int8Portable(P, s.qf.data() + j * S::kFlat, sa[j], s.hid.data() + j * kHidPad);
 }
 
-void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni, bool interleave) {
+void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, int path, bool interleave) {
   static constexpr int32_t kZero[S::kC1] = {};
 #if TONGS_NN_X86
-  if (vnni) {
+  if (path == static_cast<int>(Int8Path::kVnni)) {
     if (interleave) InterleaveInputVnni(image, s.q1.data());
     ConvInt8Vnni<5>(s.q1.data(), kQ1Plane, S::kInSize, kG1, P.w1q.data(), S::kC1, kC1Pos, kZero, P.s1,
+                    P.w.conv1_b.data(), s.c1.data(), kC1Pos);
+    return;
+  }
+  if (path == static_cast<int>(Int8Path::kAvx2)) {
+    if (interleave) InterleaveInputAvx2(image, s.q1.data());
+    int off[kG1 * kTaps];
+    TapOffsets(kQ1Plane, S::kInSize, kG1, off);
+    ConvInt8Avx2<2>(s.q1.data(), off, kG1 * kTaps, P.w1p.data(), S::kC1, kC1Pos, kZero, P.s1,
                     P.w.conv1_b.data(), s.c1.data(), kC1Pos);
     return;
   }
@@ -375,11 +654,19 @@ void Conv1Int8(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool vnni,
                    P.w.conv1_b.data(), s.c1.data(), kC1Pos);
 }
 
-void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
+void Conv2Int8(const LeNet::Packed& P, Slot& s, int path) {
+  constexpr std::size_t kN = S::kC1 * kIn2Plane;
+  ActQuant sa;
 #if TONGS_NN_X86
-  const ActQuant sa = vnni ? ActRangeVnni(s.p1.data(), S::kC1 * kIn2Plane) : ActRange(s.p1.data(), S::kC1 * kIn2Plane);
+  if (path == static_cast<int>(Int8Path::kVnni)) {
+    sa = ActRangeVnni(s.p1.data(), kN);
+  } else if (path == static_cast<int>(Int8Path::kAvx2)) {
+    sa = ActRangeAvx2(s.p1.data(), kN);
+  } else {
+    sa = ActRange(s.p1.data(), kN);
+  }
 #else
-  const ActQuant sa = ActRange(s.p1.data(), S::kC1 * kIn2Plane);
+  sa = ActRange(s.p1.data(), kN);
 #endif
   float scale[S::kC2];
   int32_t offset[S::kC2];
@@ -388,9 +675,17 @@ void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
     offset[oc] = sa.zero * P.wsum2[oc];
   }
 #if TONGS_NN_X86
-  if (vnni) {
+  if (path == static_cast<int>(Int8Path::kVnni)) {
     QuantizeActVnni(s.p1.data(), sa, s.q2.data());
     ConvInt8Vnni<3>(s.q2.data(), kQ2Plane, S::kP1Size, kG2, P.w2q.data(), S::kC2, kC2Pos, offset, scale,
+                    P.w.conv2_b.data(), s.c2.data(), kC2Pos);
+    return;
+  }
+  if (path == static_cast<int>(Int8Path::kAvx2)) {
+    QuantizeActAvx2(s.p1.data(), sa, s.q2.data());
+    int off[kG2 * kTaps];
+    TapOffsets(kQ2Plane, S::kP1Size, kG2, off);
+    ConvInt8Avx2<2>(s.q2.data(), off, kG2 * kTaps, P.w2p.data(), S::kC2, kC2Pos, offset, scale,
                     P.w.conv2_b.data(), s.c2.data(), kC2Pos);
     return;
   }
@@ -401,3 +696,7 @@ void Conv2Int8(const LeNet::Packed& P, Slot& s, bool vnni) {
 }
 
 }  // namespace tongs::nn_internal
+
+namespace tongs {
+Int8Path ActiveInt8Path() { return nn_internal::CurrentInt8Path(); }
+}  // namespace tongs

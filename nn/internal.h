@@ -63,6 +63,11 @@ struct LeNet::Packed {
   AlignedVec<int32_t> ip1q;       // [512/64][7200/4 quads][64 units]: 4 s8 weights (features 4kq..4kq+3)
   AlignedVec<float> sip1;         // [512] per-unit weight scale
   AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
+  // The same s8 weights for the AVX2 kernels, each quad (q0, q1, q2, q3) split into two int32
+  // lanes of sign-extended int16 pairs: (q0, q2) and (q1, q3) (nn/int8.cc explains why).
+  AlignedVec<int32_t> w1p;        // [20/5][4 groups][25 taps][5][2]
+  AlignedVec<int32_t> w2p;        // [50/5][5 groups][25 taps][5][2]
+  AlignedVec<int32_t> ip1p;       // [512/16][1800 quads][2][16 units]
 };
 }  // namespace tongs
 
@@ -79,6 +84,7 @@ struct Slot {
   AlignedVec<uint8_t> q1;   // 4 x kQ1Plane x 4
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
   AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
+  AlignedVec<int32_t> qfp;  // kMaxGrain x 3600: the same as int16 pairs (f0, f2), (f1, f3) (AVX2)
   void Allocate();
 };
 
@@ -95,14 +101,24 @@ struct LeNetWorkspace::Impl {
 namespace tongs::nn_internal {
 
 // Stages shared by both precisions (nn/forward.cc, dispatched per target).
-// int8 convolutions (nn/int8.cc): vnni selects the AVX-512 VNNI kernel, else the portable loop.
+// int8 convolutions (nn/int8.cc): path (an Int8Path as int, from CurrentInt8Path()) selects the
+// AVX-512 VNNI, AVX2 or portable kernels; all three give identical bits.
 // interleave: build s.q1 from `image` first (false: reuse s.q1, for the layer benchmark).
-void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, bool vnni, bool interleave);
-void Conv2Int8(const LeNet::Packed& p, Slot& s, bool vnni);
+void Conv1Int8(const LeNet::Packed& p, const uint8_t* image, Slot& s, int path, bool interleave);
+void Conv2Int8(const LeNet::Packed& p, Slot& s, int path);
 // ip1 in int8 for m images: s.feat -> s.hid (bias and ReLU applied).
-void Ip1Int8(const LeNet::Packed& p, Slot& s, std::size_t m, bool vnni);
+void Ip1Int8(const LeNet::Packed& p, Slot& s, std::size_t m, int path);
 void PackInt8(LeNet::Packed& p);
-bool CpuHasVnni();  // and not disabled by ForcePortableInt8ForTest
+// The int8 path in use: the best this CPU runs (VNNI > AVX2 > portable, detected once), unless a
+// test forced another. ActiveInt8Path() returns it.
+Int8Path CurrentInt8Path();
+bool CpuHasVnni();  // CurrentInt8Path() == kVnni
+bool CpuSupportsInt8Path(Int8Path path);
+// Test and benchmark hooks (not thread-safe against a running ForwardBatch): run `path` from now
+// on; false (and no change) if this CPU cannot run it. ResetInt8PathForTest returns to the
+// detected path. ForcePortableInt8ForTest(b) is Force(kPortable) / Reset.
+bool ForceInt8PathForTest(Int8Path path);
+void ResetInt8PathForTest();
 void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);

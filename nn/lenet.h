@@ -17,8 +17,9 @@
 //     order as the reference (bias first, then input channel, kernel row, kernel column), so on
 //     FMA targets (AVX2, AVX3) the SIMD result equals the reference bit for bit.
 //   * ForwardBatch(kInt8 / kInt8Full): conv1 and conv2 (and ip1 for kInt8Full) in int8 (AVX-512
-//     VNNI when the CPU has it, otherwise a portable integer loop that gives the identical int32
-//     sums). See nn/README.md for the measured accuracy cost. fp32 is the default.
+//     VNNI when the CPU has it, else AVX2, else a portable integer loop; all three give the
+//     identical int32 sums, see Int8Path). See nn/README.md for the measured accuracy cost. fp32 is
+//     the default.
 //
 // Determinism: the score of image i depends only on image i (not on batch size, batch
 // composition, chunking or thread count) for a given path and SIMD target.
@@ -129,9 +130,20 @@ class LeNet {
   std::unique_ptr<Packed> packed_;
 };
 
-/// True if this CPU runs the int8 convolutions with AVX-512 VNNI (otherwise kInt8 uses a portable
-/// integer loop with identical results, much slower).
+/// True if this CPU runs the int8 convolutions with AVX-512 VNNI (otherwise kInt8 uses the AVX2
+/// kernels or a portable integer loop, with identical results).
 bool Int8HasVnni();
+
+/// The kernels that run kInt8 / kInt8Full, chosen once from the CPU: AVX-512 VNNI (vpdpbusd), else
+/// AVX2 (vpdpbusd emulated exactly with vpmaddwd), else portable integer loops. The int32 sums are
+/// exact in all three, so a score is bit-identical whichever path runs it (tested). Speed per path
+/// (nn/README.md): VNNI ~2.3x / ~2.6x fp32 (int8 / int8_full, Zen 5); AVX2 on an AVX2-only Zen 3
+/// also beats fp32 (figures in the README); portable ~45x slower than fp32, never worth choosing.
+enum class Int8Path { kPortable, kAvx2, kVnni };
+inline constexpr EnumEntry<Int8Path> kInt8PathNames[] = {
+    {"portable", Int8Path::kPortable}, {"avx2", Int8Path::kAvx2}, {"vnni", Int8Path::kVnni}};
+/// The int8 path of this CPU (see Int8Path); `!= Int8Path::kPortable` means int8 runs fast here.
+Int8Path ActiveInt8Path();
 
 /// The precision `p` runs as on this CPU: kAuto resolved (see Precision), the others unchanged.
 Precision ResolvePrecision(Precision p);

@@ -187,25 +187,138 @@ TEST(LeNetDeterminism, IdenticalWithOneAndTwoThreadsAndIndependentOfBatch) {
   }
 }
 
-TEST(LeNetInt8, VnniMatchesPortableIntegerPath) {
-  if (!Int8HasVnni()) {
-    GTEST_SKIP() << "no AVX-512 VNNI on this CPU";
+// Runs the int8 kernels of `path` while in scope (the CPU must support it).
+struct ScopedInt8Path {
+  explicit ScopedInt8Path(Int8Path path) { ok = nn_internal::ForceInt8PathForTest(path); }
+  ~ScopedInt8Path() { nn_internal::ResetInt8PathForTest(); }
+  bool ok;
+};
+
+void ExpectSameActivations(const LeNetActivations& a, const LeNetActivations& b, std::size_t image) {
+  EXPECT_EQ(0, std::memcmp(a.conv1.data(), b.conv1.data(), a.conv1.size() * 4)) << "conv1, image " << image;
+  EXPECT_EQ(0, std::memcmp(a.pool1.data(), b.pool1.data(), a.pool1.size() * 4)) << "pool1, image " << image;
+  EXPECT_EQ(0, std::memcmp(a.conv2.data(), b.conv2.data(), a.conv2.size() * 4)) << "conv2, image " << image;
+  EXPECT_EQ(0, std::memcmp(a.pool2.data(), b.pool2.data(), a.pool2.size() * 4)) << "pool2, image " << image;
+  EXPECT_EQ(0, std::memcmp(a.hidden.data(), b.hidden.data(), a.hidden.size() * 4)) << "ip1, image " << image;
+  EXPECT_EQ(0, std::memcmp(a.logits, b.logits, sizeof(a.logits))) << "logits, image " << image;
+}
+
+// The int8 paths are selected once from the CPU, best first; the test hook refuses a path the
+// CPU cannot run and Reset returns to the detected one.
+TEST(LeNetInt8, PathIsTheBestTheCpuRuns) {
+  const Int8Path active = ActiveInt8Path();
+  std::printf("int8 path on this CPU: %s\n", std::string(EnumName(kInt8PathNames, active)).c_str());
+  EXPECT_EQ(Int8HasVnni(), active == Int8Path::kVnni);
+  EXPECT_TRUE(nn_internal::CpuSupportsInt8Path(Int8Path::kPortable));
+  for (Int8Path p : {Int8Path::kPortable, Int8Path::kAvx2, Int8Path::kVnni}) {
+    const bool supported = nn_internal::CpuSupportsInt8Path(p);
+    EXPECT_EQ(supported, static_cast<int>(p) <= static_cast<int>(active)) << EnumName(kInt8PathNames, p);
+    EXPECT_EQ(nn_internal::ForceInt8PathForTest(p), supported);
+    EXPECT_EQ(ActiveInt8Path(), supported ? p : active);
+    nn_internal::ResetInt8PathForTest();
+    EXPECT_EQ(ActiveInt8Path(), active);
+  }
+#if defined(__x86_64__)
+  EXPECT_EQ(nn_internal::CpuSupportsInt8Path(Int8Path::kAvx2), __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"));
+#endif
+}
+
+// Each SIMD int8 path (AVX2, AVX-512 VNNI) gives the portable integer loops' bits: scores of the
+// 64 conformance images; a scrambled 150-image batch with 1 and 2 threads against the images
+// scored alone by the portable path (so also independent of batch composition); every activation
+// of three images. An instance is skipped only where this CPU lacks its ISA.
+class LeNetInt8Path : public testing::TestWithParam<Int8Path> {};
+
+TEST_P(LeNetInt8Path, BitIdenticalToPortable) {
+  const Int8Path path = GetParam();
+  if (!nn_internal::CpuSupportsInt8Path(path)) {
+    GTEST_SKIP() << "this CPU cannot run the " << EnumName(kInt8PathNames, path) << " int8 kernels";
   }
   const Conformance& c = Conformance::Get();
+  const BigBatch big(150);
   for (Precision p : {Precision::kInt8, Precision::kInt8Full}) {
-    for (std::size_t i = 0; i < 2; ++i) {
-      LeNetActivations vnni, portable;
-      ForwardActivations(Net(), c.images.image(i), vnni, p);
-      nn_internal::ForcePortableInt8ForTest(true);
-      ForwardActivations(Net(), c.images.image(i), portable, p);
-      nn_internal::ForcePortableInt8ForTest(false);
-      EXPECT_EQ(0, std::memcmp(vnni.conv1.data(), portable.conv1.data(), vnni.conv1.size() * 4));
-      EXPECT_EQ(0, std::memcmp(vnni.conv2.data(), portable.conv2.data(), vnni.conv2.size() * 4));
-      EXPECT_EQ(0, std::memcmp(vnni.hidden.data(), portable.hidden.data(), vnni.hidden.size() * 4));
-      EXPECT_EQ(vnni.score, portable.score);
+    SCOPED_TRACE(EnumName(kPrecisionNames, p));
+    std::vector<float> portable(c.n), portable_logits(2 * c.n);
+    std::vector<LeNetActivations> portable_act(3);
+    {
+      const ScopedInt8Path force(Int8Path::kPortable);
+      LeNetWorkspace ws;
+      ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, portable.data(), portable_logits.data(),
+                   ws, Executor(Backend::kTbb, 2), p);
+      for (std::size_t i = 0; i < 3; ++i) ForwardActivations(Net(), c.images.image(i * 31), portable_act[i], p);
+    }
+    const ScopedInt8Path force(path);
+    ASSERT_TRUE(force.ok);
+    std::vector<float> scores(c.n), logits(2 * c.n);
+    LeNetWorkspace ws;
+    ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
+                 SerialExecutor(), p);
+    EXPECT_EQ(0, std::memcmp(scores.data(), portable.data(), c.n * 4)) << "64 conformance images";
+    EXPECT_EQ(0, std::memcmp(logits.data(), portable_logits.data(), 2 * c.n * 4)) << "64 conformance images";
+    for (int threads : {1, 2}) {
+      std::vector<float> s(big.batch.size);
+      LeNetWorkspace w2;
+      ForwardBatch(Net(), big.batch, s, w2, Executor(Backend::kTbb, threads), p);
+      for (std::size_t i = 0; i < big.batch.size; ++i)
+        ASSERT_EQ(0, std::memcmp(&s[i], &portable[big.source[i]], 4)) << threads << " threads, batch position " << i;
+    }
+    for (std::size_t i = 0; i < 3; ++i) {
+      LeNetActivations a;
+      ForwardActivations(Net(), c.images.image(i * 31), a, p);
+      ExpectSameActivations(a, portable_act[i], i * 31);
+      EXPECT_EQ(0, std::memcmp(&a.score, &portable[i * 31], 4)) << "image " << i * 31;
     }
   }
 }
+
+// The exactness argument at its limits: every quantized conv and ip1 weight is +-127 (each
+// channel's weights share one magnitude, so q = +-round(w / s) = +-127) and the pixels are 255 or
+// near it, where VPMADDUBSW would saturate its int16 pair sums (2 * 255 * 127 > 32767) and a
+// wrong sign extension of the weight pairs would show at once.
+TEST_P(LeNetInt8Path, BitIdenticalToPortableAtExtremeValues) {
+  const Int8Path path = GetParam();
+  if (!nn_internal::CpuSupportsInt8Path(path)) {
+    GTEST_SKIP() << "this CPU cannot run the " << EnumName(kInt8PathNames, path) << " int8 kernels";
+  }
+  LeNetWeights w = Conformance::Get().weights;
+  uint32_t seed = 12345;
+  auto sign = [&seed] {
+    seed = seed * 1664525u + 1013904223u;
+    return (seed >> 31) != 0 ? 1.0f : -1.0f;
+  };
+  for (float& x : w.conv1_w) x = 0.01f * sign();
+  for (float& x : w.conv2_w) x = 0.02f * sign();
+  for (float& x : w.ip1_w) x = 0.001f * sign();
+  const LeNet net(w);
+  ImageBatch images;
+  images.Reserve(4);
+  images.size = 4;
+  for (std::size_t i = 0; i < images.size; ++i)
+    for (std::size_t k = 0; k < ImageBatch::kStride; ++k) {
+      seed = seed * 1664525u + 1013904223u;
+      images.image(i)[k] = i == 0 ? 255 : static_cast<uint8_t>(255 - (seed >> 24) % (i == 1 ? 2 : 64));
+    }
+  for (Precision p : {Precision::kInt8, Precision::kInt8Full}) {
+    SCOPED_TRACE(EnumName(kPrecisionNames, p));
+    for (std::size_t i = 0; i < images.size; ++i) {
+      LeNetActivations ref, a;
+      {
+        const ScopedInt8Path force(Int8Path::kPortable);
+        ForwardActivations(net, images.image(i), ref, p);
+      }
+      const ScopedInt8Path force(path);
+      ASSERT_TRUE(force.ok);
+      ForwardActivations(net, images.image(i), a, p);
+      ExpectSameActivations(a, ref, i);
+      EXPECT_EQ(0, std::memcmp(&a.score, &ref.score, 4)) << "image " << i;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Simd, LeNetInt8Path, testing::Values(Int8Path::kAvx2, Int8Path::kVnni),
+                         [](const testing::TestParamInfo<Int8Path>& param) {
+                           return std::string(EnumName(kInt8PathNames, param.param));
+                         });
 
 // auto: int8_full with VNNI, fp32 without (where int8 would run the slow portable loop); the
 // named precisions are never changed. Scoring with kAuto equals scoring with what it resolves to.
