@@ -116,6 +116,18 @@ void BM_FmaPeak(benchmark::State& state) {
 }
 BENCHMARK(BM_FmaPeak)->Arg(1)->Arg(2)->Iterations(1)->Unit(benchmark::kMillisecond);
 
+// "int8 (avx2)": the precision and, for int8, the kernels that ran it (appended piecewise: GCC 12
+// reports a false -Wrestrict on chains of std::string operator+).
+std::string PrecisionLabel(Precision p) {
+  std::string s(EnumName(kPrecisionNames, p));
+  if (p != Precision::kFp32) {
+    s += " (";
+    s += EnumName(kInt8PathNames, ActiveInt8Path());
+    s += ')';
+  }
+  return s;
+}
+
 // Images/s and effective GFLOP/s of the whole network (41.5 M multiply-adds per image).
 void BM_Forward(benchmark::State& state) {
   const std::size_t n = static_cast<std::size_t>(state.range(0));
@@ -141,7 +153,7 @@ void BM_Forward(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * n));
   state.counters["images/s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["GFLOP/s"] = benchmark::Counter(2.0 * macs * n * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(EnumName(kPrecisionNames, p)) + (p != Precision::kFp32 && !Int8HasVnni() ? " (portable)" : ""));
+  state.SetLabel(PrecisionLabel(p));
 }
 BENCHMARK(BM_Forward)
     ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full
@@ -149,13 +161,13 @@ BENCHMARK(BM_Forward)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
-// The int8 paths on a CPU without AVX-512 VNNI: the portable integer loops (identical outputs),
-// forced here, beside fp32 in the same run, so a user of such a CPU sees which precision to pick.
+// The int8 paths on a CPU with neither AVX-512 VNNI nor AVX2: the portable integer loops
+// (identical outputs), forced here, beside fp32 in the same run, so a user of such a CPU sees
+// which precision to pick.
 void BM_ForwardPortableInt8(benchmark::State& state) {
   nn_internal::ForcePortableInt8ForTest(true);
   BM_Forward(state);
   nn_internal::ForcePortableInt8ForTest(false);
-  state.SetLabel(std::string(EnumName(kPrecisionNames, static_cast<Precision>(state.range(2)))) + " (portable)");
 }
 BENCHMARK(BM_ForwardPortableInt8)
     ->ArgNames({"batch", "threads", "precision"})
@@ -184,7 +196,10 @@ void BM_Layer(benchmark::State& state) {
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["of_peak"] = benchmark::Counter(flops * 1e-9 / PeakGflops(1), benchmark::Counter::kIsIterationInvariantRate);
   static const char* kNames[] = {"", "conv1", "conv2", "ip1 (per 16 images)"};
-  state.SetLabel(std::string(kNames[layer]) + " " + std::string(EnumName(kPrecisionNames, p)));
+  std::string label = kNames[layer];
+  label += ' ';
+  label += PrecisionLabel(p);
+  state.SetLabel(label);
 }
 // Single-threaded, so rates use the CPU time of this thread (robust on a shared machine).
 BENCHMARK(BM_Layer)

@@ -354,9 +354,12 @@ void TapOffsets(std::size_t q_plane, int row, int groups, int* off) {
 
 // Register block: 5 output channels x kVec vectors of 8 pixels (10 accumulators for kVec = 2,
 // plus 4 split inputs and the byte mask: the 16 ymm registers). wp: [n_oc/5][K][5][2] pairs.
-// Measured on Zen 3 (conv1-shaped, thread CPU time, loaded machine): 5 x 2 beat 5 x 1 by 1.1-1.4x
-// and 5 x 3 (spills); an int16 input layout (one VPMADDWD per 16 MACs, no split, twice the
-// loads and bytes) was 1.3-1.5x slower than this split of the u8 quads.
+// Measured on Zen 3 (standalone conv1/conv2-shaped kernels, thread CPU time, variants
+// interleaved, best of 40): 5 x 2 is 1.15x faster than 5 x 1, and 1.43x (conv1) / 1.39x (conv2)
+// faster than the fp32 5 x 2 FMA kernel; adding each product to the accumulator on its own
+// beats summing the two products first by 3-6%; an int16 input layout (channel pairs in
+// memory: one VPMADDWD per 16 MACs with no split, twice the loads and bytes) was within 3%
+// (faster by 2-3%), not worth a second input layout beside VNNI's.
 template <int kVec>
 TONGS_AVX2 void ConvInt8Avx2(const uint8_t* q, const int* off, int K, const int32_t* wp, int n_oc,
                              std::size_t npos, const int32_t* offset, const float* scale,
@@ -381,8 +384,9 @@ TONGS_AVX2 void ConvInt8Avx2(const uint8_t* q, const int* off, int K, const int3
         for (int o = 0; o < kOcBlock; ++o) {
           const __m256i we = _mm256_set1_epi32(wk[2 * o]), wo = _mm256_set1_epi32(wk[2 * o + 1]);
           for (int v = 0; v < kVec; ++v) {
-            acc[o][v] = _mm256_add_epi32(acc[o][v], _mm256_add_epi32(_mm256_madd_epi16(xe[v], we),
-                                                                     _mm256_madd_epi16(xo[v], wo)));
+            acc[o][v] = _mm256_add_epi32(acc[o][v], _mm256_madd_epi16(xe[v], we));
+            TONGS_KEEP_IN_REGISTER(acc[o][v]);
+            acc[o][v] = _mm256_add_epi32(acc[o][v], _mm256_madd_epi16(xo[v], wo));
             TONGS_KEEP_IN_REGISTER(acc[o][v]);
           }
         }
@@ -497,7 +501,9 @@ TONGS_AVX2 void Ip1Avx2(const LeNet::Packed& P, const int32_t* qp, const ActQuan
       for (int v = 0; v < kU; ++v) {
         const __m256i we = _mm256_load_si256(reinterpret_cast<const __m256i*>(wk + 8 * v));
         const __m256i wo = _mm256_load_si256(reinterpret_cast<const __m256i*>(wk + 16 + 8 * v));
-        acc[i][v] = _mm256_add_epi32(acc[i][v], _mm256_add_epi32(_mm256_madd_epi16(fe, we), _mm256_madd_epi16(fo, wo)));
+        acc[i][v] = _mm256_add_epi32(acc[i][v], _mm256_madd_epi16(fe, we));
+        TONGS_KEEP_IN_REGISTER(acc[i][v]);
+        acc[i][v] = _mm256_add_epi32(acc[i][v], _mm256_madd_epi16(fo, wo));
         TONGS_KEEP_IN_REGISTER(acc[i][v]);
       }
     }
