@@ -175,6 +175,22 @@ BENCHMARK(BM_ForwardPortableInt8)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
+// The AVX2 int8 kernels forced (a VNNI CPU otherwise runs VNNI in BM_Forward), so a VNNI host
+// measures what an AVX2-only host gets from int8, beside fp32 and VNNI in the same run.
+void BM_ForwardAvx2Int8(benchmark::State& state) {
+  if (!nn_internal::ForceInt8PathForTest(Int8Path::kAvx2)) {
+    state.SkipWithError("this CPU has no AVX2");
+    return;
+  }
+  BM_Forward(state);
+  nn_internal::ResetInt8PathForTest();
+}
+BENCHMARK(BM_ForwardAvx2Int8)
+    ->ArgNames({"batch", "threads", "precision"})
+    ->ArgsProduct({{64}, {1}, {1, 2}})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
 // fp32 kernel could be).
