@@ -482,8 +482,9 @@ TONGS_AVX2 void QuantizeFlatPairsAvx2(const float* x, std::size_t n, const ActQu
   }
 }
 
-// ip1 block: kI images x 2 vectors of 8 units over all 1800 feature quads (12 accumulators for
-// kI = 6, the unit pairs as memory operands).
+// ip1 block: kI images x 2 vectors of 8 units over all 1800 feature quads: for kI = 4, 8
+// accumulators + 4 weight vectors + 2 broadcast inputs fit the 16 ymm registers. kI = 6 (12
+// accumulators) spills them and ran 10-20% slower on Zen 3 (BM_Layer ip1, same-run A/B).
 template <int kI>
 TONGS_AVX2 void Ip1Avx2(const LeNet::Packed& P, const int32_t* qp, const ActQuant* sa, float* hid,
                         std::size_t u0) {
@@ -524,7 +525,6 @@ TONGS_AVX2 void Ip1Avx2All(const LeNet::Packed& P, const int32_t* qp, const ActQ
   constexpr std::size_t kPairs = S::kFlat / 2;
   for (std::size_t u0 = 0; u0 < kHidPad; u0 += 16) {
     std::size_t i = 0;
-    for (; i + 6 <= m; i += 6) Ip1Avx2<6>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
     for (; i + 4 <= m; i += 4) Ip1Avx2<4>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
     for (; i + 2 <= m; i += 2) Ip1Avx2<2>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
     for (; i < m; ++i) Ip1Avx2<1>(P, qp + i * kPairs, sa + i, hid + i * kHidPad, u0);
