@@ -136,9 +136,9 @@ bool Int8HasVnni();
 
 /// The kernels that run kInt8 / kInt8Full, chosen once from the CPU: AVX-512 VNNI (vpdpbusd), else
 /// AVX2 (vpdpbusd emulated exactly with vpmaddwd), else portable integer loops. The int32 sums are
-/// exact in all three, so a score is bit-identical whichever path runs it (tested). Speed per path
-/// (nn/README.md): VNNI ~2.3x / ~2.6x fp32 (int8 / int8_full, Zen 5); AVX2 on an AVX2-only Zen 3
-/// also beats fp32 (figures in the README); portable ~45x slower than fp32, never worth choosing.
+/// exact in all three, so a score is bit-identical whichever path runs it (tested). Images/s
+/// against fp32 on the same CPU (nn/README.md): VNNI ~2.3x / ~2.6x (int8 / int8_full, Zen 5);
+/// AVX2 ~1.3x / ~1.5x (AVX2-only Zen 3); portable 30-45x slower, never worth choosing.
 enum class Int8Path { kPortable, kAvx2, kVnni };
 inline constexpr EnumEntry<Int8Path> kInt8PathNames[] = {
     {"portable", Int8Path::kPortable}, {"avx2", Int8Path::kAvx2}, {"vnni", Int8Path::kVnni}};
@@ -148,7 +148,7 @@ Int8Path ActiveInt8Path();
 /// The precision `p` runs as on this CPU: kAuto resolved (see Precision), the others unchanged.
 Precision ResolvePrecision(Precision p);
 
-/// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.4 MB per thread,
+/// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.6 MB per thread,
 /// at most 64). Reserve once for the largest batch and thread count; ForwardBatch then performs
 /// no heap allocation. One workspace serves one ForwardBatch call at a time.
 class LeNetWorkspace {
