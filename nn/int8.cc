@@ -355,11 +355,12 @@ void TapOffsets(std::size_t q_plane, int row, int groups, int* off) {
 // Register block: 5 output channels x kVec vectors of 8 pixels (10 accumulators for kVec = 2,
 // plus 4 split inputs and the byte mask: the 16 ymm registers). wp: [n_oc/5][K][5][2] pairs.
 // Measured on Zen 3 (standalone conv1/conv2-shaped kernels, thread CPU time, variants
-// interleaved, best of 40): 5 x 2 is 1.15x faster than 5 x 1, and 1.43x (conv1) / 1.39x (conv2)
-// faster than the fp32 5 x 2 FMA kernel; adding each product to the accumulator on its own
-// beats summing the two products first by 3-6%; an int16 input layout (channel pairs in
-// memory: one VPMADDWD per 16 MACs with no split, twice the loads and bytes) was within 3%
-// (faster by 2-3%), not worth a second input layout beside VNNI's.
+// interleaved, best of 40): 5 x 2 is 1.15x faster than 5 x 1 (4 x 2, 4 x 3 and 3 x 3 blocks are
+// within +-5% of it) and 1.43x (conv1) / 1.39x (conv2) faster than the fp32 5 x 2 FMA kernel;
+// adding each product to the accumulator on its own beats summing the two products first by
+// 3-6%; an int16 input layout (channel pairs in memory: one VPMADDWD per 16 MACs with no
+// split, twice the loads and bytes) was 3% faster in conv1 and 1% slower in conv2, not worth a
+// second input layout beside VNNI's.
 template <int kVec>
 TONGS_AVX2 void ConvInt8Avx2(const uint8_t* q, const int* off, int K, const int32_t* wp, int n_oc,
                              std::size_t npos, const int32_t* offset, const float* scale,
