@@ -342,7 +342,7 @@ TONGS_VNNI void Ip1VnniAll(const LeNet::Packed& P, const uint8_t* qf, const ActQ
 // Makes an accumulator one opaque register value after each update. Without it GCC 12
 // reassociates the integer sums of the unrolled register block (legal for integers), computes
 // the products first and spills most of the 10 accumulators to the stack (16 ymm registers):
-// conv2 ran 1.3-1.6x slower that way on Zen 3.
+// conv1 ran 1.1x and conv2 1.6x slower that way on Zen 3 (standalone kernels, same run).
 #define TONGS_KEEP_IN_REGISTER(v) __asm__("" : "+x"(v))
 
 // Byte offsets of the taps (g, kr, kc) in a quad buffer, in VNNI's (g, kr, kc) order.
@@ -485,7 +485,8 @@ TONGS_AVX2 void QuantizeFlatPairsAvx2(const float* x, std::size_t n, const ActQu
 
 // ip1 block: kI images x 2 vectors of 8 units over all 1800 feature quads: for kI = 4, 8
 // accumulators + 4 weight vectors + 2 broadcast inputs fit the 16 ymm registers. kI = 6 (12
-// accumulators) spills them and ran 10-20% slower on Zen 3 (BM_Layer ip1, same-run A/B).
+// accumulators) spills them and ran 10-20% slower on Zen 3 (BM_Layer ip1, the two builds run
+// alternately three times).
 template <int kI>
 TONGS_AVX2 void Ip1Avx2(const LeNet::Packed& P, const int32_t* qp, const ActQuant* sa, float* hid,
                         std::size_t u0) {
