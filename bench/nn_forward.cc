@@ -141,11 +141,12 @@ void BM_Forward(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * n));
   state.counters["images/s"] = benchmark::Counter(static_cast<double>(n), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["GFLOP/s"] = benchmark::Counter(2.0 * macs * n * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-  state.SetLabel(std::string(EnumName(kPrecisionNames, p)) + (p != Precision::kFp32 && !Int8HasVnni() ? " (portable)" : ""));
+  const bool int8 = p == Precision::kInt8 || p == Precision::kInt8Full;
+  state.SetLabel(std::string(EnumName(kPrecisionNames, p)) + (int8 && !Int8HasVnni() ? " (portable)" : ""));
 }
 BENCHMARK(BM_Forward)
-    ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full
-    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2}})
+    ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full, 3 fp32_winograd
+    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2, 3}})
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
@@ -165,7 +166,8 @@ BENCHMARK(BM_ForwardPortableInt8)
 
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
-// fp32 kernel could be).
+// fp32 kernel could be). For fp32_winograd the FLOPs counted are the direct convolution's, so
+// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak.
 void BM_Layer(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0));
   const Precision p = static_cast<Precision>(state.range(1));
@@ -189,7 +191,7 @@ void BM_Layer(benchmark::State& state) {
 // Single-threaded, so rates use the CPU time of this thread (robust on a shared machine).
 BENCHMARK(BM_Layer)
     ->ArgNames({"layer", "precision"})
-    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})
+    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})->Args({1, 3})->Args({2, 3})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace bench_nn

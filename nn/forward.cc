@@ -13,6 +13,7 @@
 
 #include "geometry/error.h"
 #include "nn/internal.h"
+#include "nn/winograd-inl.h"  // per target, like this file
 
 HWY_BEFORE_NAMESPACE();
 namespace tongs {
@@ -145,24 +146,36 @@ void Pool2(const float* HWY_RESTRICT c2, float* HWY_RESTRICT feat) {
     }
 }
 
+inline bool IsInt8(int precision) {
+  return precision == static_cast<int>(Precision::kInt8) || precision == static_cast<int>(Precision::kInt8Full);
+}
+
 // Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
 // e == b + 1), receives every intermediate of the image.
 void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
                   std::size_t e, Slot& s, int precision, int vnni, float* scores, float* logits,
                   LeNetActivations* act) {
   const std::size_t m = e - b;
+  const bool int8 = IsInt8(precision);
+  const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
   for (std::size_t j = 0; j < m; ++j) {
     const uint8_t* img = images + (b + j) * stride;
-    if (precision != static_cast<int>(Precision::kFp32)) {
+    if (int8) {
       Conv1Int8(P, img, s, vnni != 0, /*interleave=*/true);
     } else {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
-      ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+      if (wino) {
+        WinoConv1(P, x, s);
+      } else {
+        ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+      }
     }
     Pool1(s.c1.data(), s.p1.data());
-    if (precision != static_cast<int>(Precision::kFp32)) {
+    if (int8) {
       Conv2Int8(P, s, vnni != 0);
+    } else if (wino) {
+      WinoConv2(P, s);
     } else {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
     }
@@ -207,17 +220,22 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
 // layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int vnni, int reps) {
-  const bool int8 = precision != static_cast<int>(Precision::kFp32);
+  const bool int8 = IsInt8(precision);
+  const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
   for (int r = 0; r < reps; ++r) {
     if (layer == 1) {
       if (int8) {
         Conv1Int8(P, s.q1.data(), s, vnni != 0, /*interleave=*/false);
+      } else if (wino) {
+        WinoConv1(P, s.in1.data(), s);
       } else {
         ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
     } else if (layer == 2) {
       if (int8) {
         Conv2Int8(P, s, vnni != 0);
+      } else if (wino) {
+        WinoConv2(P, s);
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }
@@ -240,11 +258,13 @@ namespace nn_internal {
 HWY_EXPORT(ForwardChunk);
 HWY_EXPORT(RunLayer);
 
+bool UsesInt8(Precision p) { return p == Precision::kInt8 || p == Precision::kInt8Full; }
+
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps) {
   precision = ResolvePrecision(precision);
   ws.Reserve(1, 1);
   HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
-                                 precision != Precision::kFp32 && CpuHasVnni() ? 1 : 0, reps);
+                                 UsesInt8(precision) && CpuHasVnni() ? 1 : 0, reps);
 }
 
 void Slot::Allocate() {
@@ -257,6 +277,9 @@ void Slot::Allocate() {
   q1.assign(kG1 * kQ1Plane * 4, 0);
   q2.assign(kG2 * kQ2Plane * 4, 0);
   qf.assign(kMaxGrain * S::kFlat, 0);
+  wu.assign(kWinoU, 0.0f);
+  wm.assign(kWinoM, 0.0f);
+  wt.assign(8 * 64, 0.0f);
 }
 
 namespace {
@@ -311,6 +334,7 @@ LeNet::LeNet(LeNetWeights weights) : packed_(std::make_unique<Packed>()) {
   P.ip1_bias_pad.assign(ni::kHidPad, 0.0f);
   std::copy(w.ip1_b.begin(), w.ip1_b.end(), P.ip1_bias_pad.begin());
   ni::PackInt8(P);
+  ni::PackWinograd(P);
 }
 LeNet::~LeNet() = default;
 LeNet::LeNet(LeNet&&) noexcept = default;
@@ -352,7 +376,7 @@ void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::s
   precision = ResolvePrecision(precision);
   ws.Reserve(n, exec.threads());
   LeNetWorkspace::Impl& impl = ws.impl();
-  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int vnni = nn_internal::UsesInt8(precision) && nn_internal::CpuHasVnni() ? 1 : 0;
   const LeNet::Packed& P = net.packed();
   exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
     const std::size_t slot = nn_internal::AcquireSlot(impl);
@@ -377,7 +401,7 @@ void ForwardActivations(const LeNet& net, const uint8_t* image, LeNetActivations
   Slot s;
   s.Allocate();
   float score;
-  const int vnni = precision != Precision::kFp32 && nn_internal::CpuHasVnni() ? 1 : 0;
+  const int vnni = nn_internal::UsesInt8(precision) && nn_internal::CpuHasVnni() ? 1 : 0;
   HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(net.packed(), image, 0, 0, 1, s,
                                                   static_cast<int>(precision), vnni, &score,
                                                   nullptr, &out);

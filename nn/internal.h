@@ -7,6 +7,7 @@
 // computed but never read (93% useful lanes in conv1, 86% in conv2).
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
@@ -14,6 +15,7 @@
 
 #include "geometry/aligned.h"
 #include "nn/lenet.h"
+#include "nn/winograd.h"
 
 namespace tongs::nn_internal {
 
@@ -37,6 +39,12 @@ inline constexpr std::size_t kHidPad = 512;
 // of the chunk passes over them.
 inline constexpr int kIp1KBlock = 240;
 inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
+
+// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel).
+inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
+    std::max(kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1);
+inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
+    std::max(kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2);
 
 // int8: channels interleaved in groups of 4 (the 4 bytes one VNNI lane sums).
 inline constexpr int kG1 = 4;                        // ceil(15 / 4), channel 15 is zero
@@ -63,6 +71,9 @@ struct LeNet::Packed {
   AlignedVec<int32_t> ip1q;       // [512/64][7200/4 quads][64 units]: 4 s8 weights (features 4kq..4kq+3)
   AlignedVec<float> sip1;         // [512] per-unit weight scale
   AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
+  // Winograd F(4x4, 5x5) (nn/winograd.h): G g G^T of every (oc, ic), position 8a + b.
+  AlignedVec<float> wino1;        // [20/5][15][5][64]
+  AlignedVec<float> wino2;        // [50/5][20][5][64]
 };
 }  // namespace tongs
 
@@ -79,6 +90,9 @@ struct Slot {
   AlignedVec<uint8_t> q1;   // 4 x kQ1Plane x 4
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
   AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
+  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles [tile][ic][64]
+  AlignedVec<float> wm;     // ... GEMM results [tile][oc][64]
+  AlignedVec<float> wt;     // ... y-transformed rows of one channel, 8 x 64
   void Allocate();
 };
 
@@ -102,9 +116,11 @@ void Conv2Int8(const LeNet::Packed& p, Slot& s, bool vnni);
 // ip1 in int8 for m images: s.feat -> s.hid (bias and ReLU applied).
 void Ip1Int8(const LeNet::Packed& p, Slot& s, std::size_t m, bool vnni);
 void PackInt8(LeNet::Packed& p);
+void PackWinograd(LeNet::Packed& p);  // nn/winograd.cc
 bool CpuHasVnni();  // and not disabled by ForcePortableInt8ForTest
 void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
+bool UsesInt8(Precision p);  // kInt8 or kInt8Full (the paths that run int8 convolutions)
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).

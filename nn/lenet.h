@@ -89,13 +89,16 @@ std::vector<uint8_t> SerializeWeights(const LeNetWeights& weights);
 LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name);
 
 /// kFp32: the reference precision (the nn/ API default). kInt8: conv1 + conv2 in int8, ip1/ip2
-/// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
+/// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). kFp32Winograd: conv1 + conv2 in fp32
+/// through Winograd F(4x4, 5x5) (fewer multiplies, rounding differs from kFp32), the rest as
+/// kFp32. Accuracy costs: nn/README.md.
 /// kAuto (the Planner's default): kInt8Full where the CPU runs AVX-512 VNNI, else kFp32 (without
 /// VNNI the int8 paths run a portable integer loop, ~45x slower than fp32; bench/RESULTS_nn.md).
-enum class Precision { kFp32, kInt8, kInt8Full, kAuto };
+enum class Precision { kFp32, kInt8, kInt8Full, kFp32Winograd, kAuto };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
                                                            {"int8", Precision::kInt8},
                                                            {"int8_full", Precision::kInt8Full},
+                                                           {"fp32_winograd", Precision::kFp32Winograd},
                                                            {"auto", Precision::kAuto}};
 
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.

@@ -18,7 +18,7 @@ TEST(LeNetWorkspaceAlloc, ForwardBatchDoesNotAllocateOnceSized) {
   const LeNet net(c.weights);
   LeNetWorkspace ws(c.n, 1);
   std::vector<float> scores(c.n), logits(2 * c.n);
-  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full}) {
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd}) {
     ForwardBatch(net, c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
                  SerialExecutor(), p);  // warm (first call may initialise dispatch tables)
     EXPECT_EQ(test::CountAllocations([&] {

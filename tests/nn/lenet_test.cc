@@ -165,7 +165,7 @@ struct BigBatch {
 
 TEST(LeNetDeterminism, IdenticalWithOneAndTwoThreadsAndIndependentOfBatch) {
   const Conformance& c = Conformance::Get();
-  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full}) {
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd}) {
     SCOPED_TRACE(EnumName(kPrecisionNames, p));
     // Reference: each image scored alone.
     std::vector<float> alone(c.n);
@@ -214,7 +214,8 @@ TEST(LeNetInt8, AutoResolvesByTheCpu) {
   nn_internal::ForcePortableInt8ForTest(true);
   EXPECT_EQ(ResolvePrecision(Precision::kAuto), Precision::kFp32);
   nn_internal::ForcePortableInt8ForTest(false);
-  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full}) EXPECT_EQ(ResolvePrecision(p), p);
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd})
+    EXPECT_EQ(ResolvePrecision(p), p);
   const Conformance& c = Conformance::Get();
   LeNetActivations a, b;
   ForwardActivations(Net(), c.images.image(0), a, Precision::kAuto);

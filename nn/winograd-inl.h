@@ -1,0 +1,300 @@
+// Winograd F(4x4, 5x5) fp32 convolutions, per Highway target (included by nn/forward.cc inside
+// its foreach_target loop, Highway's -inl.h pattern; the transform matrices are nn/winograd.h).
+//
+// A conv layer, one block of tile rows at a time (so every buffer of the block stays in L2):
+//   1. input transform U = B^T d B of every (tile, input channel): first along y on whole rows
+//      (vectors along x, shared by the 14 or 6 tiles of a tile row, the even/odd pair structure of
+//      B^T), then along x per tile (8 broadcast multiply-adds per row of 8 outputs).
+//   2. for each of the 64 positions an independent GEMM M[tile][oc] = sum_ic U[tile][ic] V[ic][oc],
+//      vectorized over the positions (lanes = 8 or 16 consecutive positions, so no lane is padding),
+//      register-blocked as kTiles tiles x 5 output channels: AVX2 2 x 5 = 10 accumulators + 5
+//      weight vectors + 1 input of the 16 registers, AVX3 4 x 5 = 20 of 32.
+//   3. output transform Y = A^T M A + bias: along y on rows (pair structure of A^T), then along x
+//      (4 outputs per row), written to the same row-strided c1/c2 buffers the direct path writes.
+// Layouts: U [tile][ic][64], M [tile][oc][64], V (packed once, nn/winograd.cc) [oc/5][ic][5][64],
+// position = 8 * (y index) + (x index) of the transformed tile.
+#if defined(TONGS_NN_WINOGRAD_INL_H_) == defined(HWY_TARGET_TOGGLE)
+#ifdef TONGS_NN_WINOGRAD_INL_H_
+#undef TONGS_NN_WINOGRAD_INL_H_
+#else
+#define TONGS_NN_WINOGRAD_INL_H_
+#endif
+
+#include <algorithm>
+#include <cstddef>
+#include <utility>
+
+#include "hwy/highway.h"
+#include "nn/internal.h"
+#include "nn/winograd.h"
+
+HWY_BEFORE_NAMESPACE();
+namespace tongs {
+namespace nn_internal {
+namespace HWY_NAMESPACE {
+namespace wn = hwy::HWY_NAMESPACE;
+
+using DW8 = wn::CappedTag<float, 8>;  // one row of a transformed tile (or part of it)
+using DW4 = wn::CappedTag<float, 4>;  // one row of an output tile (or part of it)
+constexpr std::size_t kW8 = wn::MaxLanes(DW8());
+constexpr std::size_t kW4 = wn::MaxLanes(DW4());
+constexpr int kRowV = static_cast<int>(8 / kW8);  // vectors per row of 8
+
+#if HWY_TARGET <= HWY_AVX3
+constexpr int kWinoTileBlock = 4;
+#else
+constexpr int kWinoTileBlock = 2;
+#endif
+
+// Compile-time coefficients: which 0 = B^T, 1 = A^T.
+constexpr float WinoCoef(int which, int r, int c) { return which == 0 ? kWinoF.bt[r][c] : kWinoF.at[r][c]; }
+
+// acc (+)= coef * x with the coefficient known at compile time: zeros cost nothing, +-1 is an
+// add or subtract, the first term a multiply (`first` is folded away after inlining).
+template <int kWhich, int kR, int kC, class DV, class VV>
+HWY_INLINE void WinoTerm(DV d, VV x, VV& acc, bool& first) {
+  constexpr float c = WinoCoef(kWhich, kR, kC);
+  if constexpr (c != 0.0f) {
+    if (first) {
+      if constexpr (c == 1.0f) {
+        acc = x;
+      } else if constexpr (c == -1.0f) {
+        acc = wn::Neg(x);
+      } else {
+        acc = wn::Mul(wn::Set(d, c), x);
+      }
+      first = false;
+    } else if constexpr (c == 1.0f) {
+      acc = wn::Add(acc, x);
+    } else if constexpr (c == -1.0f) {
+      acc = wn::Sub(acc, x);
+    } else {
+      acc = wn::MulAdd(wn::Set(d, c), x, acc);
+    }
+  }
+}
+
+// sum over kC in kCs of coef(kR, kC) * x[kC].
+template <int kWhich, int kR, class DV, class VV, int... kCs>
+HWY_INLINE VV WinoDot(DV d, const VV* x, std::integer_sequence<int, kCs...>) {
+  VV acc = wn::Zero(d);
+  bool first = true;
+  (WinoTerm<kWhich, kR, kCs>(d, x[kCs], acc, first), ...);
+  return acc;
+}
+
+using WinoEven = std::integer_sequence<int, 0, 2, 4, 6>;
+using WinoOdd = std::integer_sequence<int, 1, 3, 5, 7>;
+
+// out[r'] = sum_r B^T[r'][r] x[r]: rows 0 (even) and 7 (odd) directly, the pairs (a, -a) as
+// even +- odd partial sums (nn/winograd.h).
+template <int kP, class DV, class VV>
+HWY_INLINE void WinoInputPair(DV d, const VV* x, VV* out) {
+  const VV e = WinoDot<0, kP>(d, x, WinoEven());
+  const VV o = WinoDot<0, kP>(d, x, WinoOdd());
+  out[kP] = wn::Add(e, o);
+  out[kP + 1] = wn::Sub(e, o);
+}
+template <class DV, class VV>
+HWY_INLINE void WinoInputCombine(DV d, const VV* x, VV* out) {
+  out[0] = WinoDot<0, 0>(d, x, WinoEven());
+  out[7] = WinoDot<0, 7>(d, x, WinoOdd());
+  WinoInputPair<1>(d, x, out);
+  WinoInputPair<3>(d, x, out);
+  WinoInputPair<5>(d, x, out);
+}
+
+// p[i] = sum_a A^T[i][a] x[a]: the pair columns folded into sums (even rows) and differences
+// (odd rows) first; column 0 only feeds row 0, column 7 only row 3.
+template <class DV, class VV>
+HWY_INLINE void WinoOutputCombine(DV d, const VV* x, VV* p) {
+  VV s[8], t[8];
+  s[0] = t[0] = x[0];
+  s[7] = t[7] = x[7];
+  for (int a = 1; a < 7; a += 2) {
+    s[a] = wn::Add(x[a], x[a + 1]);
+    t[a] = wn::Sub(x[a], x[a + 1]);
+  }
+  using Cols = std::integer_sequence<int, 0, 1, 3, 5, 7>;
+  p[0] = WinoDot<1, 0>(d, s, Cols());
+  p[1] = WinoDot<1, 1>(d, t, Cols());
+  p[2] = WinoDot<1, 2>(d, s, Cols());
+  p[3] = WinoDot<1, 3>(d, t, Cols());
+}
+
+// The row stride of the y-transformed rows (covers x < 64: conv1 uses 60, conv2 28).
+constexpr std::size_t kWinoTRow = 64;
+
+// Input transform of one channel of one tile row: plane rows y0 .. y0+7 (row stride `row`),
+// n_tiles tiles at x = 4 tx -> u[tx * u_tile + 0..63]. t: 8 x kWinoTRow scratch.
+HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_tiles, float* HWY_RESTRICT u,
+                             std::size_t u_tile, float* HWY_RESTRICT t) {
+  const DW8 d;
+  using VV = wn::Vec<DW8>;
+  const std::size_t width = 4 * static_cast<std::size_t>(n_tiles) + 4;
+  for (std::size_t x = 0; x < width; x += kW8) {
+    VV in[8], out[8];
+    for (int r = 0; r < 8; ++r) in[r] = wn::LoadU(d, plane + r * row + x);
+    WinoInputCombine(d, in, out);
+    for (int r = 0; r < 8; ++r) wn::Store(out[r], d, t + r * kWinoTRow + x);
+  }
+  VV bx[8][kRowV];
+  for (int c = 0; c < 8; ++c)
+    for (int h = 0; h < kRowV; ++h) bx[c][h] = wn::LoadU(d, kWinoF.bx[c] + h * kW8);
+  for (int tx = 0; tx < n_tiles; ++tx) {
+    float* HWY_RESTRICT ut = u + static_cast<std::size_t>(tx) * u_tile;
+    for (int r = 0; r < 8; ++r) {
+      const float* HWY_RESTRICT tr = t + r * kWinoTRow + 4 * tx;
+      for (int h = 0; h < kRowV; ++h) {
+        VV acc = wn::Mul(wn::Set(d, tr[0]), bx[0][h]);
+        for (int c = 1; c < 8; ++c) acc = wn::MulAdd(wn::Set(d, tr[c]), bx[c][h], acc);
+        wn::Store(acc, d, ut + r * 8 + h * kW8);
+      }
+    }
+  }
+}
+
+// kT tiles x 5 output channels over the positions [pv, pv + lanes): m = sum_ic u * v.
+template <int kT>
+HWY_INLINE void WinoGemmBlock(const float* HWY_RESTRICT u, std::size_t u_tile, const float* HWY_RESTRICT v,
+                              int n_ic, float* HWY_RESTRICT m, std::size_t m_tile, std::size_t pv) {
+  const wn::ScalableTag<float> d;
+  using VV = wn::Vec<decltype(d)>;
+  VV acc[kT][kOcBlock];
+  for (int t = 0; t < kT; ++t)
+    for (int o = 0; o < kOcBlock; ++o) acc[t][o] = wn::Zero(d);
+  for (int ic = 0; ic < n_ic; ++ic) {
+    VV w[kOcBlock];
+    for (int o = 0; o < kOcBlock; ++o) w[o] = wn::Load(d, v + (ic * kOcBlock + o) * kWinoPos + pv);
+    for (int t = 0; t < kT; ++t) {
+      const VV x = wn::Load(d, u + t * u_tile + ic * kWinoPos + pv);
+      for (int o = 0; o < kOcBlock; ++o) acc[t][o] = wn::MulAdd(x, w[o], acc[t][o]);
+    }
+  }
+  for (int t = 0; t < kT; ++t)
+    for (int o = 0; o < kOcBlock; ++o) wn::Store(acc[t][o], d, m + t * m_tile + o * kWinoPos + pv);
+}
+
+template <int kT>
+HWY_INLINE void WinoGemmRest(const float* u, std::size_t u_tile, const float* v, int n_ic, float* m,
+                             std::size_t m_tile, std::size_t pv, int rest) {
+  if constexpr (kT > 0) {
+    if (rest == kT) return WinoGemmBlock<kT>(u, u_tile, v, n_ic, m, m_tile, pv);
+    WinoGemmRest<kT - 1>(u, u_tile, v, n_ic, m, m_tile, pv, rest);
+  }
+}
+
+// M for n_tiles tiles: position vectors outermost, so one (position vector, 5 channels) slice of
+// V (n_ic x 5 vectors, 2.4 KiB in conv1, 3.2 KiB in conv2) stays in L1 while every tile uses it.
+HWY_NOINLINE void WinoGemm(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, int n_ic, int n_oc,
+                           int n_tiles, float* HWY_RESTRICT m) {
+  const wn::ScalableTag<float> d;
+  const std::size_t L = wn::Lanes(d);
+  const std::size_t u_tile = static_cast<std::size_t>(n_ic) * kWinoPos;
+  const std::size_t m_tile = static_cast<std::size_t>(n_oc) * kWinoPos;
+  for (std::size_t pv = 0; pv < kWinoPos; pv += L)
+    for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
+      const float* vb = v + static_cast<std::size_t>(ob) * n_ic * kOcBlock * kWinoPos;
+      float* mb = m + static_cast<std::size_t>(ob) * kOcBlock * kWinoPos;
+      int t = 0;
+      for (; t + kWinoTileBlock <= n_tiles; t += kWinoTileBlock)
+        WinoGemmBlock<kWinoTileBlock>(u + t * u_tile, u_tile, vb, n_ic, mb + t * m_tile, m_tile, pv);
+      if (t < n_tiles)
+        WinoGemmRest<kWinoTileBlock - 1>(u + t * u_tile, u_tile, vb, n_ic, mb + t * m_tile, m_tile, pv, n_tiles - t);
+    }
+}
+
+// Output transform of one (tile, channel): m (8 x 8) -> out rows 0..3 (row stride `row`), + bias.
+// A template on the tags so that the 8-lane branch is not compiled for the narrower targets.
+template <class DV, class DV4>
+HWY_INLINE void WinoOutputTile(DV d, DV4 d4, const float* HWY_RESTRICT m, float bias, float* HWY_RESTRICT out,
+                               int row) {
+  using VV = wn::Vec<DV>;
+  using V4 = wn::Vec<DV4>;
+  if constexpr (kW8 == 8) {
+#if HWY_TARGET != HWY_SCALAR  // (no UpperHalf there; the branch is discarded anyway)
+    // One row of P = A^T M is one vector: lanes b and b + 4 sit in the two 128-bit halves, so an
+    // in-half broadcast of lane k times (A^T[.][k] | A^T[.][k + 4]) gives both halves' terms;
+    // the output row of 4 is the sum of the halves.
+    VV x[8], p[4];
+    for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + r * 8);
+    WinoOutputCombine(d, x, p);
+    alignas(32) static constexpr float kAxh[4][8] = {
+        {kWinoF.ax[0][0], kWinoF.ax[0][1], kWinoF.ax[0][2], kWinoF.ax[0][3], kWinoF.ax[4][0], kWinoF.ax[4][1], kWinoF.ax[4][2], kWinoF.ax[4][3]},
+        {kWinoF.ax[1][0], kWinoF.ax[1][1], kWinoF.ax[1][2], kWinoF.ax[1][3], kWinoF.ax[5][0], kWinoF.ax[5][1], kWinoF.ax[5][2], kWinoF.ax[5][3]},
+        {kWinoF.ax[2][0], kWinoF.ax[2][1], kWinoF.ax[2][2], kWinoF.ax[2][3], kWinoF.ax[6][0], kWinoF.ax[6][1], kWinoF.ax[6][2], kWinoF.ax[6][3]},
+        {kWinoF.ax[3][0], kWinoF.ax[3][1], kWinoF.ax[3][2], kWinoF.ax[3][3], kWinoF.ax[7][0], kWinoF.ax[7][1], kWinoF.ax[7][2], kWinoF.ax[7][3]}};
+    const VV a0 = wn::Load(d, kAxh[0]), a1 = wn::Load(d, kAxh[1]), a2 = wn::Load(d, kAxh[2]), a3 = wn::Load(d, kAxh[3]);
+    const V4 b = wn::Set(d4, bias);
+    for (int i = 0; i < 4; ++i) {
+      VV acc = wn::Mul(wn::Broadcast<0>(p[i]), a0);
+      acc = wn::MulAdd(wn::Broadcast<1>(p[i]), a1, acc);
+      acc = wn::MulAdd(wn::Broadcast<2>(p[i]), a2, acc);
+      acc = wn::MulAdd(wn::Broadcast<3>(p[i]), a3, acc);
+      const V4 y = wn::Add(wn::Add(wn::LowerHalf(d4, acc), wn::UpperHalf(d4, acc)), b);
+      wn::StoreU(y, d4, out + i * row);
+    }
+#endif
+  } else {
+    // Narrower targets (SSE4, SCALAR): P through memory, broadcast loads.
+    alignas(32) float pbuf[4][8];
+    for (int h = 0; h < kRowV; ++h) {
+      VV x[8], p[4];
+      for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + r * 8 + h * kW8);
+      WinoOutputCombine(d, x, p);
+      for (int i = 0; i < 4; ++i) wn::Store(p[i], d, pbuf[i] + h * kW8);
+    }
+    for (int i = 0; i < 4; ++i)
+      for (std::size_t j = 0; j < 4; j += kW4) {
+        V4 acc = wn::Set(d4, bias);
+        for (int bb = 0; bb < 8; ++bb) acc = wn::MulAdd(wn::Set(d4, pbuf[i][bb]), wn::LoadU(d4, kWinoF.ax[bb] + j), acc);
+        wn::StoreU(acc, d4, out + i * row + j);
+      }
+  }
+}
+
+// One conv layer through Winograd: in [n_ic][plane] (row stride in_row), n_tiles x n_tiles tiles,
+// out [n_oc][out_plane] at (y, x) -> y * out_row + x. v: packed transformed weights.
+// Tile rows go through in blocks of `rows_per_block`; s.wu / s.wm hold one block.
+HWY_NOINLINE void WinoConv(const float* HWY_RESTRICT in, std::size_t in_plane, int in_row, int n_ic,
+                           const float* HWY_RESTRICT v, const float* HWY_RESTRICT bias, int n_oc, int n_tiles,
+                           int rows_per_block, float* HWY_RESTRICT out, std::size_t out_plane, int out_row,
+                           Slot& s) {
+  float* HWY_RESTRICT u = s.wu.data();
+  float* HWY_RESTRICT m = s.wm.data();
+  float* HWY_RESTRICT t = s.wt.data();
+  const std::size_t u_tile = static_cast<std::size_t>(n_ic) * kWinoPos;
+  const std::size_t m_tile = static_cast<std::size_t>(n_oc) * kWinoPos;
+  for (int ty0 = 0; ty0 < n_tiles; ty0 += rows_per_block) {
+    const int rows = std::min(rows_per_block, n_tiles - ty0);
+    for (int ry = 0; ry < rows; ++ry)
+      for (int ic = 0; ic < n_ic; ++ic)
+        WinoInputRow(in + ic * in_plane + static_cast<std::size_t>(4 * (ty0 + ry)) * in_row, in_row, n_tiles,
+                     u + static_cast<std::size_t>(ry) * n_tiles * u_tile + ic * kWinoPos, u_tile, t);
+    WinoGemm(u, v, n_ic, n_oc, rows * n_tiles, m);
+    for (int ry = 0; ry < rows; ++ry)
+      for (int tx = 0; tx < n_tiles; ++tx) {
+        const float* mt = m + static_cast<std::size_t>(ry * n_tiles + tx) * m_tile;
+        float* ot = out + static_cast<std::size_t>(4 * (ty0 + ry)) * out_row + 4 * tx;
+        for (int oc = 0; oc < n_oc; ++oc) WinoOutputTile(DW8(), DW4(), mt + oc * kWinoPos, bias[oc], ot + oc * out_plane, out_row);
+      }
+  }
+}
+
+// The two layers (rows per block: conv1 1 = 14 tiles, conv2 2 = 12 tiles, so the conv2 weights,
+// 256 KiB transformed, are read from L2 3 times per image instead of 6).
+HWY_INLINE void WinoConv1(const LeNet::Packed& P, const float* in1, Slot& s) {
+  WinoConv(in1, kIn1Plane, S::kInSize, S::kInChannels, P.wino1.data(), P.w.conv1_b.data(), S::kC1, kWinoTiles1,
+           kWinoRows1, s.c1.data(), kC1Pos, S::kInSize, s);
+}
+HWY_INLINE void WinoConv2(const LeNet::Packed& P, Slot& s) {
+  WinoConv(s.p1.data(), kIn2Plane, S::kP1Size, S::kC1, P.wino2.data(), P.w.conv2_b.data(), S::kC2, kWinoTiles2,
+           kWinoRows2, s.c2.data(), kC2Pos, S::kP1Size, s);
+}
+
+}  // namespace HWY_NAMESPACE
+}  // namespace nn_internal
+}  // namespace tongs
+HWY_AFTER_NAMESPACE();
+
+#endif  // TONGS_NN_WINOGRAD_INL_H_

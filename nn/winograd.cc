@@ -1,0 +1,37 @@
+// Winograd F(4x4, 5x5) weight packing: V = G g G^T of every (output, input channel) pair, in
+// double, rounded to float once (the kernels are nn/winograd-inl.h, the matrices nn/winograd.h).
+#include "nn/internal.h"
+
+namespace tongs::nn_internal {
+namespace {
+
+// out[((oc / 5) * n_ic + ic) * 5 + oc % 5][8a + b] = (G g G^T)[a][b], g = w[oc][ic] (5x5).
+void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<float>& out) {
+  constexpr int kA = WinogradF45::kAlpha, kR = WinogradF45::kR;
+  const auto& G = kWinograd.g;
+  out.assign(static_cast<std::size_t>(n_oc) * n_ic * kWinoPos, 0.0f);
+  for (int oc = 0; oc < n_oc; ++oc)
+    for (int ic = 0; ic < n_ic; ++ic) {
+      const float* g = w.data() + (static_cast<std::size_t>(oc) * n_ic + ic) * kTaps;
+      double gg[kA][kR] = {};  // G g
+      for (int a = 0; a < kA; ++a)
+        for (int kc = 0; kc < kR; ++kc)
+          for (int kr = 0; kr < kR; ++kr) gg[a][kc] += G[a][kr] * static_cast<double>(g[kr * kR + kc]);
+      float* v = out.data() + ((static_cast<std::size_t>(oc / kOcBlock) * n_ic + ic) * kOcBlock + oc % kOcBlock) * kWinoPos;
+      for (int a = 0; a < kA; ++a)
+        for (int b = 0; b < kA; ++b) {
+          double s = 0.0;
+          for (int kc = 0; kc < kR; ++kc) s += gg[a][kc] * G[b][kc];
+          v[a * kA + b] = static_cast<float>(s);
+        }
+    }
+}
+
+}  // namespace
+
+void PackWinograd(LeNet::Packed& P) {
+  PackWinoLayer(P.w.conv1_w, S::kC1, S::kInChannels, P.wino1);
+  PackWinoLayer(P.w.conv2_w, S::kC2, S::kC1, P.wino2);
+}
+
+}  // namespace tongs::nn_internal

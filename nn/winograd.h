@@ -1,0 +1,122 @@
+// Winograd F(4x4, 5x5) transform matrices (Lavin & Gray, "Fast Algorithms for Convolutional
+// Neural Networks", CVPR 2016), built at compile time in double from the interpolation points
+// 0, 1, -1, 2, -2, 1/2, -1/2 and infinity (internal to nn/, not part of the public API).
+//
+// 1-D: y = A^T [(G g) .* (B^T d)] computes the correlation y[i] = sum_k g[k] d[i + k] for i < 4
+// from 8 inputs d and 5 taps g. 2-D (an 8x8 input tile, stride 4): Y = A^T [(G g G^T) .* (B^T d B)] A.
+//
+// Construction (Toom-Cook, transposed): the linear convolution s = g * h of a 5-tap g and a 4-tap
+// h is a polynomial product of degree 7, recovered from its values at the 7 finite points a_j and
+// its leading coefficient (the point at infinity) by Lagrange interpolation:
+//   s(x) = s_inf M(x) + sum_j s(a_j) N_j(x) / f_j,  M = prod_l (x - a_l),  N_j = M / (x - a_j),
+//   f_j = N_j(a_j).
+// Correlation is the transpose of that convolution with respect to the data, so
+//   A^T[i][j] = a_j^i (column inf: e_3),  G[j][k] = a_j^k / f_j (row inf: e_4),
+//   B^T[j][n] = coefficient of x^n in N_j (row inf: in M).
+// The 1/f_j go into G, which is applied once per weight at pack time (in double); B^T then holds
+// small dyadic numbers (exact in float: 1, 4.25, 5.25, ...).
+//
+// Structure the kernels use (checked by static_assert below): the point set is symmetric, so the
+// rows of B^T for a and -a agree in the even columns and are opposite in the odd ones (N_{+-a} =
+// x Q(x) +- a Q(x) with Q odd), and so do the columns of A^T for a and -a in its odd rows. A pair
+// of outputs then costs one even and one odd partial sum and an add/subtract.
+#pragma once
+
+namespace tongs::nn_internal {
+
+struct WinogradF45 {
+  static constexpr int kM = 4, kR = 5, kAlpha = 8;  // outputs, taps, tile side (m + r - 1)
+  static constexpr double kPoints[kAlpha - 1] = {0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5};
+  double at[kM][kAlpha] = {};     // A^T (4 x 8)
+  double g[kAlpha][kR] = {};      // G (8 x 5)
+  double bt[kAlpha][kAlpha] = {}; // B^T (8 x 8)
+};
+
+constexpr WinogradF45 MakeWinogradF45() {
+  using W = WinogradF45;
+  constexpr int n = W::kAlpha - 1;  // finite points
+  W w;
+  for (int j = 0; j < n; ++j) {
+    double p = 1.0;
+    for (int i = 0; i < W::kM; ++i, p *= W::kPoints[j]) w.at[i][j] = p;
+  }
+  w.at[W::kM - 1][n] = 1.0;
+  // N_j and f_j; coefficient arrays indexed by power.
+  for (int j = 0; j <= n; ++j) {  // j == n: M itself (the row of the point at infinity)
+    double poly[W::kAlpha] = {1.0};
+    int deg = 0;
+    double f = 1.0;
+    for (int l = 0; l < n; ++l) {
+      if (l == j) continue;
+      for (int c = deg + 1; c >= 0; --c) poly[c] = (c > 0 ? poly[c - 1] : 0.0) - W::kPoints[l] * poly[c];
+      ++deg;
+      if (j < n) f *= W::kPoints[j] - W::kPoints[l];
+    }
+    for (int c = 0; c < W::kAlpha; ++c) w.bt[j][c] = poly[c];
+    if (j < n) {
+      double p = 1.0;
+      for (int k = 0; k < W::kR; ++k, p *= W::kPoints[j]) w.g[j][k] = p / f;
+    }
+  }
+  w.g[n][W::kR - 1] = 1.0;
+  return w;
+}
+
+inline constexpr WinogradF45 kWinograd = MakeWinogradF45();
+
+// The kernels' float copies. kWinoBx[c][c'] = B^T[c'][c] and kWinoAx[b][j] = A^T[j][b]: the
+// transposed forms the x-direction (broadcast) steps load as rows.
+struct WinogradFloat {
+  float at[4][8], bt[8][8], bx[8][8], ax[8][4];
+};
+constexpr WinogradFloat MakeWinogradFloat() {
+  WinogradFloat f{};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 8; ++j) {
+      f.at[i][j] = static_cast<float>(kWinograd.at[i][j]);
+      f.ax[j][i] = f.at[i][j];
+    }
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 8; ++j) {
+      f.bt[i][j] = static_cast<float>(kWinograd.bt[i][j]);
+      f.bx[j][i] = f.bt[i][j];
+    }
+  return f;
+}
+inline constexpr WinogradFloat kWinoF = MakeWinogradFloat();
+
+// The pair structure the kernels rely on, and exactness of B^T and A^T in float.
+constexpr bool WinogradStructureHolds() {
+  for (int p = 1; p < 7; p += 2) {
+    for (int c = 0; c < 8; ++c) {
+      const double s = c % 2 == 0 ? 1.0 : -1.0;
+      if (kWinograd.bt[p + 1][c] != s * kWinograd.bt[p][c]) return false;
+    }
+    for (int i = 0; i < 4; ++i) {
+      const double s = i % 2 == 0 ? 1.0 : -1.0;
+      if (kWinograd.at[i][p + 1] != s * kWinograd.at[i][p]) return false;
+    }
+  }
+  for (int i = 0; i < 8; ++i)
+    for (int j = 0; j < 8; ++j) {
+      if (static_cast<double>(kWinoF.bt[i][j]) != kWinograd.bt[i][j]) return false;
+      if (i < 4 && static_cast<double>(kWinoF.at[i][j]) != kWinograd.at[i][j]) return false;
+    }
+  // Row 0 of B^T is even, row 7 odd; A^T's column 0 is e_0 and column 7 is e_3.
+  for (int c = 0; c < 8; ++c) {
+    if (c % 2 == 1 && kWinograd.bt[0][c] != 0.0) return false;
+    if (c % 2 == 0 && kWinograd.bt[7][c] != 0.0) return false;
+  }
+  for (int i = 0; i < 4; ++i)
+    if (kWinograd.at[i][0] != (i == 0 ? 1.0 : 0.0) || kWinograd.at[i][7] != (i == 3 ? 1.0 : 0.0)) return false;
+  return true;
+}
+static_assert(WinogradStructureHolds(), "Winograd F(4,5): the kernels' pair structure does not hold");
+
+// Tile geometry: conv1 56x56 = 14x14 tiles over the 60x60 input, conv2 24x24 = 6x6 over 28x28.
+inline constexpr int kWinoTiles1 = 14, kWinoTiles2 = 6;
+inline constexpr int kWinoPos = 64;  // positions of one transformed 8x8 tile
+// Tile rows per block (nn/winograd-inl.h): conv1 one row of 14 tiles, conv2 two rows of 6.
+inline constexpr int kWinoRows1 = 1, kWinoRows2 = 2;
+
+}  // namespace tongs::nn_internal

@@ -1,0 +1,227 @@
+// Winograd F(4x4, 5x5) convolutions (Precision::kFp32Winograd): the transform matrices against a
+// direct correlation, conv1 / conv2 / score against the scalar reference on GPD's 64 conformance
+// images for every dispatched SIMD target, and the accuracy cost against fp32 (issue 4 item 4).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <random>
+
+#include "conformance_data.h"
+#include "hwy/highway.h"
+#include "hwy/targets.h"
+#include "nn/internal.h"
+#include "nn/lenet.h"
+#include "nn/winograd.h"
+
+namespace tongs {
+namespace {
+using nn_internal::kWinograd;
+using nn_internal::kWinoF;
+using test::Conformance;
+
+// Tolerances, |winograd - reference| / max(|reference|, 1) per element. Measured worst cases on
+// the 64 conformance images (AVX2, the best target of the development machine; the non-FMA
+// targets are within these too): conv1 7.9e-4, conv2 1.0e-3, score 4.3e-6. The convolution
+// errors sit on outputs near zero: against the layer's largest output (|conv1| <= 1169,
+// |conv2| <= 2032) they are ~1e-6. These bounds leave 2.5-5x room.
+constexpr float kConv1Tol = 2e-3f;
+constexpr float kConv2Tol = 3e-3f;
+constexpr float kScoreTol = 2e-5f;
+
+const LeNet& Net() {
+  static const LeNet net(Conformance::Get().weights);
+  return net;
+}
+
+// The scalar reference of all 64 images, computed once (~0.1 s per image).
+const std::vector<LeNetActivations>& Reference() {
+  static const std::vector<LeNetActivations> ref = [] {
+    const Conformance& c = Conformance::Get();
+    std::vector<LeNetActivations> r(c.n);
+    for (std::size_t i = 0; i < c.n; ++i) ForwardReference(c.weights, c.images.image(i), r[i]);
+    return r;
+  }();
+  return ref;
+}
+
+float WorstRel(const std::vector<float>& got, const std::vector<float>& ref) {
+  float worst = 0;
+  for (std::size_t i = 0; i < ref.size(); ++i)
+    worst = std::max(worst, std::fabs(got[i] - ref[i]) / std::max(std::fabs(ref[i]), 1.0f));
+  return worst;
+}
+
+// 1-D: y = A^T [(G g) .* (B^T d)] is the correlation y[i] = sum_k g[k] d[i + k], in double to
+// rounding error, and with the kernels' float B^T / A^T (G applied in double as at pack time).
+TEST(WinogradTransforms, OneDimensionalCorrelation) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst = 0, worst_f = 0;
+  for (int trial = 0; trial < 1000; ++trial) {
+    double d[8], g[5];
+    for (double& x : d) x = u(rng);
+    for (double& x : g) x = u(rng);
+    double gg[8] = {}, dd[8] = {};
+    float ddf[8] = {};
+    for (int j = 0; j < 8; ++j) {
+      for (int k = 0; k < 5; ++k) gg[j] += kWinograd.g[j][k] * g[k];
+      for (int n = 0; n < 8; ++n) {
+        dd[j] += kWinograd.bt[j][n] * d[n];
+        ddf[j] += kWinoF.bt[j][n] * static_cast<float>(d[n]);
+      }
+    }
+    for (int i = 0; i < 4; ++i) {
+      double ref = 0;
+      for (int k = 0; k < 5; ++k) ref += g[k] * d[i + k];
+      double y = 0;
+      float yf = 0;
+      for (int j = 0; j < 8; ++j) {
+        y += kWinograd.at[i][j] * gg[j] * dd[j];
+        yf += kWinoF.at[i][j] * (static_cast<float>(gg[j]) * ddf[j]);
+      }
+      worst = std::max(worst, std::fabs(y - ref));
+      worst_f = std::max(worst_f, std::fabs(static_cast<double>(yf) - ref));
+    }
+  }
+  EXPECT_LT(worst, 1e-13);
+  EXPECT_LT(worst_f, 2e-5);  // inputs in [-1, 1], float arithmetic
+  // The matrices the construction must give (Lavin & Gray's F(4, 5) / F(6, 3) B^T, first rows).
+  const double bt0[8] = {-1, 0, 5.25, 0, -5.25, 0, 1, 0};
+  const double bt1[8] = {0, 1, 1, -4.25, -4.25, 1, 1, 0};
+  for (int n = 0; n < 8; ++n) {
+    EXPECT_EQ(kWinograd.bt[0][n], bt0[n]) << n;
+    EXPECT_EQ(kWinograd.bt[1][n], bt1[n]) << n;
+  }
+}
+
+// 2-D: Y = A^T [(G g G^T) .* (B^T d B)] A is the 4x4 correlation of an 8x8 tile with a 5x5 kernel.
+TEST(WinogradTransforms, TwoDimensionalCorrelation) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  double worst = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    double d[8][8], g[5][5];
+    for (auto& r : d)
+      for (double& x : r) x = u(rng);
+    for (auto& r : g)
+      for (double& x : r) x = u(rng);
+    double gt[8][8] = {}, dt[8][8] = {};
+    for (int a = 0; a < 8; ++a)
+      for (int b = 0; b < 8; ++b) {
+        for (int kr = 0; kr < 5; ++kr)
+          for (int kc = 0; kc < 5; ++kc) gt[a][b] += kWinograd.g[a][kr] * g[kr][kc] * kWinograd.g[b][kc];
+        for (int r = 0; r < 8; ++r)
+          for (int c = 0; c < 8; ++c) dt[a][b] += kWinograd.bt[a][r] * d[r][c] * kWinograd.bt[b][c];
+      }
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) {
+        double y = 0, ref = 0;
+        for (int a = 0; a < 8; ++a)
+          for (int b = 0; b < 8; ++b) y += kWinograd.at[i][a] * gt[a][b] * dt[a][b] * kWinograd.at[j][b];
+        for (int kr = 0; kr < 5; ++kr)
+          for (int kc = 0; kc < 5; ++kc) ref += g[kr][kc] * d[i + kr][j + kc];
+        worst = std::max(worst, std::fabs(y - ref));
+      }
+  }
+  EXPECT_LT(worst, 1e-12);
+}
+
+// conv1, conv2 and the score of every conformance image against the scalar reference.
+TEST(WinogradConformance, ConvolutionsAndScoresAgainstReference) {
+  const Conformance& c = Conformance::Get();
+  const auto& ref = Reference();
+  float w1 = 0, w2 = 0, ws = 0, m1 = 0, m2 = 0;
+  std::vector<float> scores(c.n);
+  LeNetWorkspace wsp;
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), nullptr, wsp, SerialExecutor(),
+               Precision::kFp32Winograd);
+  for (std::size_t i = 0; i < c.n; ++i) {
+    LeNetActivations a;
+    ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
+    w1 = std::max(w1, WorstRel(a.conv1, ref[i].conv1));
+    w2 = std::max(w2, WorstRel(a.conv2, ref[i].conv2));
+    ws = std::max(ws, std::fabs(a.score - ref[i].score) / std::max(std::fabs(ref[i].score), 1.0f));
+    m1 = std::max(m1, test::MaxAbs(ref[i].conv1));
+    m2 = std::max(m2, test::MaxAbs(ref[i].conv2));
+    EXPECT_EQ(scores[i], a.score) << "batch and single-image paths differ, image " << i;
+  }
+  std::printf("winograd vs reference, worst |diff| / max(|ref|, 1) over %zu images: conv1 %.3g (max |conv1| %.1f), "
+              "conv2 %.3g (max |conv2| %.1f), score %.3g\n", c.n, w1, m1, w2, m2, ws);
+  EXPECT_LE(w1, kConv1Tol);
+  EXPECT_LE(w2, kConv2Tol);
+  EXPECT_LE(ws, kScoreTol);
+}
+
+// Every SIMD target this CPU runs and this build compiled stays within the same tolerances (the
+// transforms round differently per target: FMA or not, 4 / 8 / 16 lanes).
+TEST(WinogradTargets, EveryTargetWithinTolerance) {
+  const Conformance& c = Conformance::Get();
+  const auto& ref = Reference();
+  constexpr std::size_t kN = 4;
+  int tested = 0;
+  for (int64_t target : hwy::SupportedAndGeneratedTargets()) {
+    hwy::SetSupportedTargetsForTest(target);
+    SCOPED_TRACE(hwy::TargetName(target));
+    std::vector<float> scores(kN);
+    LeNetWorkspace ws;
+    ForwardBatch(Net(), c.images.data.data(), kN, ImageBatch::kStride, scores.data(), nullptr, ws, SerialExecutor(),
+                 Precision::kFp32Winograd);
+    float w1 = 0, w2 = 0, wsc = 0;
+    for (std::size_t i = 0; i < kN; ++i) {
+      LeNetActivations a;
+      ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
+      w1 = std::max(w1, WorstRel(a.conv1, ref[i].conv1));
+      w2 = std::max(w2, WorstRel(a.conv2, ref[i].conv2));
+      wsc = std::max(wsc, std::fabs(a.score - ref[i].score) / std::max(std::fabs(ref[i].score), 1.0f));
+      EXPECT_EQ(scores[i], a.score) << "batch and single-image paths differ, image " << i;
+    }
+    EXPECT_LE(w1, kConv1Tol);
+    EXPECT_LE(w2, kConv2Tol);
+    EXPECT_LE(wsc, kScoreTol);
+    std::printf("target %s: winograd conv1 %.3g, conv2 %.3g, score %.3g\n", hwy::TargetName(target), w1, w2, wsc);
+    ++tested;
+  }
+  hwy::SetSupportedTargetsForTest(0);
+  EXPECT_GE(tested, 2);
+}
+
+// Accuracy cost against fp32 on the 64 conformance images, in LeNetInt8.AccuracyCostAgainstFp32's
+// terms (relative score error, top-k agreement).
+TEST(WinogradAccuracy, AccuracyCostAgainstFp32) {
+  const Conformance& c = Conformance::Get();
+  std::vector<float> f(c.n), q(c.n);
+  LeNetWorkspace ws;
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, f.data(), nullptr, ws, SerialExecutor());
+  ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, q.data(), nullptr, ws, SerialExecutor(),
+               Precision::kFp32Winograd);
+  auto top = [&](const std::vector<float>& s, std::size_t k) {
+    std::vector<std::size_t> idx(s.size());
+    std::iota(idx.begin(), idx.end(), 0);
+    std::stable_sort(idx.begin(), idx.end(), [&](std::size_t a, std::size_t b) { return s[a] > s[b]; });
+    idx.resize(k);
+    std::sort(idx.begin(), idx.end());
+    return idx;
+  };
+  float worst_rel = 0, sum_rel = 0;
+  for (std::size_t i = 0; i < c.n; ++i) {
+    const float rel = std::fabs(q[i] - f[i]) / std::max(std::fabs(f[i]), 1.0f);
+    worst_rel = std::max(worst_rel, rel);
+    sum_rel += rel;
+  }
+  std::printf("fp32_winograd vs fp32 on %zu images: max rel score error %.4g, mean %.4g;", c.n, worst_rel, sum_rel / c.n);
+  for (std::size_t k : {1, 5, 10}) {
+    const auto a = top(f, k), b = top(q, k);
+    std::vector<std::size_t> both;
+    std::set_intersection(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(both));
+    std::printf(" top-%zu %zu/%zu", k, both.size(), k);
+    EXPECT_EQ(both.size(), k);  // far below int8's error: the rankings agree
+  }
+  std::printf("\n");
+  EXPECT_LT(worst_rel, kScoreTol);
+}
+
+}  // namespace
+}  // namespace tongs
