@@ -11,8 +11,8 @@
 //      weight vectors + 1 input of the 16 registers, AVX3 4 x 5 = 20 of 32.
 //   3. output transform Y = A^T M A + bias: along y on rows (pair structure of A^T), then along x
 //      (4 outputs per row), written to the same row-strided c1/c2 buffers the direct path writes.
-// Layouts: U [tile][ic][64], M [tile][oc][64], V (packed once, nn/winograd.cc) [oc/5][ic][5][64],
-// position = 8 * (y index) + (x index) of the transformed tile.
+// Layouts: U [p/16][tile][ic][16], M [p/16][tile][oc][16], V (packed once, nn/winograd.cc)
+// [p/16][oc/5][ic][5][16], p = 8 * (y index) + (x index) the position in the transformed tile.
 #if defined(TONGS_NN_WINOGRAD_INL_H_) == defined(HWY_TARGET_TOGGLE)
 #ifdef TONGS_NN_WINOGRAD_INL_H_
 #undef TONGS_NN_WINOGRAD_INL_H_
@@ -125,10 +125,17 @@ HWY_INLINE void WinoOutputCombine(DV d, const VV* x, VV* p) {
 // The row stride of the y-transformed rows (covers x < 64: conv1 uses 60, conv2 28).
 constexpr std::size_t kWinoTRow = 64;
 
+// Address of position p of item q in a [p / 16][item][16] array with n_items items (U, M, V):
+// the lanes of one position vector (4, 8 or 16 positions) are contiguous and so is the slice of
+// every item at one position vector, for every target.
+HWY_INLINE std::size_t WinoAt(std::size_t p, std::size_t q, std::size_t n_items) {
+  return (p / kWinoGroup) * n_items * kWinoGroup + q * kWinoGroup + p % kWinoGroup;
+}
+
 // Input transform of one channel of one tile row: plane rows y0 .. y0+7 (row stride `row`),
-// n_tiles tiles at x = 4 tx -> u[tx * u_tile + 0..63]. t: 8 x kWinoTRow scratch.
-HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_tiles, float* HWY_RESTRICT u,
-                             std::size_t u_tile, float* HWY_RESTRICT t) {
+// n_tiles tiles at x = 4 tx -> item (tx * n_ic + ic) of u (n_items items). t: 8 x kWinoTRow scratch.
+HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_tiles, int n_ic, int ic,
+                             std::size_t n_items, float* HWY_RESTRICT u, float* HWY_RESTRICT t) {
   const DW8 d;
   using VV = wn::Vec<DW8>;
   const std::size_t width = 4 * static_cast<std::size_t>(n_tiles) + 4;
@@ -142,73 +149,88 @@ HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_til
   for (int c = 0; c < 8; ++c)
     for (int h = 0; h < kRowV; ++h) bx[c][h] = wn::LoadU(d, kWinoF.bx[c] + h * kW8);
   for (int tx = 0; tx < n_tiles; ++tx) {
-    float* HWY_RESTRICT ut = u + static_cast<std::size_t>(tx) * u_tile;
+    const std::size_t q = static_cast<std::size_t>(tx) * n_ic + ic;
     for (int r = 0; r < 8; ++r) {
       const float* HWY_RESTRICT tr = t + r * kWinoTRow + 4 * tx;
       for (int h = 0; h < kRowV; ++h) {
         VV acc = wn::Mul(wn::Set(d, tr[0]), bx[0][h]);
         for (int c = 1; c < 8; ++c) acc = wn::MulAdd(wn::Set(d, tr[c]), bx[c][h], acc);
-        wn::Store(acc, d, ut + r * 8 + h * kW8);
+        wn::Store(acc, d, u + WinoAt(8 * r + h * kW8, q, n_items));
       }
     }
   }
 }
 
-// kT tiles x 5 output channels over the positions [pv, pv + lanes): m = sum_ic u * v.
+// kT tiles x 5 output channels at one position vector: m = sum_ic u * v. The kT inputs of an
+// input channel stay in registers and each weight vector is loaded once (kT + 5 loads per 5 kT
+// multiply-adds: AVX2 7 per 10).
+// u: item (t * n_ic + ic) at u + (t * n_ic + ic) * 16; v: (ic * 5 + o) * 16; m: (t * n_oc + o) * 16.
 template <int kT>
-HWY_INLINE void WinoGemmBlock(const float* HWY_RESTRICT u, std::size_t u_tile, const float* HWY_RESTRICT v,
-                              int n_ic, float* HWY_RESTRICT m, std::size_t m_tile, std::size_t pv) {
+HWY_INLINE void WinoGemmBlock(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, int n_ic, int n_oc,
+                              float* HWY_RESTRICT m) {
   const wn::ScalableTag<float> d;
   using VV = wn::Vec<decltype(d)>;
   VV acc[kT][kOcBlock];
   for (int t = 0; t < kT; ++t)
     for (int o = 0; o < kOcBlock; ++o) acc[t][o] = wn::Zero(d);
   for (int ic = 0; ic < n_ic; ++ic) {
-    VV w[kOcBlock];
-    for (int o = 0; o < kOcBlock; ++o) w[o] = wn::Load(d, v + (ic * kOcBlock + o) * kWinoPos + pv);
-    for (int t = 0; t < kT; ++t) {
-      const VV x = wn::Load(d, u + t * u_tile + ic * kWinoPos + pv);
-      for (int o = 0; o < kOcBlock; ++o) acc[t][o] = wn::MulAdd(x, w[o], acc[t][o]);
+    VV x[kT];
+    for (int t = 0; t < kT; ++t) x[t] = wn::Load(d, u + (t * n_ic + ic) * kWinoGroup);
+    for (int o = 0; o < kOcBlock; ++o) {
+      VV w = wn::Load(d, v + (ic * kOcBlock + o) * kWinoGroup);
+#if HWY_TARGET == HWY_AVX2 && (defined(__GNUC__) || defined(__clang__))
+      // GCC otherwise folds this load into each of the kT multiply-adds (12 loads per 10 FMAs);
+      // holding it in a register: conv1 -6 %, conv2 -12 % time on Zen 3.
+      asm("" : "+x"(w.raw));
+#endif
+      for (int t = 0; t < kT; ++t) acc[t][o] = wn::MulAdd(x[t], w, acc[t][o]);
     }
   }
   for (int t = 0; t < kT; ++t)
-    for (int o = 0; o < kOcBlock; ++o) wn::Store(acc[t][o], d, m + t * m_tile + o * kWinoPos + pv);
+    for (int o = 0; o < kOcBlock; ++o) wn::Store(acc[t][o], d, m + (t * n_oc + o) * kWinoGroup);
 }
 
 template <int kT>
-HWY_INLINE void WinoGemmRest(const float* u, std::size_t u_tile, const float* v, int n_ic, float* m,
-                             std::size_t m_tile, std::size_t pv, int rest) {
+HWY_INLINE void WinoGemmRest(const float* u, const float* v, int n_ic, int n_oc, float* m, int rest) {
   if constexpr (kT > 0) {
-    if (rest == kT) return WinoGemmBlock<kT>(u, u_tile, v, n_ic, m, m_tile, pv);
-    WinoGemmRest<kT - 1>(u, u_tile, v, n_ic, m, m_tile, pv, rest);
+    if (rest == kT) return WinoGemmBlock<kT>(u, v, n_ic, n_oc, m);
+    WinoGemmRest<kT - 1>(u, v, n_ic, n_oc, m, rest);
   }
 }
 
-// M for n_tiles tiles: position vectors outermost, so one (position vector, 5 channels) slice of
-// V (n_ic x 5 vectors, 2.4 KiB in conv1, 3.2 KiB in conv2) stays in L1 while every tile uses it.
+// M for n_tiles tiles: position vectors outermost, so the slice of V at one position vector and
+// 5 output channels (n_ic x 5 vectors, 2.4 KiB in conv1, 3.2 KiB in conv2) stays in L1 while
+// every tile uses it, and U's slice (n_tiles x n_ic vectors) while every channel block does.
 HWY_NOINLINE void WinoGemm(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, int n_ic, int n_oc,
                            int n_tiles, float* HWY_RESTRICT m) {
   const wn::ScalableTag<float> d;
   const std::size_t L = wn::Lanes(d);
-  const std::size_t u_tile = static_cast<std::size_t>(n_ic) * kWinoPos;
-  const std::size_t m_tile = static_cast<std::size_t>(n_oc) * kWinoPos;
-  for (std::size_t pv = 0; pv < kWinoPos; pv += L)
+  static_assert(wn::MaxLanes(wn::ScalableTag<float>()) <= kWinoGroup, "a position vector within one group");
+  const std::size_t n_u = static_cast<std::size_t>(n_tiles) * n_ic, n_m = static_cast<std::size_t>(n_tiles) * n_oc;
+  const std::size_t n_v = static_cast<std::size_t>(n_oc) * n_ic;
+  for (std::size_t p = 0; p < kWinoPos; p += L) {
+    const float* up = u + WinoAt(p, 0, n_u);
+    const float* vp = v + WinoAt(p, 0, n_v);
+    float* mp = m + WinoAt(p, 0, n_m);
     for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
-      const float* vb = v + static_cast<std::size_t>(ob) * n_ic * kOcBlock * kWinoPos;
-      float* mb = m + static_cast<std::size_t>(ob) * kOcBlock * kWinoPos;
+      const float* vb = vp + static_cast<std::size_t>(ob) * n_ic * kOcBlock * kWinoGroup;
+      float* mb = mp + static_cast<std::size_t>(ob) * kOcBlock * kWinoGroup;
       int t = 0;
       for (; t + kWinoTileBlock <= n_tiles; t += kWinoTileBlock)
-        WinoGemmBlock<kWinoTileBlock>(u + t * u_tile, u_tile, vb, n_ic, mb + t * m_tile, m_tile, pv);
+        WinoGemmBlock<kWinoTileBlock>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup);
       if (t < n_tiles)
-        WinoGemmRest<kWinoTileBlock - 1>(u + t * u_tile, u_tile, vb, n_ic, mb + t * m_tile, m_tile, pv, n_tiles - t);
+        WinoGemmRest<kWinoTileBlock - 1>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup,
+                                         n_tiles - t);
     }
+  }
 }
 
 // Output transform of one (tile, channel): m (8 x 8) -> out rows 0..3 (row stride `row`), + bias.
 // A template on the tags so that the 8-lane branch is not compiled for the narrower targets.
+// m: item q of M (n_items items).
 template <class DV, class DV4>
-HWY_INLINE void WinoOutputTile(DV d, DV4 d4, const float* HWY_RESTRICT m, float bias, float* HWY_RESTRICT out,
-                               int row) {
+HWY_INLINE void WinoOutputTile(DV d, DV4 d4, const float* HWY_RESTRICT m, std::size_t q, std::size_t n_items,
+                               float bias, float* HWY_RESTRICT out, int row) {
   using VV = wn::Vec<DV>;
   using V4 = wn::Vec<DV4>;
   if constexpr (kW8 == 8) {
@@ -217,7 +239,7 @@ HWY_INLINE void WinoOutputTile(DV d, DV4 d4, const float* HWY_RESTRICT m, float 
     // in-half broadcast of lane k times (A^T[.][k] | A^T[.][k + 4]) gives both halves' terms;
     // the output row of 4 is the sum of the halves.
     VV x[8], p[4];
-    for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + r * 8);
+    for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + WinoAt(8 * r, q, n_items));
     WinoOutputCombine(d, x, p);
     alignas(32) static constexpr float kAxh[4][8] = {
         {kWinoF.ax[0][0], kWinoF.ax[0][1], kWinoF.ax[0][2], kWinoF.ax[0][3], kWinoF.ax[4][0], kWinoF.ax[4][1], kWinoF.ax[4][2], kWinoF.ax[4][3]},
@@ -240,7 +262,7 @@ HWY_INLINE void WinoOutputTile(DV d, DV4 d4, const float* HWY_RESTRICT m, float 
     alignas(32) float pbuf[4][8];
     for (int h = 0; h < kRowV; ++h) {
       VV x[8], p[4];
-      for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + r * 8 + h * kW8);
+      for (int r = 0; r < 8; ++r) x[r] = wn::Load(d, m + WinoAt(8 * r + h * kW8, q, n_items));
       WinoOutputCombine(d, x, p);
       for (int i = 0; i < 4; ++i) wn::Store(p[i], d, pbuf[i] + h * kW8);
     }
@@ -263,20 +285,20 @@ HWY_NOINLINE void WinoConv(const float* HWY_RESTRICT in, std::size_t in_plane, i
   float* HWY_RESTRICT u = s.wu.data();
   float* HWY_RESTRICT m = s.wm.data();
   float* HWY_RESTRICT t = s.wt.data();
-  const std::size_t u_tile = static_cast<std::size_t>(n_ic) * kWinoPos;
-  const std::size_t m_tile = static_cast<std::size_t>(n_oc) * kWinoPos;
   for (int ty0 = 0; ty0 < n_tiles; ty0 += rows_per_block) {
     const int rows = std::min(rows_per_block, n_tiles - ty0);
+    const std::size_t n_tb = static_cast<std::size_t>(rows) * n_tiles;  // tiles in this block
     for (int ry = 0; ry < rows; ++ry)
       for (int ic = 0; ic < n_ic; ++ic)
-        WinoInputRow(in + ic * in_plane + static_cast<std::size_t>(4 * (ty0 + ry)) * in_row, in_row, n_tiles,
-                     u + static_cast<std::size_t>(ry) * n_tiles * u_tile + ic * kWinoPos, u_tile, t);
-    WinoGemm(u, v, n_ic, n_oc, rows * n_tiles, m);
+        WinoInputRow(in + ic * in_plane + static_cast<std::size_t>(4 * (ty0 + ry)) * in_row, in_row, n_tiles, n_ic, ic,
+                     n_tb * n_ic, u + static_cast<std::size_t>(ry) * n_tiles * n_ic * kWinoGroup, t);
+    WinoGemm(u, v, n_ic, n_oc, static_cast<int>(n_tb), m);
     for (int ry = 0; ry < rows; ++ry)
       for (int tx = 0; tx < n_tiles; ++tx) {
-        const float* mt = m + static_cast<std::size_t>(ry * n_tiles + tx) * m_tile;
+        const std::size_t tile = static_cast<std::size_t>(ry) * n_tiles + tx;
         float* ot = out + static_cast<std::size_t>(4 * (ty0 + ry)) * out_row + 4 * tx;
-        for (int oc = 0; oc < n_oc; ++oc) WinoOutputTile(DW8(), DW4(), mt + oc * kWinoPos, bias[oc], ot + oc * out_plane, out_row);
+        for (int oc = 0; oc < n_oc; ++oc)
+          WinoOutputTile(DW8(), DW4(), m, tile * n_oc + oc, n_tb * n_oc, bias[oc], ot + oc * out_plane, out_row);
       }
   }
 }

@@ -116,6 +116,7 @@ static_assert(WinogradStructureHolds(), "Winograd F(4,5): the kernels' pair stru
 // Tile geometry: conv1 56x56 = 14x14 tiles over the 60x60 input, conv2 24x24 = 6x6 over 28x28.
 inline constexpr int kWinoTiles1 = 14, kWinoTiles2 = 6;
 inline constexpr int kWinoPos = 64;  // positions of one transformed 8x8 tile
+inline constexpr int kWinoGroup = 16;  // positions stored together (one AVX-512 vector)
 // Tile rows per block (nn/winograd-inl.h): conv1 one row of 14 tiles, conv2 two rows of 6.
 inline constexpr int kWinoRows1 = 1, kWinoRows2 = 2;
 
