@@ -145,16 +145,21 @@ HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_til
     WinoInputCombine(d, in, out);
     for (int r = 0; r < 8; ++r) wn::Store(out[r], d, t + r * kWinoTRow + x);
   }
-  VV bx[8][kRowV];
+  // x-step: U[r][c'] = sum_c t[r][c] B^T[c'][c]. Columns 0 and 7 of B^T hold one entry each
+  // (B^T[0][0], B^T[7][7]), so their terms are t[r][c'] times the diagonal `edge` vector, one
+  // multiply of the row itself instead of two broadcast multiply-adds.
+  alignas(32) static constexpr float kEdge[8] = {kWinoF.bt[0][0], 0, 0, 0, 0, 0, 0, kWinoF.bt[7][7]};
+  VV bx[8][kRowV], edge[kRowV];
   for (int c = 0; c < 8; ++c)
     for (int h = 0; h < kRowV; ++h) bx[c][h] = wn::LoadU(d, kWinoF.bx[c] + h * kW8);
+  for (int h = 0; h < kRowV; ++h) edge[h] = wn::Load(d, kEdge + h * kW8);
   for (int tx = 0; tx < n_tiles; ++tx) {
     const std::size_t q = static_cast<std::size_t>(tx) * n_ic + ic;
     for (int r = 0; r < 8; ++r) {
       const float* HWY_RESTRICT tr = t + r * kWinoTRow + 4 * tx;
       for (int h = 0; h < kRowV; ++h) {
-        VV acc = wn::Mul(wn::Set(d, tr[0]), bx[0][h]);
-        for (int c = 1; c < 8; ++c) acc = wn::MulAdd(wn::Set(d, tr[c]), bx[c][h], acc);
+        VV acc = wn::Mul(wn::LoadU(d, tr + h * kW8), edge[h]);
+        for (int c = 1; c < 7; ++c) acc = wn::MulAdd(wn::Set(d, tr[c]), bx[c][h], acc);
         wn::Store(acc, d, u + WinoAt(8 * r + h * kW8, q, n_items));
       }
     }

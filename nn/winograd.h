@@ -109,6 +109,9 @@ constexpr bool WinogradStructureHolds() {
   }
   for (int i = 0; i < 4; ++i)
     if (kWinograd.at[i][0] != (i == 0 ? 1.0 : 0.0) || kWinograd.at[i][7] != (i == 3 ? 1.0 : 0.0)) return false;
+  // Columns 0 and 7 of B^T: a single entry each, on the diagonal.
+  for (int r = 1; r < 8; ++r)
+    if (kWinograd.bt[r][0] != 0.0 || kWinograd.bt[r - 1][7] != 0.0) return false;
   return true;
 }
 static_assert(WinogradStructureHolds(), "Winograd F(4,5): the kernels' pair structure does not hold");

@@ -24,9 +24,9 @@ using test::Conformance;
 
 // Tolerances, |winograd - reference| / max(|reference|, 1) per element. Measured worst cases on
 // the 64 conformance images (AVX2, the best target of the development machine; the non-FMA
-// targets are within these too): conv1 7.9e-4, conv2 1.0e-3, score 4.3e-6. The convolution
+// targets are within these too): conv1 7.9e-4, conv2 1.1e-3, score 5.2e-6. The convolution
 // errors sit on outputs near zero: against the layer's largest output (|conv1| <= 1169,
-// |conv2| <= 2032) they are ~1e-6. These bounds leave 2.5-5x room.
+// |conv2| <= 2032) they are ~1e-6. These bounds leave 2.5-4x room.
 constexpr float kConv1Tol = 2e-3f;
 constexpr float kConv2Tol = 3e-3f;
 constexpr float kScoreTol = 2e-5f;
