@@ -18,7 +18,7 @@ struct CommonFlags {
   std::string input;                  ///< --input FILE (PCD, PLY, PNG/NPY depth); empty: demo scene
   std::string out = "out";            ///< --out DIR
   std::optional<std::string> mode;    ///< --mode gpd|improved
-  std::optional<std::string> precision;  ///< --precision auto|fp32|int8|int8_full (with --mode)
+  std::optional<std::string> precision;  ///< --precision auto|fp32|int8|int8_full|fp32_winograd (with --mode)
   std::optional<int> samples;         ///< --samples N
   std::optional<int> threads;         ///< --threads N
   std::optional<uint64_t> seed;       ///< --seed N

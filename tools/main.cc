@@ -20,8 +20,8 @@ void AddCommonFlags(CLI::App& sub, CommonFlags& f, unsigned which) {
   if (which & kMode)
     sub.add_option("--precision", f.precision,
                    "Scoring arithmetic (model.precision): auto (default: int8_full with AVX-512 VNNI, else fp32), "
-                   "fp32 (reference), int8, int8_full")
-        ->check(CLI::IsMember({"auto", "fp32", "int8", "int8_full"}));
+                   "fp32 (reference), int8, int8_full, fp32_winograd")
+        ->check(CLI::IsMember({"auto", "fp32", "int8", "int8_full", "fp32_winograd"}));
   if (which & kSamples) sub.add_option("--samples", f.samples, "Number of samples")->check(CLI::Range(1, 1000000));
   if (which & kThreads) sub.add_option("--threads", f.threads, "Worker threads (1 = serial backend)")->check(CLI::Range(1, 1024));
   if (which & kSeed) sub.add_option("--seed", f.seed, "Random seed");
