@@ -30,6 +30,10 @@ using test::Conformance;
 constexpr float kConv1Tol = 2e-3f;
 constexpr float kConv2Tol = 3e-3f;
 constexpr float kScoreTol = 2e-5f;
+// Against the image's largest |output| of the layer the worst errors are 1.8e-6 (conv1) and
+// 2.5e-6 (conv2): inside the 1e-5 * max|layer| conformance tolerance the fp32 path meets against
+// GPD (LeNetConformance.SimdActivationsMatchGpd).
+constexpr float kLayerTol = 1e-5f;
 
 const LeNet& Net() {
   static const LeNet net(Conformance::Get().weights);
@@ -45,6 +49,13 @@ const std::vector<LeNetActivations>& Reference() {
     return r;
   }();
   return ref;
+}
+
+// Worst |got - ref| against the largest |ref| of the layer.
+float WorstOfMax(const std::vector<float>& got, const std::vector<float>& ref) {
+  float worst = 0;
+  for (std::size_t i = 0; i < ref.size(); ++i) worst = std::max(worst, std::fabs(got[i] - ref[i]));
+  return worst / std::max(test::MaxAbs(ref), 1.0f);
 }
 
 float WorstRel(const std::vector<float>& got, const std::vector<float>& ref) {
@@ -133,7 +144,7 @@ TEST(WinogradTransforms, TwoDimensionalCorrelation) {
 TEST(WinogradConformance, ConvolutionsAndScoresAgainstReference) {
   const Conformance& c = Conformance::Get();
   const auto& ref = Reference();
-  float w1 = 0, w2 = 0, ws = 0, m1 = 0, m2 = 0;
+  float w1 = 0, w2 = 0, ws = 0, m1 = 0, m2 = 0, a1 = 0, a2 = 0;
   std::vector<float> scores(c.n);
   LeNetWorkspace wsp;
   ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), nullptr, wsp, SerialExecutor(),
@@ -144,15 +155,20 @@ TEST(WinogradConformance, ConvolutionsAndScoresAgainstReference) {
     w1 = std::max(w1, WorstRel(a.conv1, ref[i].conv1));
     w2 = std::max(w2, WorstRel(a.conv2, ref[i].conv2));
     ws = std::max(ws, std::fabs(a.score - ref[i].score) / std::max(std::fabs(ref[i].score), 1.0f));
+    a1 = std::max(a1, WorstOfMax(a.conv1, ref[i].conv1));
+    a2 = std::max(a2, WorstOfMax(a.conv2, ref[i].conv2));
     m1 = std::max(m1, test::MaxAbs(ref[i].conv1));
     m2 = std::max(m2, test::MaxAbs(ref[i].conv2));
     EXPECT_EQ(scores[i], a.score) << "batch and single-image paths differ, image " << i;
   }
   std::printf("winograd vs reference, worst |diff| / max(|ref|, 1) over %zu images: conv1 %.3g (max |conv1| %.1f), "
-              "conv2 %.3g (max |conv2| %.1f), score %.3g\n", c.n, w1, m1, w2, m2, ws);
+              "conv2 %.3g (max |conv2| %.1f), score %.3g; worst |diff| / the image's max |layer|: conv1 %.3g, "
+              "conv2 %.3g\n", c.n, w1, m1, w2, m2, ws, a1, a2);
   EXPECT_LE(w1, kConv1Tol);
   EXPECT_LE(w2, kConv2Tol);
   EXPECT_LE(ws, kScoreTol);
+  EXPECT_LE(a1, kLayerTol);
+  EXPECT_LE(a2, kLayerTol);
 }
 
 // Every SIMD target this CPU runs and this build compiled stays within the same tolerances (the
