@@ -1,8 +1,9 @@
 // LeNet-15 forward pass with Highway SIMD and dynamic dispatch (STYLE.md §6): the only dispatch
 // TU of nn/. Per target: direct 5x5 convolutions register-blocked as 5 output channels x kVec
 // pixel vectors (nn/internal.h explains the row-strided pixel layout), 2x2 max pools, ip1 as a
-// k-blocked batched GEMM (kI images x kU unit vectors), ip2 scalar. Dispatch happens once per
-// chunk of images.
+// k-blocked batched GEMM (kI images x kU unit vectors), ip2 scalar; the Winograd F(4x4, 5x5)
+// convolutions of kFp32Winograd come from nn/winograd-inl.h, compiled here per target. Dispatch
+// happens once per chunk of images.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "nn/forward.cc"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep

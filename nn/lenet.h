@@ -9,7 +9,7 @@
 // Input: uint8 CHW images (kernels/image_batch.h), values 0..255 used WITHOUT scaling, as GPD's
 // Eigen path does (SPEC (d), NOTE 8).
 //
-// Three implementations share these weights:
+// Four implementations share these weights:
 //   * ForwardReference: plain scalar loops, the reference every other path is held to.
 //   * ForwardBatch(kFp32): Highway SIMD, dynamic dispatch per batch chunk (AVX3/AVX2/SSE4/SSSE3/
 //     SCALAR), direct convolution register-blocked over (5 output channels x N pixel vectors),
@@ -19,6 +19,9 @@
 //   * ForwardBatch(kInt8 / kInt8Full): conv1 and conv2 (and ip1 for kInt8Full) in int8 (AVX-512
 //     VNNI when the CPU has it, otherwise a portable integer loop that gives the identical int32
 //     sums). See nn/README.md for the measured accuracy cost. fp32 is the default.
+//   * ForwardBatch(kFp32Winograd): conv1 and conv2 in fp32 through Winograd F(4x4, 5x5) (6.25x
+//     fewer multiplies in the convolutions' GEMMs, score within ~1e-5 of the reference; nn/README.md),
+//     the rest as kFp32.
 //
 // Determinism: the score of image i depends only on image i (not on batch size, batch
 // composition, chunking or thread count) for a given path and SIMD target.
@@ -104,7 +107,8 @@ inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::k
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
 struct LeNetConfig {
   /// fp32 is the reference; int8 / int8_full cost up to 1.9 % / 4.7 % score error on GPD's
-  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput.
+  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput (with AVX-512 VNNI);
+  /// fp32_winograd 5e-6.
   Precision precision = Precision::kFp32;
 
   template <class V>

@@ -4,11 +4,11 @@
 // A conv layer, one block of tile rows at a time (so every buffer of the block stays in L2):
 //   1. input transform U = B^T d B of every (tile, input channel): first along y on whole rows
 //      (vectors along x, shared by the 14 or 6 tiles of a tile row, the even/odd pair structure of
-//      B^T), then along x per tile (8 broadcast multiply-adds per row of 8 outputs).
+//      B^T), then along x per tile (7 vector operations per row of 8 outputs).
 //   2. for each of the 64 positions an independent GEMM M[tile][oc] = sum_ic U[tile][ic] V[ic][oc],
 //      vectorized over the positions (lanes = 8 or 16 consecutive positions, so no lane is padding),
-//      register-blocked as kTiles tiles x 5 output channels: AVX2 2 x 5 = 10 accumulators + 5
-//      weight vectors + 1 input of the 16 registers, AVX3 4 x 5 = 20 of 32.
+//      register-blocked as kWinoTileBlock tiles x 5 output channels: AVX2 2 x 5 = 10 accumulators
+//      + 2 inputs + 1 weight vector of the 16 registers, AVX3 4 x 5 = 20 (+ 5) of 32.
 //   3. output transform Y = A^T M A + bias: along y on rows (pair structure of A^T), then along x
 //      (4 outputs per row), written to the same row-strided c1/c2 buffers the direct path writes.
 // Layouts: U [p/16][tile][ic][16], M [p/16][tile][oc][16], V (packed once, nn/winograd.cc)
