@@ -31,11 +31,19 @@ namespace bench_nn {
 namespace HWY_NAMESPACE {
 namespace hn = hwy::HWY_NAMESPACE;
 
-// 24 independent FMA chains (covers latency 4 x 2 pipes x 3 with room): returns a value that
-// depends on every FMA so the loop cannot be removed. FLOPs = iters * 24 * lanes * 2.
+// kN independent FMA chains (covers latency 4 x 2 pipes with room): returns a value that
+// depends on every FMA so the loop cannot be removed. FLOPs = iters * kN * lanes * 2. 24 chains
+// fit AVX-512's 32 registers; the 16-register targets take 12 (24 spill there: the measured
+// AVX2 peak was half the real one, and direct conv1 showed "1.7x of peak").
+#if HWY_TARGET <= HWY_AVX3
+constexpr int kChains = 24;
+#else
+constexpr int kChains = 12;
+#endif
+int64_t Chains() { return kChains; }
 float FmaChains(int64_t iters, float seed) {
   const hn::ScalableTag<float> d;
-  constexpr int kN = 24;
+  constexpr int kN = kChains;
   hn::Vec<decltype(d)> acc[kN];
   for (int i = 0; i < kN; ++i) acc[i] = hn::Set(d, seed + static_cast<float>(i));
   const auto m = hn::Set(d, 0.999999f), a = hn::Set(d, 1e-7f);
@@ -58,6 +66,7 @@ HWY_AFTER_NAMESPACE();
 namespace tongs {
 namespace bench_nn {
 HWY_EXPORT(FmaChains);
+HWY_EXPORT(Chains);
 HWY_EXPORT(Lanes);
 
 const LeNet& Net() {
@@ -83,7 +92,8 @@ double PeakGflops(int threads) {
   static double cache[3] = {0, 0, 0};
   if (cache[threads] > 0) return cache[threads];
   const int64_t iters = 20'000'000;
-  const double flops = iters * 24.0 * HWY_DYNAMIC_DISPATCH(Lanes)() * 2.0;
+  const double flops = static_cast<double>(iters) * static_cast<double>(HWY_DYNAMIC_DISPATCH(Chains)()) *
+                       static_cast<double>(HWY_DYNAMIC_DISPATCH(Lanes)()) * 2.0;
   std::vector<double> gflops(threads, 0.0);
   std::atomic<float> sink{0};
   auto run = [&](int t) {

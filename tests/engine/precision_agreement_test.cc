@@ -139,5 +139,45 @@ TEST(PrecisionAgreement, Int8PathsRankRealCandidatesLikeFp32) {
   EXPECT_GE(top10 * 10, top10_max * 9);  // >= 90 % of the fp32 top-10 kept
 }
 
+// fp32_winograd on the same cases: the convolutions round differently (score error ~1e-5 on
+// GPD's conformance images, nn/README.md), so the ranking and the returned grasps should be
+// fp32's nearly everywhere.
+TEST(PrecisionAgreement, WinogradRanksRealCandidatesLikeFp32) {
+  std::vector<std::pair<std::string, Cloud>> clouds;
+  for (const char* f : {"krylon.pcd", "milk.pcd", "table_mug.pcd", "table_scene_mug_stereo_textured.pcd",
+                        "milk_cartoon_all_small_clorox.pcd", "frame_20121214T142255.814212.pcd"})
+    clouds.emplace_back(f, test::LoadSharedCloud(f));
+  clouds.emplace_back("demo scene (seed 1)", DemoCloud(1));
+  std::printf("| cloud | mode | candidates | max rel. err | mean rel. err | top-1 | top-5 | top-10 |"
+              " 1st grasp moved [mm] / [deg] |\n|---|---|---|---|---|---|---|---|---|\n");
+  int cases = 0, top1 = 0, top5 = 0, top10 = 0, top5_max = 0, top10_max = 0, same_grasp = 0;
+  double worst = 0;
+  for (Mode mode : {Mode::kGpd, Mode::kImproved}) {
+    PlannerPair pair(mode, Precision::kFp32Winograd);
+    for (const auto& [name, cloud] : clouds) {
+      const Agreement g = Compare(cloud, pair);
+      if (g.n == 0) continue;
+      std::printf("| %s | %s | %zu | %.2g%% | %.2g%% | %s | %d/5 | %d/10 | %.1f / %.1f |\n", name.c_str(),
+                  mode == Mode::kGpd ? "gpd" : "improved", g.n, 100 * g.max_rel, 100 * g.mean_rel,
+                  g.top1 ? "same" : "differs", g.top5, g.top10, 1e3 * g.grasp_dist_m, g.grasp_angle_deg);
+      ++cases;
+      top1 += g.top1;
+      top5 += g.top5;
+      top10 += g.top10;
+      top5_max += static_cast<int>(std::min<std::size_t>(5, g.n));
+      top10_max += static_cast<int>(std::min<std::size_t>(10, g.n));
+      same_grasp += g.grasp_dist_m == 0.0 && g.grasp_angle_deg == 0.0;
+      worst = std::max(worst, g.max_rel);
+    }
+  }
+  std::printf("fp32_winograd over %d cases: top-1 same in %d, top-5 overlap %d/%d, top-10 overlap %d/%d, "
+              "first grasp identical in %d, worst rel. err %.3g\n", cases, top1, top5, top5_max, top10, top10_max,
+              same_grasp, worst);
+  ASSERT_EQ(cases, 14);
+  EXPECT_LE(worst, 1e-3);
+  EXPECT_GE(top1, 13);
+  EXPECT_GE(top10 * 100, top10_max * 98);
+}
+
 }  // namespace
 }  // namespace tongs
