@@ -150,8 +150,8 @@ TEST(PrecisionAgreement, WinogradRanksRealCandidatesLikeFp32) {
   clouds.emplace_back("demo scene (seed 1)", DemoCloud(1));
   std::printf("| cloud | mode | candidates | max rel. err | mean rel. err | top-1 | top-5 | top-10 |"
               " 1st grasp moved [mm] / [deg] |\n|---|---|---|---|---|---|---|---|---|\n");
-  int cases = 0, top1 = 0, top5 = 0, top10 = 0, top5_max = 0, top10_max = 0, same_grasp = 0;
-  double worst = 0;
+  int cases = 0, top1 = 0, top5 = 0, top10 = 0, top5_max = 0, top10_max = 0;
+  double worst = 0, moved_m = 0, turned_deg = 0;
   for (Mode mode : {Mode::kGpd, Mode::kImproved}) {
     PlannerPair pair(mode, Precision::kFp32Winograd);
     for (const auto& [name, cloud] : clouds) {
@@ -166,17 +166,22 @@ TEST(PrecisionAgreement, WinogradRanksRealCandidatesLikeFp32) {
       top10 += g.top10;
       top5_max += static_cast<int>(std::min<std::size_t>(5, g.n));
       top10_max += static_cast<int>(std::min<std::size_t>(10, g.n));
-      same_grasp += g.grasp_dist_m == 0.0 && g.grasp_angle_deg == 0.0;
+      moved_m = std::max(moved_m, g.grasp_dist_m);
+      turned_deg = std::max(turned_deg, g.grasp_angle_deg);
       worst = std::max(worst, g.max_rel);
     }
   }
   std::printf("fp32_winograd over %d cases: top-1 same in %d, top-5 overlap %d/%d, top-10 overlap %d/%d, "
-              "first grasp identical in %d, worst rel. err %.3g\n", cases, top1, top5, top5_max, top10, top10_max,
-              same_grasp, worst);
+              "first grasp moved at most %.3g mm / %.3g deg, worst rel. err %.3g\n", cases, top1, top5, top5_max,
+              top10, top10_max, 1e3 * moved_m, turned_deg, worst);
   ASSERT_EQ(cases, 14);
-  EXPECT_LE(worst, 1e-3);
+  // Measured: top-1 14/14, top-5 70/70, top-10 140/140, worst rel. err 2.4e-6, first grasps within
+  // 0.05 mm / 0.05 deg.
+  EXPECT_LE(worst, 1e-4);
   EXPECT_GE(top1, 13);
   EXPECT_GE(top10 * 100, top10_max * 98);
+  EXPECT_LE(moved_m, 1e-3);
+  EXPECT_LE(turned_deg, 1.0);
 }
 
 }  // namespace
