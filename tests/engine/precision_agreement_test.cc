@@ -175,8 +175,8 @@ TEST(PrecisionAgreement, WinogradRanksRealCandidatesLikeFp32) {
               "first grasp moved at most %.3g mm / %.3g deg, worst rel. err %.3g\n", cases, top1, top5, top5_max,
               top10, top10_max, 1e3 * moved_m, turned_deg, worst);
   ASSERT_EQ(cases, 14);
-  // Measured: top-1 14/14, top-5 70/70, top-10 140/140, worst rel. err 2.4e-6, first grasps within
-  // 0.05 mm / 0.05 deg.
+  // Measured: top-1 14/14, top-5 70/70, top-10 140/140, worst rel. err 2.4e-6, first grasps at the
+  // same position, rotated by at most 0.016 deg.
   EXPECT_LE(worst, 1e-4);
   EXPECT_GE(top1, 13);
   EXPECT_GE(top10 * 100, top10_max * 98);
