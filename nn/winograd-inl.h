@@ -310,7 +310,7 @@ HWY_NOINLINE void WinoConv(const float* HWY_RESTRICT in, std::size_t in_plane, i
 
 // The two layers (rows per block: conv1 1 = 14 tiles, conv2 2 = 12 tiles, so the conv2 weights,
 // 256 KiB transformed, are read from L2 3 times per image instead of 6: conv2 -5 % on Zen 3;
-// 3 rows: no further gain).
+// 3 rows: no further gain; conv1 with 2 rows: +3 %).
 HWY_INLINE void WinoConv1(const LeNet::Packed& P, const float* in1, Slot& s) {
   WinoConv(in1, kIn1Plane, S::kInSize, S::kInChannels, P.wino1.data(), P.w.conv1_b.data(), S::kC1, kWinoTiles1,
            kWinoRows1, s.c1.data(), kC1Pos, S::kInSize, s);
