@@ -143,7 +143,7 @@ bool Int8HasVnni();
 /// The precision `p` runs as on this CPU: kAuto resolved (see Precision), the others unchanged.
 Precision ResolvePrecision(Precision p);
 
-/// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.4 MB per thread,
+/// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.6 MB per thread,
 /// at most 64). Reserve once for the largest batch and thread count; ForwardBatch then performs
 /// no heap allocation. One workspace serves one ForwardBatch call at a time.
 class LeNetWorkspace {
