@@ -72,8 +72,8 @@ struct LeNet::Packed {
   AlignedVec<float> sip1;         // [512] per-unit weight scale
   AlignedVec<int32_t> wsum_ip1;   // [512] sum of the unit's s8 weights
   // Winograd F(4x4, 5x5) (nn/winograd.h): G g G^T of every (oc, ic), position 8a + b.
-  AlignedVec<float> wino1;        // [20/5][15][5][64]
-  AlignedVec<float> wino2;        // [50/5][20][5][64]
+  AlignedVec<float> wino1;        // [64/16][15][20][16]: [p / 16][ic][oc][p % 16]
+  AlignedVec<float> wino2;        // [64/16][20][50][16]
 };
 }  // namespace tongs
 

@@ -7,12 +7,12 @@
 //      B^T), then along x per tile (7 vector operations per row of 8 outputs).
 //   2. for each of the 64 positions an independent GEMM M[tile][oc] = sum_ic U[tile][ic] V[ic][oc],
 //      vectorized over the positions (lanes = 8 or 16 consecutive positions, so no lane is padding),
-//      register-blocked as kWinoTileBlock tiles x 5 output channels: AVX2 2 x 5 = 10 accumulators
-//      + 2 inputs + 1 weight vector of the 16 registers, AVX3 4 x 5 = 20 (+ 5) of 32.
+//      register-blocked as tiles x output channels: AVX2 conv1 3 x 4 = 12 accumulators + 3 inputs
+//      + 1 weight vector = the 16 registers, conv2 2 x 5 (50 channels); AVX3 4 x 5 = 20 (+ 5) of 32.
 //   3. output transform Y = A^T M A + bias: along y on rows (pair structure of A^T), then along x
 //      (4 outputs per row), written to the same row-strided c1/c2 buffers the direct path writes.
 // Layouts: U [p/16][tile][ic][16], M [p/16][tile][oc][16], V (packed once, nn/winograd.cc)
-// [p/16][oc/5][ic][5][16], p = 8 * (y index) + (x index) the position in the transformed tile.
+// [p/16][ic][oc][16], p = 8 * (y index) + (x index) the position in the transformed tile.
 #if defined(TONGS_NN_WINOGRAD_INL_H_) == defined(HWY_TARGET_TOGGLE)
 #ifdef TONGS_NN_WINOGRAD_INL_H_
 #undef TONGS_NN_WINOGRAD_INL_H_
@@ -40,11 +40,15 @@ constexpr std::size_t kW8 = wn::MaxLanes(DW8());
 constexpr std::size_t kW4 = wn::MaxLanes(DW4());
 constexpr int kRowV = static_cast<int>(8 / kW8);  // vectors per row of 8
 
+// GEMM register blocks (tiles x output channels), per layer: conv1 has 20 output channels,
+// conv2 50. AVX2 conv1 3 x 4 (7 loads per 12 FMAs) measured the same as 2 x 5 within this
+// machine's noise (+-5 %).
 #if HWY_TARGET <= HWY_AVX3
-constexpr int kWinoTileBlock = 4;
+constexpr int kWinoT1 = 4, kWinoO1 = 5, kWinoT2 = 4, kWinoO2 = 5;
 #else
-constexpr int kWinoTileBlock = 2;
+constexpr int kWinoT1 = 3, kWinoO1 = 4, kWinoT2 = 2, kWinoO2 = 5;
 #endif
+static_assert(S::kC1 % kWinoO1 == 0 && S::kC2 % kWinoO2 == 0, "whole channel blocks");
 
 // Compile-time coefficients: which 0 = B^T, 1 = A^T.
 constexpr float WinoCoef(int which, int r, int c) { return which == 0 ? kWinoF.bt[r][c] : kWinoF.at[r][c]; }
@@ -166,46 +170,48 @@ HWY_INLINE void WinoInputRow(const float* HWY_RESTRICT plane, int row, int n_til
   }
 }
 
-// kT tiles x 5 output channels at one position vector: m = sum_ic u * v. The kT inputs of an
-// input channel stay in registers and each weight vector is loaded once (kT + 5 loads per 5 kT
-// multiply-adds: AVX2 7 per 10).
-// u: item (t * n_ic + ic) at u + (t * n_ic + ic) * 16; v: (ic * 5 + o) * 16; m: (t * n_oc + o) * 16.
-template <int kT>
+// kT tiles x kO output channels at one position vector: m = sum_ic u * v. The kT inputs of an
+// input channel stay in registers and each weight vector is loaded once (kT + kO loads per
+// kT kO multiply-adds).
+// u: item (t * n_ic + ic) at u + (t * n_ic + ic) * 16; v: (ic * n_oc + o) * 16; m: (t * n_oc + o) * 16.
+template <int kT, int kO>
 HWY_INLINE void WinoGemmBlock(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, int n_ic, int n_oc,
                               float* HWY_RESTRICT m) {
   const wn::ScalableTag<float> d;
   using VV = wn::Vec<decltype(d)>;
-  VV acc[kT][kOcBlock];
+  VV acc[kT][kO];
   for (int t = 0; t < kT; ++t)
-    for (int o = 0; o < kOcBlock; ++o) acc[t][o] = wn::Zero(d);
+    for (int o = 0; o < kO; ++o) acc[t][o] = wn::Zero(d);
   for (int ic = 0; ic < n_ic; ++ic) {
     VV x[kT];
     for (int t = 0; t < kT; ++t) x[t] = wn::Load(d, u + (t * n_ic + ic) * kWinoGroup);
-    for (int o = 0; o < kOcBlock; ++o) {
-      VV w = wn::Load(d, v + (ic * kOcBlock + o) * kWinoGroup);
+    for (int o = 0; o < kO; ++o) {
+      VV w = wn::Load(d, v + (ic * n_oc + o) * kWinoGroup);
 #if HWY_TARGET == HWY_AVX2 && (defined(__GNUC__) || defined(__clang__))
-      // GCC otherwise folds this load into each of the kT multiply-adds (12 loads per 10 FMAs);
-      // holding it in a register: conv1 -6 %, conv2 -12 % time on Zen 3.
+      // GCC otherwise folds this load into each of the kT multiply-adds (kT loads instead of one;
+      // 2 x 5 block: 12 loads per 10 FMAs); holding it in a register: conv1 -6 %, conv2 -12 % time
+      // on Zen 3.
       asm("" : "+x"(w.raw));
 #endif
       for (int t = 0; t < kT; ++t) acc[t][o] = wn::MulAdd(x[t], w, acc[t][o]);
     }
   }
   for (int t = 0; t < kT; ++t)
-    for (int o = 0; o < kOcBlock; ++o) wn::Store(acc[t][o], d, m + (t * n_oc + o) * kWinoGroup);
+    for (int o = 0; o < kO; ++o) wn::Store(acc[t][o], d, m + (t * n_oc + o) * kWinoGroup);
 }
 
-template <int kT>
+template <int kT, int kO>
 HWY_INLINE void WinoGemmRest(const float* u, const float* v, int n_ic, int n_oc, float* m, int rest) {
   if constexpr (kT > 0) {
-    if (rest == kT) return WinoGemmBlock<kT>(u, v, n_ic, n_oc, m);
-    WinoGemmRest<kT - 1>(u, v, n_ic, n_oc, m, rest);
+    if (rest == kT) return WinoGemmBlock<kT, kO>(u, v, n_ic, n_oc, m);
+    WinoGemmRest<kT - 1, kO>(u, v, n_ic, n_oc, m, rest);
   }
 }
 
 // M for n_tiles tiles: position vectors outermost, so the slice of V at one position vector and
-// 5 output channels (n_ic x 5 vectors, 2.4 KiB in conv1, 3.2 KiB in conv2) stays in L1 while
+// kO output channels (n_ic x kO vectors, 1.9 KiB in conv1, 3.2 KiB in conv2) stays in L1 while
 // every tile uses it, and U's slice (n_tiles x n_ic vectors) while every channel block does.
+template <int kT, int kO>
 HWY_NOINLINE void WinoGemm(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, int n_ic, int n_oc,
                            int n_tiles, float* HWY_RESTRICT m) {
   const wn::ScalableTag<float> d;
@@ -217,15 +223,14 @@ HWY_NOINLINE void WinoGemm(const float* HWY_RESTRICT u, const float* HWY_RESTRIC
     const float* up = u + WinoAt(p, 0, n_u);
     const float* vp = v + WinoAt(p, 0, n_v);
     float* mp = m + WinoAt(p, 0, n_m);
-    for (int ob = 0; ob < n_oc / kOcBlock; ++ob) {
-      const float* vb = vp + static_cast<std::size_t>(ob) * n_ic * kOcBlock * kWinoGroup;
-      float* mb = mp + static_cast<std::size_t>(ob) * kOcBlock * kWinoGroup;
+    for (int ob = 0; ob < n_oc / kO; ++ob) {
+      const float* vb = vp + static_cast<std::size_t>(ob) * kO * kWinoGroup;
+      float* mb = mp + static_cast<std::size_t>(ob) * kO * kWinoGroup;
       int t = 0;
-      for (; t + kWinoTileBlock <= n_tiles; t += kWinoTileBlock)
-        WinoGemmBlock<kWinoTileBlock>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup);
+      for (; t + kT <= n_tiles; t += kT)
+        WinoGemmBlock<kT, kO>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup);
       if (t < n_tiles)
-        WinoGemmRest<kWinoTileBlock - 1>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup,
-                                         n_tiles - t);
+        WinoGemmRest<kT - 1, kO>(up + t * n_ic * kWinoGroup, vb, n_ic, n_oc, mb + t * n_oc * kWinoGroup, n_tiles - t);
     }
   }
 }
@@ -297,7 +302,11 @@ HWY_NOINLINE void WinoConv(const float* HWY_RESTRICT in, std::size_t in_plane, i
       for (int ic = 0; ic < n_ic; ++ic)
         WinoInputRow(in + ic * in_plane + static_cast<std::size_t>(4 * (ty0 + ry)) * in_row, in_row, n_tiles, n_ic, ic,
                      n_tb * n_ic, u + static_cast<std::size_t>(ry) * n_tiles * n_ic * kWinoGroup, t);
-    WinoGemm(u, v, n_ic, n_oc, static_cast<int>(n_tb), m);
+    if (n_oc == S::kC1) {
+      WinoGemm<kWinoT1, kWinoO1>(u, v, n_ic, n_oc, static_cast<int>(n_tb), m);
+    } else {
+      WinoGemm<kWinoT2, kWinoO2>(u, v, n_ic, n_oc, static_cast<int>(n_tb), m);
+    }
     for (int ry = 0; ry < rows; ++ry)
       for (int tx = 0; tx < n_tiles; ++tx) {
         const std::size_t tile = static_cast<std::size_t>(ry) * n_tiles + tx;

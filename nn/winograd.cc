@@ -5,8 +5,8 @@
 namespace tongs::nn_internal {
 namespace {
 
-// (G g G^T)[a][b] of g = w[oc][ic] (5x5) at position p = 8a + b of item ((oc / 5) * n_ic + ic) * 5
-// + oc % 5, layout [p / 16][item][16] (nn/winograd-inl.h).
+// (G g G^T)[a][b] of g = w[oc][ic] (5x5) at position p = 8a + b of item ic * n_oc + oc,
+// layout [p / 16][item][16] (nn/winograd-inl.h).
 void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<float>& out) {
   constexpr int kA = WinogradF45::kAlpha, kR = WinogradF45::kR;
   const auto& G = kWinograd.g;
@@ -19,7 +19,7 @@ void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<f
         for (int kc = 0; kc < kR; ++kc)
           for (int kr = 0; kr < kR; ++kr) gg[a][kc] += G[a][kr] * static_cast<double>(g[kr * kR + kc]);
       const std::size_t items = static_cast<std::size_t>(n_oc) * n_ic;
-      const std::size_t item = (static_cast<std::size_t>(oc / kOcBlock) * n_ic + ic) * kOcBlock + oc % kOcBlock;
+      const std::size_t item = static_cast<std::size_t>(ic) * n_oc + oc;
       for (int a = 0; a < kA; ++a)
         for (int b = 0; b < kA; ++b) {
           double s = 0.0;
