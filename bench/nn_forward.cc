@@ -128,7 +128,7 @@ BENCHMARK(BM_FmaPeak)->Arg(1)->Arg(2)->Iterations(1)->Unit(benchmark::kMilliseco
 // reports a false -Wrestrict on chains of std::string operator+).
 std::string PrecisionLabel(Precision p) {
   std::string s(EnumName(kPrecisionNames, p));
-  if (p != Precision::kFp32) {
+  if (nn_internal::UsesInt8(p)) {
     s += " (";
     s += EnumName(kInt8PathNames, ActiveInt8Path());
     s += ')';
@@ -164,8 +164,8 @@ void BM_Forward(benchmark::State& state) {
   state.SetLabel(PrecisionLabel(p));
 }
 BENCHMARK(BM_Forward)
-    ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full
-    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2}})
+    ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full, 3 fp32_winograd
+    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2, 3}})
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
@@ -201,7 +201,8 @@ BENCHMARK(BM_ForwardAvx2Int8)
 
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
-// fp32 kernel could be).
+// fp32 kernel could be). For fp32_winograd the FLOPs counted are the direct convolution's, so
+// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak.
 void BM_Layer(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0));
   const Precision p = static_cast<Precision>(state.range(1));
@@ -228,7 +229,7 @@ void BM_Layer(benchmark::State& state) {
 // Single-threaded, so rates use the CPU time of this thread (robust on a shared machine).
 BENCHMARK(BM_Layer)
     ->ArgNames({"layer", "precision"})
-    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})
+    ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})->Args({1, 3})->Args({2, 3})
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace bench_nn

@@ -1,8 +1,9 @@
 // LeNet-15 forward pass with Highway SIMD and dynamic dispatch (STYLE.md §6): the only dispatch
 // TU of nn/. Per target: direct 5x5 convolutions register-blocked as 5 output channels x kVec
 // pixel vectors (nn/internal.h explains the row-strided pixel layout), 2x2 max pools, ip1 as a
-// k-blocked batched GEMM (kI images x kU unit vectors), ip2 scalar. Dispatch happens once per
-// chunk of images.
+// k-blocked batched GEMM (kI images x kU unit vectors), ip2 scalar; the Winograd F(4x4, 5x5)
+// convolutions of kFp32Winograd come from nn/winograd-inl.h, compiled here per target. Dispatch
+// happens once per chunk of images.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "nn/forward.cc"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
@@ -13,6 +14,7 @@
 
 #include "geometry/error.h"
 #include "nn/internal.h"
+#include "nn/winograd-inl.h"  // per target, like this file
 
 HWY_BEFORE_NAMESPACE();
 namespace tongs {
@@ -153,24 +155,36 @@ void Pool2(const float* HWY_RESTRICT c2, float* HWY_RESTRICT feat) {
     }
 }
 
+inline bool IsInt8(int precision) {
+  return precision == static_cast<int>(Precision::kInt8) || precision == static_cast<int>(Precision::kInt8Full);
+}
+
 // Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
 // e == b + 1), receives every intermediate of the image.
 void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
                   std::size_t e, Slot& s, int precision, int int8_path, float* scores, float* logits,
                   LeNetActivations* act) {
   const std::size_t m = e - b;
+  const bool int8 = IsInt8(precision);
+  const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
   for (std::size_t j = 0; j < m; ++j) {
     const uint8_t* img = images + (b + j) * stride;
-    if (precision != static_cast<int>(Precision::kFp32)) {
+    if (int8) {
       Conv1Int8(P, img, s, int8_path, /*interleave=*/true);
     } else {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
-      ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+      if (wino) {
+        WinoConv1(P, x, s);
+      } else {
+        ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
+      }
     }
     Pool1(s.c1.data(), s.p1.data());
-    if (precision != static_cast<int>(Precision::kFp32)) {
+    if (int8) {
       Conv2Int8(P, s, int8_path);
+    } else if (wino) {
+      WinoConv2(P, s);
     } else {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
     }
@@ -215,17 +229,22 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
 // layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
-  const bool int8 = precision != static_cast<int>(Precision::kFp32);
+  const bool int8 = IsInt8(precision);
+  const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
   for (int r = 0; r < reps; ++r) {
     if (layer == 1) {
       if (int8) {
         Conv1Int8(P, s.q1.data(), s, int8_path, /*interleave=*/false);
+      } else if (wino) {
+        WinoConv1(P, s.in1.data(), s);
       } else {
         ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
     } else if (layer == 2) {
       if (int8) {
         Conv2Int8(P, s, int8_path);
+      } else if (wino) {
+        WinoConv2(P, s);
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }
@@ -248,6 +267,8 @@ namespace nn_internal {
 HWY_EXPORT(ForwardChunk);
 HWY_EXPORT(RunLayer);
 
+bool UsesInt8(Precision p) { return p == Precision::kInt8 || p == Precision::kInt8Full; }
+
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps) {
   precision = ResolvePrecision(precision);
   ws.Reserve(1, 1);
@@ -266,6 +287,9 @@ void Slot::Allocate() {
   q2.assign(kG2 * kQ2Plane * 4, 0);
   qf.assign(kMaxGrain * S::kFlat, 0);
   qfp.assign(kMaxGrain * S::kFlat / 2, 0);
+  wu.assign(kWinoU, 0.0f);
+  wm.assign(kWinoM, 0.0f);
+  wt.assign(8 * 64, 0.0f);
 }
 
 namespace {
@@ -321,6 +345,7 @@ LeNet::LeNet(LeNetWeights weights) : packed_(std::make_unique<Packed>()) {
   P.ip1_bias_pad.assign(ni::kHidPad, 0.0f);
   std::copy(w.ip1_b.begin(), w.ip1_b.end(), P.ip1_bias_pad.begin());
   ni::PackInt8(P);
+  ni::PackWinograd(P);
 }
 LeNet::~LeNet() = default;
 LeNet::LeNet(LeNet&&) noexcept = default;

@@ -7,6 +7,7 @@
 // computed but never read (93% useful lanes in conv1, 86% in conv2).
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
@@ -14,6 +15,7 @@
 
 #include "geometry/aligned.h"
 #include "nn/lenet.h"
+#include "nn/winograd.h"
 
 namespace tongs::nn_internal {
 
@@ -40,6 +42,12 @@ inline constexpr std::size_t kHidPad = 512;
 inline constexpr std::size_t kIp1Slab = 64;
 inline constexpr int kIp1KBlock = 240;
 inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
+
+// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel).
+inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
+    std::max(kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1);
+inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
+    std::max(kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2);
 
 // int8: channels interleaved in groups of 4 (the 4 bytes one VNNI lane sums).
 inline constexpr int kG1 = 4;                        // ceil(15 / 4), channel 15 is zero
@@ -71,6 +79,9 @@ struct LeNet::Packed {
   AlignedVec<int32_t> w1p;        // [20/5][4 groups][25 taps][5][2]
   AlignedVec<int32_t> w2p;        // [50/5][5 groups][25 taps][5][2]
   AlignedVec<int32_t> ip1p;       // [512/16][1800 quads][2][16 units]
+  // Winograd F(4x4, 5x5) (nn/winograd.h): G g G^T of every (oc, ic), position 8a + b.
+  AlignedVec<float> wino1;        // [64/16][15][20][16]: [p / 16][ic][oc][p % 16]
+  AlignedVec<float> wino2;        // [64/16][20][50][16]
 };
 }  // namespace tongs
 
@@ -88,6 +99,9 @@ struct Slot {
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
   AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
   AlignedVec<int32_t> qfp;  // kMaxGrain x 3600: the same as int16 pairs (f0, f2), (f1, f3) (AVX2)
+  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles [tile][ic][64]
+  AlignedVec<float> wm;     // ... GEMM results [tile][oc][64]
+  AlignedVec<float> wt;     // ... y-transformed rows of one channel, 8 x 64
   void Allocate();
 };
 
@@ -122,8 +136,10 @@ bool CpuSupportsInt8Path(Int8Path path);
 // detected path. ForcePortableInt8ForTest(b) is Force(kPortable) / Reset.
 bool ForceInt8PathForTest(Int8Path path);
 void ResetInt8PathForTest();
+void PackWinograd(LeNet::Packed& p);  // nn/winograd.cc
 void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
+bool UsesInt8(Precision p);  // kInt8 or kInt8Full (the paths that run int8 convolutions)
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).

@@ -9,7 +9,7 @@
 // Input: uint8 CHW images (kernels/image_batch.h), values 0..255 used WITHOUT scaling, as GPD's
 // Eigen path does (SPEC (d), NOTE 8).
 //
-// Three implementations share these weights:
+// Four implementations share these weights:
 //   * ForwardReference: plain scalar loops, the reference every other path is held to.
 //   * ForwardBatch(kFp32): Highway SIMD, dynamic dispatch per batch chunk (AVX3/AVX2/SSE4/SSSE3/
 //     SCALAR), direct convolution register-blocked over (5 output channels x N pixel vectors),
@@ -20,6 +20,9 @@
 //     VNNI when the CPU has it, else AVX2, else a portable integer loop; all three give the
 //     identical int32 sums, see Int8Path). See nn/README.md for the measured accuracy cost. fp32 is
 //     the default.
+//   * ForwardBatch(kFp32Winograd): conv1 and conv2 in fp32 through Winograd F(4x4, 5x5) (6.25x
+//     fewer multiplies in the convolutions' GEMMs, score within ~1e-5 of the reference; nn/README.md),
+//     the rest as kFp32.
 //
 // Determinism: the score of image i depends only on image i (not on batch size, batch
 // composition, chunking or thread count) for a given path and SIMD target.
@@ -90,19 +93,23 @@ std::vector<uint8_t> SerializeWeights(const LeNetWeights& weights);
 LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name);
 
 /// kFp32: the reference precision (the nn/ API default). kInt8: conv1 + conv2 in int8, ip1/ip2
-/// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). Accuracy costs: nn/README.md.
+/// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). kFp32Winograd: conv1 + conv2 in fp32
+/// through Winograd F(4x4, 5x5) (fewer multiplies, rounding differs from kFp32), the rest as
+/// kFp32. Accuracy costs: nn/README.md.
 /// kAuto (the Planner's default): kInt8Full where the CPU runs AVX-512 VNNI, else kFp32 (without
 /// VNNI the int8 paths run a portable integer loop, ~45x slower than fp32; bench/RESULTS_nn.md).
-enum class Precision { kFp32, kInt8, kInt8Full, kAuto };
+enum class Precision { kFp32, kInt8, kInt8Full, kFp32Winograd, kAuto };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
                                                            {"int8", Precision::kInt8},
                                                            {"int8_full", Precision::kInt8Full},
+                                                           {"fp32_winograd", Precision::kFp32Winograd},
                                                            {"auto", Precision::kAuto}};
 
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
 struct LeNetConfig {
   /// fp32 is the reference; int8 / int8_full cost up to 1.9 % / 4.7 % score error on GPD's
-  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput.
+  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput (with AVX-512 VNNI);
+  /// fp32_winograd 5e-6.
   Precision precision = Precision::kFp32;
 
   template <class V>
