@@ -41,10 +41,11 @@ inline constexpr EnumEntry<Mode> kModeNames[] = {{"gpd", Mode::kGpd}, {"improved
 struct ModelConfig {
   std::string path;                      ///< tongs weight file (.tnn); empty: the embedded default model
   std::string gpd_params_dir;            ///< alternatively GPD's params directory (8 .bin files)
-  /// Scoring arithmetic. auto = int8_full where the CPU runs AVX-512 VNNI (~3x fp32's images/s,
-  /// ranks real candidates like fp32: tests/engine/precision_agreement_test.cc, nn/README.md), fp32
-  /// elsewhere (int8 would run a portable loop ~45x slower). fp32 is the reference (GPD
-  /// conformance). For results bit-identical across hosts, name fp32 or int8_full explicitly.
+  /// Scoring arithmetic. auto = int8_full where the CPU runs AVX-512 VNNI (~2.6x fp32's images/s,
+  /// ranks real candidates like fp32: tests/engine/precision_agreement_test.cc, nn/README.md),
+  /// fp32_winograd elsewhere (~2-3x fp32 on AVX2, scores within ~5e-6 of fp32). fp32 is the
+  /// reference (GPD conformance). For results bit-identical across hosts, name fp32 or int8_full
+  /// explicitly (int8_full gives the same bits on VNNI, AVX2 and portable CPUs).
   Precision precision = Precision::kAuto;
   template <class V>
   void VisitFields(V& v) {

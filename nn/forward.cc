@@ -356,7 +356,7 @@ bool Int8HasVnni() { return nn_internal::CpuHasVnni(); }
 
 Precision ResolvePrecision(Precision p) {
   if (p != Precision::kAuto) return p;
-  return nn_internal::CpuHasVnni() ? Precision::kInt8Full : Precision::kFp32;
+  return nn_internal::CpuHasVnni() ? Precision::kInt8Full : Precision::kFp32Winograd;
 }
 
 LeNetWorkspace::LeNetWorkspace() : impl_(std::make_unique<Impl>()) {}

@@ -96,8 +96,9 @@ LeNetWeights ParseWeights(std::span<const uint8_t> bytes, std::string_view name)
 /// fp32. kInt8Full: conv1, conv2 AND ip1 in int8 (ip2 fp32). kFp32Winograd: conv1 + conv2 in fp32
 /// through Winograd F(4x4, 5x5) (fewer multiplies, rounding differs from kFp32), the rest as
 /// kFp32. Accuracy costs: nn/README.md.
-/// kAuto (the Planner's default): kInt8Full where the CPU runs AVX-512 VNNI, else kFp32 (without
-/// VNNI the int8 paths run a portable integer loop, ~45x slower than fp32; bench/RESULTS_nn.md).
+/// kAuto (the Planner's default): kInt8Full where the CPU runs AVX-512 VNNI (~2.6x fp32's images/s
+/// there), else kFp32Winograd (~2-3x fp32's images/s on AVX2, score error ~5e-6; without VNNI the
+/// int8 paths reach only ~1.5x fp32 on AVX2, at int8's error; bench/RESULTS_nn.md).
 enum class Precision { kFp32, kInt8, kInt8Full, kFp32Winograd, kAuto };
 inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::kFp32},
                                                            {"int8", Precision::kInt8},
@@ -108,8 +109,8 @@ inline constexpr EnumEntry<Precision> kPrecisionNames[] = {{"fp32", Precision::k
 /// The network's config (STYLE.md §3). The weights file itself is chosen by the engine.
 struct LeNetConfig {
   /// fp32 is the reference; int8 / int8_full cost up to 1.9 % / 4.7 % score error on GPD's
-  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput (with AVX-512 VNNI);
-  /// fp32_winograd 5e-6.
+  /// conformance images (nn/README.md) for ~2.3x / ~2.6x the throughput with AVX-512 VNNI
+  /// (~1.3x / ~1.6x with AVX2); fp32_winograd costs 5e-6 for ~2-3x on AVX2.
   Precision precision = Precision::kFp32;
 
   template <class V>

@@ -298,7 +298,7 @@ Command RegisterEval(CLI::App& root, CommonFlags& flags) {
   sub->add_option("--eval-config", e.eval_config, "YAML with EvalConfig fields (sim/eval.h)")->check(CLI::ExistingFile);
   sub->add_option("--model", e.model, "Weight file (.tnn) for every variant; default: the embedded model")
       ->check(CLI::ExistingFile);
-  sub->add_option("--precision", e.precision, "Scoring arithmetic of every variant: auto (the planner's default: int8_full with AVX-512 VNNI, else fp32), fp32 (reference), int8, int8_full, fp32_winograd")
+  sub->add_option("--precision", e.precision, "Scoring arithmetic of every variant: auto (the planner's default: int8_full with AVX-512 VNNI, else fp32_winograd), fp32 (reference), int8, int8_full, fp32_winograd")
       ->check(CLI::IsMember({"auto", "fp32", "int8", "int8_full", "fp32_winograd"}))
       ->capture_default_str();
   sub->add_flag("--no-pictures", e.no_pictures, "Do not draw a PNG of each failed attempt");

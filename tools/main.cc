@@ -19,7 +19,7 @@ void AddCommonFlags(CLI::App& sub, CommonFlags& f, unsigned which) {
   if (which & kMode) sub.add_option("--mode", f.mode, "Pipeline mode")->check(CLI::IsMember({"gpd", "improved"}));
   if (which & kMode)
     sub.add_option("--precision", f.precision,
-                   "Scoring arithmetic (model.precision): auto (default: int8_full with AVX-512 VNNI, else fp32), "
+                   "Scoring arithmetic (model.precision): auto (default: int8_full with AVX-512 VNNI, else fp32_winograd), "
                    "fp32 (reference), int8, int8_full, fp32_winograd")
         ->check(CLI::IsMember({"auto", "fp32", "int8", "int8_full", "fp32_winograd"}));
   if (which & kSamples) sub.add_option("--samples", f.samples, "Number of samples")->check(CLI::Range(1, 1000000));

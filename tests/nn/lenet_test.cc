@@ -323,9 +323,9 @@ INSTANTIATE_TEST_SUITE_P(Simd, LeNetInt8Path, testing::Values(Int8Path::kAvx2, I
 // auto: int8_full with VNNI, fp32 without (where int8 would run the slow portable loop); the
 // named precisions are never changed. Scoring with kAuto equals scoring with what it resolves to.
 TEST(LeNetInt8, AutoResolvesByTheCpu) {
-  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Int8HasVnni() ? Precision::kInt8Full : Precision::kFp32);
+  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Int8HasVnni() ? Precision::kInt8Full : Precision::kFp32Winograd);
   nn_internal::ForcePortableInt8ForTest(true);
-  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Precision::kFp32);
+  EXPECT_EQ(ResolvePrecision(Precision::kAuto), Precision::kFp32Winograd);
   nn_internal::ForcePortableInt8ForTest(false);
   for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd})
     EXPECT_EQ(ResolvePrecision(p), p);
