@@ -27,12 +27,13 @@ using V = hn::Vec<D>;
 // Register blocking. AVX-512 has 32 vector registers: conv1 5 oc x 5 vectors = 25 accumulators
 // (80 pixels per block, 3360 = 42 blocks), conv2 5 x 3 = 15 (48 pixels, 672 = 14 blocks),
 // ip1 6 images x 4 unit vectors = 24 (one 64-unit slab row per k). The 16-register targets use
-// 5 x 2 for the convolutions and 4 images x 2 unit vectors for ip1, over a k-block of 96 rows of
-// a slab (24 KiB, L1-resident while the slab's 64 units are swept in vectors of 2).
+// 5 x 2 for the convolutions and 3 images x 4 unit vectors for ip1 (12 accumulators; 4 x 2 was
+// 4-26 % slower in three interleaved A/B runs on Zen 3), over a k-block of 96 rows of a slab
+// (24 KiB, L1-resident while the slab's 64 units are swept in two halves).
 #if HWY_TARGET <= HWY_AVX3
 constexpr int kVec1 = 5, kVec2 = 3, kIpImages = 6, kIpUnits = 4, kIpKBlock = kIp1KBlock;
 #else
-constexpr int kVec1 = 2, kVec2 = 2, kIpImages = 4, kIpUnits = 2, kIpKBlock = 96;
+constexpr int kVec1 = 2, kVec2 = 2, kIpImages = 3, kIpUnits = 4, kIpKBlock = 96;
 #endif
 
 // One layer: out[oc][p] = bias[oc] + sum_k w[oc][k] * in[p + off[k]] for p < npos, in the
