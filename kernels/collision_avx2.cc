@@ -10,9 +10,10 @@
 //   - masks are compare vectors (all-ones lanes) ANDed together, turned into 8 bits by movemask
 //     for counts (popcount) and branches;
 //   - compaction (vcompressps) is a lane permutation from a 256-entry table of packed indices
-//     (CompressIndex) and one full unaligned store: up to 8 lanes past the new end are written,
-//     within the kSimdPad (16) lanes of room every output has (collision.h; in-place compaction
-//     writes at or before the block just read);
+//     (CompressIndices8, shared with geometry/: geometry/simd_avx2.h) and one full unaligned
+//     store: up to 8 lanes past the new end are written, within the kSimdPad (16) lanes of
+//     room every output has (collision.h; in-place compaction writes at or before the block
+//     just read);
 //   - masked min / max blend the excluded lanes with +inf / -inf first; min_ps(v, acc) keeps
 //     acc on ties as _mm512_mask_min_ps(acc, k, v, acc) does;
 //   - tail blocks load with vmaskmovps (no read past a run's end; full blocks load plainly);
@@ -22,8 +23,9 @@
 #if defined(__x86_64__)
 #include <immintrin.h>
 
-#include <array>
 #include <limits>
+
+#include "geometry/simd_avx2.h"  // CompressIndices8: the order-preserving compaction table
 
 #pragma GCC diagnostic ignored "-Wpsabi"  // __m256 helpers are internal and inlined
 
@@ -31,26 +33,6 @@
 
 namespace tongs::detail {
 namespace {
-
-// For each 8-bit mask, the indices of its set lanes in order, packed 4 bits each (the tail zero).
-constexpr std::array<uint32_t, 256> MakeCompressTable() {
-  std::array<uint32_t, 256> t{};
-  for (uint32_t m = 0; m < 256; ++m) {
-    uint32_t packed = 0, k = 0;
-    for (uint32_t l = 0; l < 8; ++l)
-      if (m & (1u << l)) packed |= l << (4 * k++);
-    t[m] = packed;
-  }
-  return t;
-}
-constexpr std::array<uint32_t, 256> kCompressTable = MakeCompressTable();
-
-// The permutation that moves the lanes set in k to the front, in order.
-TONGS_AVX2 inline __m256i CompressIndex(unsigned k) {
-  const __m256i packed = _mm256_set1_epi32(static_cast<int32_t>(kCompressTable[k]));
-  return _mm256_and_si256(_mm256_srlv_epi32(packed, _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28)),
-                          _mm256_set1_epi32(7));
-}
 
 // Lanes i .. min(i + 8, n) of a block, as a compare-style mask, and whether the block is full.
 struct Block {
@@ -296,7 +278,7 @@ TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, s
     const __m256 vn = Load(nyh + q, live);
     ymn = MinIn(ymn, k, vy);
     ymx = MaxIn(ymx, k, vy);
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(x, c, perm, vx);
     Append(y, c, perm, vy);
     Append(z, c, perm, vz);
@@ -334,7 +316,7 @@ TONGS_AVX2 std::size_t GatherBallRunAvx2(const float* px, const float* py, const
     const unsigned bits = Bits(in);
     if (!bits) continue;
     const __m256i id = Load(pidx + j, live);
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(dx, m, perm, ex);
     Append(dy, m, perm, ey);
     Append(dz, m, perm, ez);
@@ -342,7 +324,7 @@ TONGS_AVX2 std::size_t GatherBallRunAvx2(const float* px, const float* py, const
     m += Count(bits);
     const unsigned near = Bits(And(in, Le(d2, vl2)));
     if (near) {
-      Append(lrf, l, CompressIndex(near), id);
+      Append(lrf, l, CompressIndices8(near), id);
       l += Count(near);
     }
   }
@@ -363,7 +345,7 @@ TONGS_AVX2 std::size_t CropToSlabAvx2(const HandSearchParams& p, const float c[3
     const __m256 z = Dot8(c0, c1, c2, vx, vy, vz);
     const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
     if (!bits) continue;
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(sdx, m, perm, vx);
     Append(sdy, m, perm, vy);
     Append(sdz, m, perm, vz);
@@ -409,7 +391,7 @@ TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes
       const unsigned keep = Bits(And(live.live, Lt(xi, vcut)));
       if (!keep) continue;
       const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
-      const __m256i perm = CompressIndex(keep);
+      const __m256i perm = CompressIndices8(keep);
       Append(x, m1, perm, xi);
       Append(y, m1, perm, yi);
       Append(ci, m1, perm, _mm256_add_epi32(_mm256_set1_epi32(static_cast<int>(i)), lane));
@@ -445,7 +427,7 @@ TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes
       const __m256i vi = Load(ci + q, live);
       const unsigned bits = Bits(Inside(live.live, vy, vlo, vhi));
       if (!bits) continue;
-      const __m256i perm = CompressIndex(bits);
+      const __m256i perm = CompressIndices8(bits);
       Append(x, m2, perm, vx);
       Append(y, m2, perm, vy);
       Append(ci, m2, perm, vi);
@@ -488,7 +470,7 @@ TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes
       if (!bits) continue;
       ymn = MinIn(ymn, kin, vy);
       ymx = MaxIn(ymx, kin, vy);
-      const __m256i perm = CompressIndex(bits);
+      const __m256i perm = CompressIndices8(bits);
       Append(x, c, perm, vx);
       Append(y, c, perm, vy);
       Append(ci, c, perm, vi);
@@ -527,7 +509,7 @@ TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::si
     const unsigned bits = Bits(in);
     if (!bits) continue;
     const __m256i id = Load(pts.idx + j, live);
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(out.dx, m, perm, ex);
     Append(out.dy, m, perm, ey);
     Append(out.dz, m, perm, ez);
@@ -538,7 +520,7 @@ TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::si
     m += Count(bits);
     const unsigned near = Bits(And(in, Le(d2, vl2)));
     if (near) {
-      Append(lrf, l, CompressIndex(near), id);
+      Append(lrf, l, CompressIndices8(near), id);
       l += Count(near);
     }
   }
@@ -564,7 +546,7 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
     const __m256 z = Dot8(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
     const unsigned bits = Bits(Inside(in, z, vnh, vh));
     if (!bits) continue;
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(out.dx, m, perm, ex);
     Append(out.dy, m, perm, ey);
     Append(out.dz, m, perm, ez);
@@ -607,7 +589,7 @@ TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const fl
     const __m256 z = Dot8(c0, c1, c2, vx, vy, vz);
     const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
     if (!bits) continue;
-    const __m256i perm = CompressIndex(bits);
+    const __m256i perm = CompressIndices8(bits);
     Append(out.dx, m, perm, vx);
     Append(out.dy, m, perm, vy);
     Append(out.dz, m, perm, vz);
@@ -670,7 +652,7 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
       if (!keep) continue;
       const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
       const __m256 ni = Dot8(b0, b1, b2, Load(pts.nx + i, live), Load(pts.ny + i, live), Load(pts.nz + i, live));
-      const __m256i perm = CompressIndex(keep);
+      const __m256i perm = CompressIndices8(keep);
       Append(x, m1, perm, xi);
       Append(y, m1, perm, yi);
       Append(z, m1, perm, zi);
