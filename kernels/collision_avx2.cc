@@ -101,6 +101,17 @@ TONGS_AVX2 inline void Append(float* out, std::size_t m, __m256i perm, __m256 v)
 TONGS_AVX2 inline void Append(uint32_t* out, std::size_t m, __m256i perm, __m256i v) {
   _mm256_storeu_si256(reinterpret_cast<__m256i*>(out + m), _mm256_permutevar8x32_epi32(v, perm));
 }
+// One compacted block of slab points: d, z = c.d and the normals.
+TONGS_AVX2 inline void AppendSlab(const SlabColumns& out, std::size_t m, __m256i perm, __m256 dx, __m256 dy,
+                                  __m256 dz, __m256 z, __m256 nx, __m256 ny, __m256 nz) {
+  Append(out.dx, m, perm, dx);
+  Append(out.dy, m, perm, dy);
+  Append(out.dz, m, perm, dz);
+  Append(out.z, m, perm, z);
+  Append(out.nx, m, perm, nx);
+  Append(out.ny, m, perm, ny);
+  Append(out.nz, m, perm, nz);
+}
 
 // Points of x[0, m) strictly inside (b, t).
 TONGS_AVX2 std::size_t CountInside(const float* x, std::size_t m, float b, float t) {
@@ -547,13 +558,8 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
     const unsigned bits = Bits(Inside(in, z, vnh, vh));
     if (!bits) continue;
     const __m256i perm = CompressIndices8(bits);
-    Append(out.dx, m, perm, ex);
-    Append(out.dy, m, perm, ey);
-    Append(out.dz, m, perm, ez);
-    Append(out.z, m, perm, z);
-    Append(out.nx, m, perm, Load(pts.nx + j, live));
-    Append(out.ny, m, perm, Load(pts.ny + j, live));
-    Append(out.nz, m, perm, Load(pts.nz + j, live));
+    AppendSlab(out, m, perm, ex, ey, ez, z, Load(pts.nx + j, live), Load(pts.ny + j, live),
+               Load(pts.nz + j, live));
     m += Count(bits);
   }
   *ball_n = nb;
@@ -590,13 +596,8 @@ TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const fl
     const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
     if (!bits) continue;
     const __m256i perm = CompressIndices8(bits);
-    Append(out.dx, m, perm, vx);
-    Append(out.dy, m, perm, vy);
-    Append(out.dz, m, perm, vz);
-    Append(out.z, m, perm, z);
-    Append(out.nx, m, perm, Load(ball.nx + i, live));
-    Append(out.ny, m, perm, Load(ball.ny + i, live));
-    Append(out.nz, m, perm, Load(ball.nz + i, live));
+    AppendSlab(out, m, perm, vx, vy, vz, z, Load(ball.nx + i, live), Load(ball.ny + i, live),
+               Load(ball.nz + i, live));
     m += Count(bits);
   }
   return m;

@@ -93,12 +93,18 @@ Agreement Compare(const Cloud& cloud, PlannerPair& p) {
   return g;
 }
 
-TEST(PrecisionAgreement, Int8PathsRankRealCandidatesLikeFp32) {
+// Every real cloud of the shared data and the demo scene, by name.
+std::vector<std::pair<std::string, Cloud>> RealCloudsAndDemo() {
   std::vector<std::pair<std::string, Cloud>> clouds;
   for (const char* f : {"krylon.pcd", "milk.pcd", "table_mug.pcd", "table_scene_mug_stereo_textured.pcd",
                         "milk_cartoon_all_small_clorox.pcd", "frame_20121214T142255.814212.pcd"})
     clouds.emplace_back(f, test::LoadSharedCloud(f));
   clouds.emplace_back("demo scene (seed 1)", DemoCloud(1));
+  return clouds;
+}
+
+TEST(PrecisionAgreement, Int8PathsRankRealCandidatesLikeFp32) {
+  const std::vector<std::pair<std::string, Cloud>> clouds = RealCloudsAndDemo();
 
   std::printf("| cloud | mode | precision | candidates | max rel. err | mean rel. err | top-1 | top-5 | top-10 |"
               " fp32 score lost at top-1 | 1st grasp moved [mm] / [deg] |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
@@ -143,11 +149,7 @@ TEST(PrecisionAgreement, Int8PathsRankRealCandidatesLikeFp32) {
 // GPD's conformance images, nn/README.md), so the ranking and the returned grasps should be
 // fp32's nearly everywhere.
 TEST(PrecisionAgreement, WinogradRanksRealCandidatesLikeFp32) {
-  std::vector<std::pair<std::string, Cloud>> clouds;
-  for (const char* f : {"krylon.pcd", "milk.pcd", "table_mug.pcd", "table_scene_mug_stereo_textured.pcd",
-                        "milk_cartoon_all_small_clorox.pcd", "frame_20121214T142255.814212.pcd"})
-    clouds.emplace_back(f, test::LoadSharedCloud(f));
-  clouds.emplace_back("demo scene (seed 1)", DemoCloud(1));
+  const std::vector<std::pair<std::string, Cloud>> clouds = RealCloudsAndDemo();
   std::printf("| cloud | mode | candidates | max rel. err | mean rel. err | top-1 | top-5 | top-10 |"
               " 1st grasp moved [mm] / [deg] |\n|---|---|---|---|---|---|---|---|---|\n");
   int cases = 0, top1 = 0, top5 = 0, top10 = 0, top5_max = 0, top10_max = 0;
