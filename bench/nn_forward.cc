@@ -220,7 +220,8 @@ void BM_Layer(benchmark::State& state) {
   const double flops = 2.0 * macs * reps;
   state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["of_peak"] = benchmark::Counter(flops * 1e-9 / PeakGflops(1), benchmark::Counter::kIsIterationInvariantRate);
-  static const char* kNames[] = {"", "conv1", "conv2", "ip1 (per 16 images)"};
+  static const std::string kNames[] = {"", "conv1", "conv2",
+                                       "ip1 (per " + std::to_string(nn_internal::kMaxGrain) + " images)"};
   std::string label = kNames[layer];
   label += ' ';
   label += PrecisionLabel(p);

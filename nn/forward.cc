@@ -375,9 +375,14 @@ void LeNetWorkspace::Reserve(std::size_t max_batch, int threads) {
 }
 
 namespace {
+// Images per chunk: at most kMaxGrain (ip1's weight reuse), in a number of chunks that is a
+// multiple of the thread count, all of about the same size (87 images on 2 threads: 4 chunks of
+// 22 rather than 32 + 32 + 23, which would leave one thread with 55 images and the other 32).
 std::size_t Grain(std::size_t n, int threads) {
   const std::size_t t = static_cast<std::size_t>(std::max(threads, 1));
-  return std::clamp<std::size_t>((n + t - 1) / t, 1, nn_internal::kMaxGrain);
+  const std::size_t per_round = t * nn_internal::kMaxGrain;
+  const std::size_t chunks = t * ((n + per_round - 1) / per_round);
+  return std::max<std::size_t>(1, (n + chunks - 1) / chunks);
 }
 }  // namespace
 

@@ -41,7 +41,10 @@ inline constexpr std::size_t kHidPad = 512;
 // of one slab stay in cache while every image of the chunk passes over them.
 inline constexpr std::size_t kIp1Slab = 64;
 inline constexpr int kIp1KBlock = 240;
-inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
+// Images per chunk: ip1 streams its 14.7 MB of weights from L3 once per chunk, so a longer chunk
+// reads less per image (ip1 alone, Zen 3, 1 thread, while other jobs loaded the machine: 40-47
+// GFLOP/s with 16, 58-60 with 32; forward +5 %). 32 chunks of features are 0.9 MB per slot.
+inline constexpr std::size_t kMaxGrain = 32;
 
 // Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel).
 inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
