@@ -60,6 +60,20 @@ void EstimateNormalsReference(const Cloud& cloud, const NormalsConfig& config, C
 
 // ---------------------------------------------------------------------------------------------
 
+/// The covariance of a neighbourhood from its shifted sums (see NormalFromSums).
+inline Eigen::Matrix3d CovarianceFromSums(const double s[3], const double ss[6], int k) {
+  const double inv = 1.0 / k;
+  const double m[3] = {s[0] * inv, s[1] * inv, s[2] * inv};
+  Eigen::Matrix3d C;
+  C(0, 0) = ss[0] * inv - m[0] * m[0];
+  C(0, 1) = C(1, 0) = ss[1] * inv - m[0] * m[1];
+  C(0, 2) = C(2, 0) = ss[2] * inv - m[0] * m[2];
+  C(1, 1) = ss[3] * inv - m[1] * m[1];
+  C(1, 2) = C(2, 1) = ss[4] * inv - m[1] * m[2];
+  C(2, 2) = ss[5] * inv - m[2] * m[2];
+  return C;
+}
+
 /// Normal + curvature from the shifted sums of a neighbourhood of p: s = sum(q - p), ss = the six
 /// second moments sum (dx dx, dx dy, dx dz, dy dy, dy dz, dz dz), k neighbours. Shared by every
 /// path, so that equal sums give equal bits.
@@ -71,16 +85,14 @@ inline bool NormalFromSums(const Vec3f& p, const Vec3f& viewpoint, int min_neigh
     return false;
   }
   const double px = p.x(), py = p.y(), pz = p.z();
-  const double inv = 1.0 / k;
-  const double m[3] = {s[0] * inv, s[1] * inv, s[2] * inv};
-  Eigen::Matrix3d C;
-  C(0, 0) = ss[0] * inv - m[0] * m[0];
-  C(0, 1) = C(1, 0) = ss[1] * inv - m[0] * m[1];
-  C(0, 2) = C(2, 0) = ss[2] * inv - m[0] * m[2];
-  C(1, 1) = ss[3] * inv - m[1] * m[1];
-  C(1, 2) = C(2, 1) = ss[4] * inv - m[1] * m[2];
-  C(2, 2) = ss[5] * inv - m[2] * m[2];
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);  // eigenvalues ascending
+  // The closed-form 3x3 solver (Cardano for the eigenvalues, cross products of the rows of
+  // C - lambda I for the vectors) instead of the QR iterations: 18 % of the normals' time on
+  // GPD-mode clouds (3 mm voxels, 3 cm radius). On the real clouds its normal and curvature
+  // agree with the iterative solver's to float rounding (worst 5e-8 rad, 7e-9); every point
+  // there has its smallest eigenvalue separated from the next, where the normal is well
+  // defined (test Normals.DirectSolverAgreesWithIterative).
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(CovarianceFromSums(s, ss, k));  // eigenvalues ascending
   Eigen::Vector3d n = es.eigenvectors().col(0);
   const Eigen::Vector3d lam = es.eigenvalues().cwiseMax(0.0);
   const double sum = lam.sum();

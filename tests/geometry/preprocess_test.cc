@@ -431,6 +431,62 @@ TEST(Normals, GroupedKernelDenseAndSparse) {
   ForceGeometryIsaForTest(GeometryIsa::kAvx512);
 }
 
+// NormalFromSums solves the 3x3 covariance in closed form; hold it against Eigen's iterative
+// (QR) solver on every real cloud at GPD mode's resolution (3 mm voxels, 3 cm radius): the
+// normal and curvature to their float rounding wherever the smallest eigenvalue is
+// separated from the next (gap > 1e-4 of the largest; there the normal is well defined), and
+// such points must be nearly all of them.
+TEST(Normals, DirectSolverAgreesWithIterative) {
+  for (const char* name : kAllClouds) {
+    SCOPED_TRACE(name);
+    Cloud c = ReadCloud(Cloud_(name));
+    PreprocessConfig pc = TestConfig();
+    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+    std::vector<uint8_t> keep;
+    CropToWorkspace(c, pc.workspace, SerialExecutor(), keep);
+    VoxelWorkspace vw;
+    VoxelDownsample(c, 0.003f, SerialExecutor(), vw);
+    NormalsConfig cfg;
+    SpatialIndex index;
+    index.Build(c.view(), cfg.IndexCell());
+    std::vector<uint32_t> nb;
+    std::size_t separated = 0, solved = 0;
+    double worst_angle = 0.0, worst_curv = 0.0;
+    for (std::size_t i = 0; i < c.size(); i += 5) {
+      const Vec3f p = c.point(i);
+      nb.clear();
+      index.RadiusSearch(p, cfg.radius_m, nb, false);
+      if (static_cast<int>(nb.size()) < cfg.min_neighbors) continue;
+      double s[3] = {0, 0, 0}, ss[6] = {0, 0, 0, 0, 0, 0};
+      for (uint32_t j : nb) {
+        const double dx = c.x[j] - p.x(), dy = c.y[j] - p.y(), dz = c.z[j] - p.z();
+        s[0] += dx; s[1] += dy; s[2] += dz;
+        ss[0] += dx * dx; ss[1] += dx * dy; ss[2] += dx * dz;
+        ss[3] += dy * dy; ss[4] += dy * dz; ss[5] += dz * dz;
+      }
+      const int k = static_cast<int>(nb.size());
+      Vec3f normal;
+      float curvature;
+      ASSERT_TRUE(NormalFromSums(p, c.viewpoints[0], cfg.min_neighbors, s, ss, k, normal, curvature));
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> it(CovarianceFromSums(s, ss, k));
+      const Eigen::Vector3d lam = it.eigenvalues().cwiseMax(0.0);
+      ++solved;
+      if (!(lam(1) - lam(0) > 1e-4 * lam(2))) continue;
+      ++separated;
+      const double dot = std::fabs(it.eigenvectors().col(0).dot(normal.cast<double>().normalized()));
+      worst_angle = std::max(worst_angle, std::acos(std::min(1.0, dot)));
+      worst_curv = std::max(worst_curv, std::fabs(curvature - lam(0) / lam.sum()));
+    }
+    std::printf("%s: %zu solved, %zu separated, worst angle %.3g rad, worst curvature %.3g\n", name, solved,
+                separated, worst_angle, worst_curv);
+    EXPECT_GT(solved, 100u);
+    EXPECT_GE(separated, solved * 99 / 100);
+    // The normal and curvature are floats: their rounding alone is ~6e-8.
+    EXPECT_LT(worst_angle, 5e-7);
+    EXPECT_LT(worst_curv, 5e-7);
+  }
+}
+
 TEST(Normals, AnalyticSurfaces) {
   // A plane seen from above and a sphere seen from outside.
   Cloud c;
