@@ -252,20 +252,32 @@ TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, flo
   return cnt;
 }
 
-// SumLanesAvx512 with the 8 double lanes as two vectors of 4: a lane whose list ended keeps its
-// sums (blend), so each lane performs exactly the scalar sequence of additions, in order.
+// SumLanesAvx512 with the 8 double lanes as two vectors of 4. A lane whose list ended must keep
+// its sums: instead of a blend per sum (9 of the 33 operations per half and neighbour), its list
+// is padded to the block end with the query point itself, whose terms are all +0 (x - x = +0,
+// +0 * +0 = +0), and s + (+0) == s bit for bit (s starts at +0 and a sum is -0 only if both of
+// its terms are, so no sum is ever -0). Each lane still performs exactly the scalar sequence of
+// additions of its own neighbours, in order.
 TONGS_AVX2 void SumLanesAvx2(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
   int32_t kmax = 0;
   for (std::size_t l = 0; l < kLanes; ++l) kmax = std::max(kmax, lists.k[l]);
-  const __m256i k[2] = {_mm256_cvtepi32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(lists.k))),
-                        _mm256_cvtepi32_epi64(_mm_loadu_si128(reinterpret_cast<const __m128i*>(lists.k + 4)))};
+  constexpr std::size_t kStride = kListCap + 16;
+  const std::size_t kend = (static_cast<std::size_t>(kmax) + 7) & ~std::size_t{7};  // <= kListCap + 7
+  for (std::size_t l = 0; l < kLanes; ++l) {
+    const __m256 vx = _mm256_set1_ps(px[l]), vy = _mm256_set1_ps(py[l]), vz = _mm256_set1_ps(pz[l]);
+    // From the lane's end to kend in whole vectors (the lists have 16 floats of slack).
+    for (std::size_t o = static_cast<std::size_t>(lists.k[l]); o < kend; o += 8) {
+      _mm256_storeu_ps(lists.x + l * kStride + o, vx);
+      _mm256_storeu_ps(lists.y + l * kStride + o, vy);
+      _mm256_storeu_ps(lists.z + l * kStride + o, vz);
+    }
+  }
   __m256d q[2][3];
   for (int h = 0; h < 2; ++h) {
     q[h][0] = _mm256_cvtps_pd(_mm_loadu_ps(px + 4 * h));
     q[h][1] = _mm256_cvtps_pd(_mm_loadu_ps(py + 4 * h));
     q[h][2] = _mm256_cvtps_pd(_mm_loadu_ps(pz + 4 * h));
   }
-  constexpr std::size_t kStride = kListCap + 16;
   __m256d s[2][9];
   for (auto& half : s)
     for (__m256d& v : half) v = _mm256_setzero_pd();
@@ -279,15 +291,13 @@ TONGS_AVX2 void SumLanesAvx2(NeighbourLists& lists, const float* px, const float
     for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
     Transpose8(rows, cz);
     for (int t = 0; t < 8; ++t) {
-      const __m256i step = _mm256_set1_epi64x(j + t);
       for (int h = 0; h < 2; ++h) {
-        const __m256d act = _mm256_castsi256_pd(_mm256_cmpgt_epi64(k[h], step));
         const __m256d dx = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cx[t], 1) : _mm256_castps256_ps128(cx[t])), q[h][0]);
         const __m256d dy = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cy[t], 1) : _mm256_castps256_ps128(cy[t])), q[h][1]);
         const __m256d dz = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cz[t], 1) : _mm256_castps256_ps128(cz[t])), q[h][2]);
         const __m256d terms[9] = {dx, dy, dz, _mm256_mul_pd(dx, dx), _mm256_mul_pd(dx, dy), _mm256_mul_pd(dx, dz),
                                   _mm256_mul_pd(dy, dy), _mm256_mul_pd(dy, dz), _mm256_mul_pd(dz, dz)};
-        for (int r = 0; r < 9; ++r) s[h][r] = _mm256_blendv_pd(s[h][r], _mm256_add_pd(s[h][r], terms[r]), act);
+        for (int r = 0; r < 9; ++r) s[h][r] = _mm256_add_pd(s[h][r], terms[r]);
       }
     }
   }
