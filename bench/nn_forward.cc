@@ -232,6 +232,24 @@ BENCHMARK(BM_Layer)
     ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})->Args({1, 3})->Args({2, 3})
     ->Unit(benchmark::kMicrosecond);
 
+// A/B (temporary): fp32_winograd with conv1 through the lanes-over-positions kernel + Pool1.
+void BM_ForwardWinoLegacy(benchmark::State& state) {
+  nn_internal::g_wino_conv1_legacy = true;
+  BM_Forward(state);
+  nn_internal::g_wino_conv1_legacy = false;
+}
+BENCHMARK(BM_ForwardWinoLegacy)
+    ->ArgNames({"batch", "threads", "precision"})
+    ->ArgsProduct({{64}, {1, 2}, {3}})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+void BM_LayerWinoLegacy(benchmark::State& state) {
+  nn_internal::g_wino_conv1_legacy = true;
+  BM_Layer(state);
+  nn_internal::g_wino_conv1_legacy = false;
+}
+BENCHMARK(BM_LayerWinoLegacy)->ArgNames({"layer", "precision"})->Args({1, 3})->Unit(benchmark::kMicrosecond);
+
 }  // namespace bench_nn
 }  // namespace tongs
 

@@ -172,7 +172,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
     const uint8_t* img = images + (b + j) * stride;
     if (int8) {
       Conv1Int8(P, img, s, int8_path, /*interleave=*/true);
-    } else {
+      Pool1(s.c1.data(), s.p1.data());
+    } else if (!wino || g_wino_conv1_legacy || !WinoConv1Pooled(P, img, s, act != nullptr)) {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
       if (wino) {
@@ -180,8 +181,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       } else {
         ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
+      Pool1(s.c1.data(), s.p1.data());
     }
-    Pool1(s.c1.data(), s.p1.data());
     if (int8) {
       Conv2Int8(P, s, int8_path);
     } else if (wino) {
@@ -236,8 +237,18 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int
     if (layer == 1) {
       if (int8) {
         Conv1Int8(P, s.q1.data(), s, int8_path, /*interleave=*/false);
-      } else if (wino) {
+      } else if (wino && g_wino_conv1_legacy) {
         WinoConv1(P, s.in1.data(), s);
+        Pool1(s.c1.data(), s.p1.data());
+      } else if (wino) {
+        // The AVX2 kernel reads s.in1 as left by the warm-up image (its de-interleaved layout);
+        // both include Pool1.
+#if HWY_TARGET == HWY_AVX2
+        WinoConv1Tiles<false>(P, s);
+#else
+        WinoConv1(P, s.in1.data(), s);
+        Pool1(s.c1.data(), s.p1.data());
+#endif
       } else {
         ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
@@ -265,6 +276,7 @@ HWY_AFTER_NAMESPACE();
 #if HWY_ONCE
 namespace tongs {
 namespace nn_internal {
+bool g_wino_conv1_legacy = false;
 HWY_EXPORT(ForwardChunk);
 HWY_EXPORT(RunLayer);
 
@@ -278,7 +290,7 @@ void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision
 }
 
 void Slot::Allocate() {
-  in1.assign(S::kInChannels * kIn1Plane + kPad, 0.0f);
+  in1.assign(kIn1Floats + kPad, 0.0f);
   c1.assign(S::kC1 * kC1Pos + kPad, 0.0f);
   p1.assign(S::kC1 * kIn2Plane + kPad, 0.0f);
   c2.assign(S::kC2 * kC2Pos + kPad, 0.0f);
@@ -290,7 +302,7 @@ void Slot::Allocate() {
   qfp.assign(kMaxGrain * S::kFlat / 2, 0);
   wu.assign(kWinoU, 0.0f);
   wm.assign(kWinoM, 0.0f);
-  wt.assign(8 * 64, 0.0f);
+  wt.assign(8 * 64 + kPad, 0.0f);
 }
 
 namespace {

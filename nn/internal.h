@@ -43,11 +43,15 @@ inline constexpr std::size_t kIp1Slab = 64;
 inline constexpr int kIp1KBlock = 240;
 inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
 
-// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel).
+// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel);
+// the AVX2 conv1 kernel's blocks of 56 tiles are the largest.
 inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
-    std::max(kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1);
+    std::max({kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1,
+              kWinoBlockTiles1 * S::kInChannels});
 inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
-    std::max(kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2);
+    std::max({kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2, kWinoBlockTiles1 * S::kC1});
+// conv1's float input: 15 planes of 60 x 60, or (AVX2 Winograd) 15 x 60 de-interleaved rows.
+inline constexpr std::size_t kIn1Floats = std::max(S::kInChannels * kIn1Plane, S::kInChannels * kWinoX1Plane);
 
 // int8: channels interleaved in groups of 4 (the 4 bytes one VNNI lane sums).
 inline constexpr int kG1 = 4;                        // ceil(15 / 4), channel 15 is zero
@@ -82,6 +86,7 @@ struct LeNet::Packed {
   // Winograd F(4x4, 5x5) (nn/winograd.h): G g G^T of every (oc, ic), position 8a + b.
   AlignedVec<float> wino1;        // [64/16][15][20][16]: [p / 16][ic][oc][p % 16]
   AlignedVec<float> wino2;        // [64/16][20][50][16]
+  AlignedVec<float> wino1t;       // [64][15][20]: the AVX2 conv1 kernel's (lanes over tiles) layout
 };
 }  // namespace tongs
 
@@ -89,7 +94,7 @@ namespace tongs::nn_internal {
 
 // Per-thread scratch of one chunk (at most kMaxGrain images).
 struct Slot {
-  AlignedVec<float> in1;    // 15 x 3600 + pad
+  AlignedVec<float> in1;    // conv1's float input (kIn1Floats) + pad
   AlignedVec<float> c1;     // 20 x 3360 + pad
   AlignedVec<float> p1;     // 20 x 784 + pad
   AlignedVec<float> c2;     // 50 x 672 + pad
@@ -99,8 +104,8 @@ struct Slot {
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
   AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
   AlignedVec<int32_t> qfp;  // kMaxGrain x 3600: the same as int16 pairs (f0, f2), (f1, f3) (AVX2)
-  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles [tile][ic][64]
-  AlignedVec<float> wm;     // ... GEMM results [tile][oc][64]
+  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles (kWinoU)
+  AlignedVec<float> wm;     // ... GEMM results (kWinoM)
   AlignedVec<float> wt;     // ... y-transformed rows of one channel, 8 x 64
   void Allocate();
 };
@@ -140,6 +145,8 @@ void PackWinograd(LeNet::Packed& p);  // nn/winograd.cc
 void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
 bool UsesInt8(Precision p);  // kInt8 or kInt8Full (the paths that run int8 convolutions)
+// A/B hook (temporary): true runs conv1 of fp32_winograd through WinoConv1 + Pool1 on every target.
+extern bool g_wino_conv1_legacy;
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).

@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <utility>
 
 #include "hwy/highway.h"
@@ -327,6 +328,203 @@ HWY_INLINE void WinoConv1(const LeNet::Packed& P, const float* in1, Slot& s) {
 HWY_INLINE void WinoConv2(const LeNet::Packed& P, Slot& s) {
   WinoConv(s.p1.data(), kIn2Plane, S::kP1Size, S::kC1, P.wino2.data(), P.w.conv2_b.data(), S::kC2, kWinoTiles2,
            kWinoRows2, s.c2.data(), kC2Pos, S::kP1Size, s);
+}
+
+// conv1 with lanes over TILES (AVX2; the other targets run WinoConv1 and Pool1). The kernel
+// above spends as much on its transforms as on its GEMMs: lanes over positions need a
+// broadcast multiply-add per (tile, row, column) in the x-step and in-half broadcasts in the
+// output transform. With lanes over 8 tiles, every step is the same even/odd pair combination
+// over whole vectors, with no broadcast and no transpose:
+//   0. the u8 image becomes floats with each row de-interleaved by x mod 4 (kWinoXRow layout,
+//      nn/winograd.h): column c of the tiles tx .. tx+7 is one load;
+//   1. input transform: the y-step on whole de-interleaved rows as before, the x-step over
+//      vectors of 8 tiles (tiles 0-7 and 8-15 of a tile row, 14 and 15 padding lanes);
+//   2. the 64 GEMMs of a block of 2 tile rows (32 tile slots = 4 vectors) with broadcast
+//      weights, register-blocked 2 tile vectors x 5 output channels;
+//   3. output transform A^T M A over vectors of 8 tiles, then the 2x2 max pool in registers
+//      (Pool1 fused: pooled x = 2 tx + j / 2) + bias (max commutes with adding the bias: rounding
+//      is monotonic), written into p1 in its layout. `capture` also writes conv1 (c1) for
+//      ForwardActivations, the same values the fused pool saw.
+// Layouts: U [p][ic][32 slots], M [p][oc][32 slots] (slot 16 ry + tx), V (P.wino1t) [p][ic][oc].
+// Every vector access to U and M is aligned. A row of 14 tiles in 14 slots instead (blocks of 4
+// rows = 56 tiles = 7 vectors, no padding lane in the GEMM) measured slower on Zen 3: the x-step
+// stores and the output loads straddle cache lines, and U + M of a block (0.5 MB) leave L2.
+#if HWY_TARGET == HWY_AVX2
+using VT = wn::Vec<DW8>;                                    // 8 tiles
+constexpr std::size_t kWinoU1Pos = std::size_t{kWinoBlockTiles1} * S::kInChannels;  // U floats per position
+constexpr std::size_t kWinoM1Pos = std::size_t{kWinoBlockTiles1} * S::kC1;          // M floats per position
+constexpr int kWinoTail1 = kWinoTiles1 - 8;                 // real tiles in a row's second vector (6)
+
+// u8 image [15][60][60] -> floats, rows de-interleaved: x[ic][y][x % 4][x / 4]. One load of 8
+// words (4 pixels each) gives 8 consecutive j of all 4 phases (shift and mask); words 0-7 and
+// 7-14 (never past the row's 60 bytes).
+HWY_INLINE void WinoLoadInput1(const uint8_t* HWY_RESTRICT img, float* HWY_RESTRICT x) {
+  const DW8 d;
+  const wn::RebindToSigned<DW8> di;
+  const wn::RebindToUnsigned<DW8> du;
+  const wn::Repartition<uint8_t, DW8> d8;
+  const auto lo = wn::Set(du, 0xFFu);
+  for (int row = 0; row < S::kInChannels * S::kInSize; ++row) {
+    const uint8_t* HWY_RESTRICT src = img + row * S::kInSize;
+    float* HWY_RESTRICT dst = x + row * kWinoXRow;
+    for (int j0 = 0; j0 <= 7; j0 += 7) {
+      const auto w = wn::BitCast(du, wn::LoadU(d8, src + 4 * j0));
+      wn::StoreU(wn::ConvertTo(d, wn::BitCast(di, wn::And(w, lo))), d, dst + j0);
+      wn::StoreU(wn::ConvertTo(d, wn::BitCast(di, wn::And(wn::ShiftRight<8>(w), lo))), d, dst + kWinoXPhase + j0);
+      wn::StoreU(wn::ConvertTo(d, wn::BitCast(di, wn::And(wn::ShiftRight<16>(w), lo))), d, dst + 2 * kWinoXPhase + j0);
+      wn::StoreU(wn::ConvertTo(d, wn::BitCast(di, wn::ShiftRight<24>(w))), d, dst + 3 * kWinoXPhase + j0);
+    }
+  }
+}
+
+// Input transform of one channel of one tile row: x = its de-interleaved rows 4 ty .. 4 ty + 7,
+// u = U at (position 0, this channel, the row's first slot). t: 8 x kWinoXRow scratch + 8 (the
+// second vector's lanes 14 and 15 read up to 8 floats past it; those lanes are padding).
+HWY_INLINE void WinoInputTiles1(const float* HWY_RESTRICT x, float* HWY_RESTRICT u, float* HWY_RESTRICT t) {
+  const DW8 d;
+  for (int c = 0; c < kWinoXRow; c += 8) {
+    VT in[8], out[8];
+    for (int r = 0; r < 8; ++r) in[r] = wn::Load(d, x + r * kWinoXRow + c);
+    WinoInputCombine(d, in, out);
+    for (int r = 0; r < 8; ++r) wn::Store(out[r], d, t + r * kWinoXRow + c);
+  }
+  for (int r = 0; r < 8; ++r)
+    for (int tx = 0; tx < kWinoRowSlots1; tx += 8) {
+      VT in[8], out[8];
+      for (int c = 0; c < 8; ++c) in[c] = wn::LoadU(d, t + r * kWinoXRow + (c % 4) * kWinoXPhase + c / 4 + tx);
+      WinoInputCombine(d, in, out);
+      for (int c = 0; c < 8; ++c) wn::StoreU(out[c], d, u + (8 * r + c) * kWinoU1Pos + tx);
+    }
+}
+
+// kT tile vectors x kO output channels at one position: m = sum_ic u * v, ic in order (so a
+// lane's sum does not depend on the block or the lane that computed it).
+// u: [ic][32] at the first tile vector; v: [ic][20] at the first channel; m: [oc][32].
+template <int kT, int kO>
+HWY_INLINE void WinoGemmTilesBlock(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v,
+                                   float* HWY_RESTRICT m) {
+  const DW8 d;
+  VT acc[kT][kO];
+  {  // channel 0: a multiply instead of zeroing and a multiply-add (the same value; conv1 -3 %)
+    VT x[kT];
+    for (int t = 0; t < kT; ++t) x[t] = wn::Load(d, u + 8 * t);
+    for (int o = 0; o < kO; ++o) {
+      const VT w = wn::Set(d, v[o]);
+      for (int t = 0; t < kT; ++t) acc[t][o] = wn::Mul(x[t], w);
+    }
+  }
+  for (int ic = 1; ic < S::kInChannels; ++ic) {
+    VT x[kT];
+    for (int t = 0; t < kT; ++t) x[t] = wn::Load(d, u + ic * kWinoBlockTiles1 + 8 * t);
+    for (int o = 0; o < kO; ++o) {
+      const VT w = wn::Set(d, v[ic * S::kC1 + o]);
+      for (int t = 0; t < kT; ++t) acc[t][o] = wn::MulAdd(x[t], w, acc[t][o]);
+    }
+  }
+  for (int t = 0; t < kT; ++t)
+    for (int o = 0; o < kO; ++o) wn::Store(acc[t][o], d, m + o * kWinoBlockTiles1 + 8 * t);
+}
+
+// M of a block (4 tile vectors). Position outermost: its U (1.9 KiB) and V (1.2 KiB) slices stay
+// in L1 while every block uses them. 2 x 5 blocks (10 accumulators + 2 inputs + 1 weight, 7
+// loads per 10 multiply-adds) measured 6-10 % faster for conv1 on Zen 3 than 3 x 4 plus a 1 x 10
+// remainder (7 per 12, 11 per 10) and than 4 x 2 (6 per 8).
+HWY_NOINLINE void WinoGemmTiles1(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, float* HWY_RESTRICT m) {
+  static_assert(S::kC1 % 5 == 0 && kWinoBlockTiles1 % 16 == 0, "whole 2 x 5 blocks");
+  for (int p = 0; p < kWinoPos; ++p) {
+    const float* up = u + p * kWinoU1Pos;
+    const float* vp = v + p * S::kInChannels * S::kC1;
+    float* mp = m + p * kWinoM1Pos;
+    for (int t = 0; t < kWinoBlockTiles1; t += 16)
+      for (int o = 0; o < S::kC1; o += 5) WinoGemmTilesBlock<2, 5>(up + t, vp + o, mp + o * kWinoBlockTiles1 + t);
+  }
+}
+
+// Output transform, pool and bias of the tiles tx .. tx + 7 of one tile row and one channel
+// (tx = 0, or 8 with 6 real tiles): m = M at (position 0, oc, the first slot), p1 = the pooled
+// plane at (2 ty, 2 tx), c1 = conv1's row-strided plane at (4 ty, 4 tx) (written only if kCapture).
+template <bool kCapture>
+HWY_INLINE void WinoOutputTiles1(const float* HWY_RESTRICT m, int tx, float bias, float* HWY_RESTRICT p1,
+                                 float* HWY_RESTRICT c1) {
+  const DW8 d;
+  alignas(32) float q[4][8][8];  // A^T M: rows i, columns b, 8 tiles
+  for (int b = 0; b < 8; ++b) {
+    VT x[8], p[4];
+    for (int a = 0; a < 8; ++a) x[a] = wn::Load(d, m + (8 * a + b) * kWinoM1Pos);
+    WinoOutputCombine(d, x, p);
+    for (int i = 0; i < 4; ++i) wn::Store(p[i], d, q[i][b]);
+  }
+  const VT vb = wn::Set(d, bias);
+  for (int h = 0; h < 2; ++h) {  // pooled row 2 ty + h = output rows 2h, 2h + 1
+    VT y[2][4];
+    for (int k = 0; k < 2; ++k) {
+      VT x[8];
+      for (int b = 0; b < 8; ++b) x[b] = wn::Load(d, q[2 * h + k][b]);
+      WinoOutputCombine(d, x, y[k]);
+    }
+    const VT e0 = wn::Max(wn::Max(y[0][0], y[0][1]), wn::Max(y[1][0], y[1][1]));
+    const VT e1 = wn::Max(wn::Max(y[0][2], y[0][3]), wn::Max(y[1][2], y[1][3]));
+    const VT f0 = wn::Add(e0, vb), f1 = wn::Add(e1, vb);
+    float* HWY_RESTRICT o = p1 + h * S::kP1Size;
+    if (tx == 0) {
+      wn::StoreInterleaved2(f0, f1, d, o);
+    } else {  // 6 tiles = 12 pooled columns: StoreInterleaved2's first 8, then 4 (a half vector)
+      const VT lo = wn::InterleaveLower(d, f0, f1), hi = wn::InterleaveUpper(d, f0, f1);  // per 128-bit half
+      wn::StoreU(wn::ConcatLowerLower(d, hi, lo), d, o);
+      wn::StoreU(wn::UpperHalf(DW4(), lo), DW4(), o + 8);
+    }
+    if constexpr (kCapture) {
+      const int n = tx == 0 ? 8 : kWinoTail1;
+      for (int k = 0; k < 2; ++k)
+        for (int j = 0; j < 4; ++j) {
+          alignas(32) float lane[8];
+          wn::Store(wn::Add(y[k][j], vb), d, lane);
+          for (int l = 0; l < n; ++l) c1[(2 * h + k) * S::kInSize + 4 * l + j] = lane[l];
+        }
+    }
+  }
+}
+
+// conv1 + Pool1 of one image: s.in1 (WinoLoadInput1's layout) -> s.p1 (and s.c1 if kCapture).
+template <bool kCapture>
+HWY_NOINLINE void WinoConv1Tiles(const LeNet::Packed& P, Slot& s) {
+  const float* HWY_RESTRICT x = s.in1.data();
+  float* HWY_RESTRICT u = s.wu.data();
+  float* HWY_RESTRICT m = s.wm.data();
+  float* HWY_RESTRICT t = s.wt.data();
+  for (int ty0 = 0; ty0 < kWinoTiles1; ty0 += kWinoBlockRows1) {
+    for (int ry = 0; ry < kWinoBlockRows1; ++ry)
+      for (int ic = 0; ic < S::kInChannels; ++ic)
+        WinoInputTiles1(x + ic * kWinoX1Plane + static_cast<std::size_t>(4 * (ty0 + ry)) * kWinoXRow,
+                        u + ic * kWinoBlockTiles1 + ry * kWinoRowSlots1, t);
+    WinoGemmTiles1(u, P.wino1t.data(), m);
+    for (int ry = 0; ry < kWinoBlockRows1; ++ry) {
+      const int ty = ty0 + ry;
+      for (int oc = 0; oc < S::kC1; ++oc)
+        for (int tx = 0; tx < kWinoRowSlots1; tx += 8)
+          WinoOutputTiles1<kCapture>(m + oc * kWinoBlockTiles1 + ry * kWinoRowSlots1 + tx, tx, P.w.conv1_b[oc],
+                                     s.p1.data() + oc * kIn2Plane + (2 * ty) * S::kP1Size + 2 * tx,
+                                     s.c1.data() + oc * kC1Pos + (4 * ty) * S::kInSize + 4 * tx);
+    }
+  }
+}
+#endif  // HWY_TARGET == HWY_AVX2
+
+// conv1 and Pool1 of one u8 image through the lanes-over-tiles kernel where this target has it
+// (s.p1 written; s.c1 too if capture); false (nothing done) elsewhere.
+HWY_INLINE bool WinoConv1Pooled(const LeNet::Packed& P, const uint8_t* image, Slot& s, bool capture) {
+#if HWY_TARGET == HWY_AVX2
+  WinoLoadInput1(image, s.in1.data());
+  if (capture) {
+    WinoConv1Tiles<true>(P, s);
+  } else {
+    WinoConv1Tiles<false>(P, s);
+  }
+  return true;
+#else
+  (void)P, (void)image, (void)s, (void)capture;
+  return false;
+#endif
 }
 
 }  // namespace HWY_NAMESPACE

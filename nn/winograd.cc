@@ -6,11 +6,14 @@ namespace tongs::nn_internal {
 namespace {
 
 // (G g G^T)[a][b] of g = w[oc][ic] (5x5) at position p = 8a + b of item ic * n_oc + oc,
-// layout [p / 16][item][16] (nn/winograd-inl.h).
-void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<float>& out) {
+// layout [p / 16][item][16] (nn/winograd-inl.h); if `flat`, also in layout [p][item] (the
+// broadcast weights of the AVX2 conv1 kernel, whose lanes run over tiles).
+void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<float>& out,
+                   AlignedVec<float>* flat) {
   constexpr int kA = WinogradF45::kAlpha, kR = WinogradF45::kR;
   const auto& G = kWinograd.g;
   out.assign(static_cast<std::size_t>(n_oc) * n_ic * kWinoPos, 0.0f);
+  if (flat) flat->assign(out.size(), 0.0f);
   for (int oc = 0; oc < n_oc; ++oc)
     for (int ic = 0; ic < n_ic; ++ic) {
       const float* g = w.data() + (static_cast<std::size_t>(oc) * n_ic + ic) * kTaps;
@@ -26,6 +29,7 @@ void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<f
           for (int kc = 0; kc < kR; ++kc) s += gg[a][kc] * G[b][kc];
           const std::size_t p = static_cast<std::size_t>(a * kA + b);
           out[(p / kWinoGroup) * items * kWinoGroup + item * kWinoGroup + p % kWinoGroup] = static_cast<float>(s);
+          if (flat) (*flat)[p * items + item] = static_cast<float>(s);
         }
     }
 }
@@ -33,8 +37,8 @@ void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<f
 }  // namespace
 
 void PackWinograd(LeNet::Packed& P) {
-  PackWinoLayer(P.w.conv1_w, S::kC1, S::kInChannels, P.wino1);
-  PackWinoLayer(P.w.conv2_w, S::kC2, S::kC1, P.wino2);
+  PackWinoLayer(P.w.conv1_w, S::kC1, S::kInChannels, P.wino1, &P.wino1t);
+  PackWinoLayer(P.w.conv2_w, S::kC2, S::kC1, P.wino2, nullptr);
 }
 
 }  // namespace tongs::nn_internal

@@ -22,6 +22,8 @@
 // of outputs then costs one even and one odd partial sum and an add/subtract.
 #pragma once
 
+#include <cstddef>
+
 namespace tongs::nn_internal {
 
 struct WinogradF45 {
@@ -122,5 +124,19 @@ inline constexpr int kWinoPos = 64;  // positions of one transformed 8x8 tile
 inline constexpr int kWinoGroup = 16;  // positions stored together (one AVX-512 vector)
 // Tile rows per block (nn/winograd-inl.h): conv1 one row of 14 tiles, conv2 two rows of 6.
 inline constexpr int kWinoRows1 = 1, kWinoRows2 = 2;
+
+// conv1 with lanes over tiles (the AVX2 kernel of nn/winograd-inl.h). Its input: each 60-pixel
+// row de-interleaved by x mod 4 into 4 phases of 16 floats (x = 4 j + phase at phase * 16 + j,
+// j < 15), so column c of the tiles tx .. tx+7 is one load at phase c % 4, j = tx + c / 4.
+inline constexpr int kWinoXPhase = 16;
+inline constexpr int kWinoXRow = 4 * kWinoXPhase;             // 64 floats per input row
+inline constexpr std::size_t kWinoX1Plane = 60 * kWinoXRow;   // 3840 per channel
+// Blocks of 2 tile rows; a tile row takes 16 tile slots (2 aligned vectors, tiles 14 and 15 are
+// padding lanes), so a block is 32 slots = 4 vectors. U and M of a block: [p][channel][32 slots],
+// the transformed weights [p][ic][oc] (broadcast).
+inline constexpr int kWinoBlockRows1 = 2;
+inline constexpr int kWinoRowSlots1 = 16;
+inline constexpr int kWinoBlockTiles1 = kWinoBlockRows1 * kWinoRowSlots1;
+static_assert(kWinoTiles1 % kWinoBlockRows1 == 0, "whole blocks");
 
 }  // namespace tongs::nn_internal
