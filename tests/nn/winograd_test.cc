@@ -171,6 +171,61 @@ TEST(WinogradConformance, ConvolutionsAndScoresAgainstReference) {
   EXPECT_LE(a2, kLayerTol);
 }
 
+// pool1 of the Winograd path (on AVX2 pooled inside conv1's output transform, max before the bias,
+// each tile row's last 6 tiles stored as 12 columns) is exactly the 2x2 max pool of its conv1, for
+// every target: no column of p1 is dropped, shifted or taken from a padding lane.
+TEST(WinogradConformance, Pool1IsThePoolOfConv1) {
+  const Conformance& c = Conformance::Get();
+  for (int64_t target : hwy::SupportedAndGeneratedTargets()) {
+    hwy::SetSupportedTargetsForTest(target);
+    SCOPED_TRACE(hwy::TargetName(target));
+    for (std::size_t i = 0; i < 4; ++i) {
+      LeNetActivations a;
+      ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
+      ASSERT_EQ(a.conv1.size(), std::size_t{LeNetShape::kC1} * LeNetShape::kC1Size * LeNetShape::kC1Size);
+      ASSERT_EQ(a.pool1.size(), std::size_t{LeNetShape::kC1} * LeNetShape::kP1Size * LeNetShape::kP1Size);
+      int mismatches = 0;
+      for (int ch = 0; ch < LeNetShape::kC1; ++ch)
+        for (int y = 0; y < LeNetShape::kP1Size; ++y)
+          for (int x = 0; x < LeNetShape::kP1Size; ++x) {
+            auto at = [&](int yy, int xx) { return a.conv1[(ch * LeNetShape::kC1Size + yy) * LeNetShape::kC1Size + xx]; };
+            const float want = std::max(std::max(at(2 * y, 2 * x), at(2 * y, 2 * x + 1)),
+                                        std::max(at(2 * y + 1, 2 * x), at(2 * y + 1, 2 * x + 1)));
+            const float got = a.pool1[(ch * LeNetShape::kP1Size + y) * LeNetShape::kP1Size + x];
+            if (got != want && ++mismatches <= 5)
+              ADD_FAILURE() << "image " << i << " channel " << ch << " (" << y << ", " << x << "): " << got
+                            << " != " << want;
+          }
+      EXPECT_EQ(mismatches, 0) << "image " << i;
+    }
+  }
+  hwy::SetSupportedTargetsForTest(0);
+}
+
+// A score does not depend on what the workspace held before: the AVX2 conv1 kernel's padding
+// lanes (tiles 14 and 15 of a tile row) read scratch that other precisions and images leave
+// behind, and must never reach a real output.
+TEST(WinogradDeterminism, IndependentOfWorkspaceHistory) {
+  const Conformance& c = Conformance::Get();
+  constexpr std::size_t kN = 8;
+  std::vector<float> fresh(kN), used(kN), other(c.n);
+  for (std::size_t i = 0; i < kN; ++i) {
+    LeNetWorkspace ws;
+    ForwardBatch(Net(), c.images.image(i), 1, ImageBatch::kStride, &fresh[i], nullptr, ws, SerialExecutor(),
+                 Precision::kFp32Winograd);
+  }
+  LeNetWorkspace ws;
+  for (Precision p : {Precision::kFp32, Precision::kInt8Full, Precision::kFp32Winograd})
+    ForwardBatch(Net(), c.images.data.data(), c.n, ImageBatch::kStride, other.data(), nullptr, ws, SerialExecutor(), p);
+  for (std::size_t i = 0; i < kN; ++i) {
+    ForwardBatch(Net(), c.images.image(c.n - 1 - i), 1, ImageBatch::kStride, &other[0], nullptr, ws, SerialExecutor(),
+                 Precision::kFp32);  // stale fp32 input planes in the slot
+    ForwardBatch(Net(), c.images.image(i), 1, ImageBatch::kStride, &used[i], nullptr, ws, SerialExecutor(),
+                 Precision::kFp32Winograd);
+  }
+  EXPECT_EQ(std::memcmp(fresh.data(), used.data(), kN * sizeof(float)), 0);
+}
+
 // Every SIMD target this CPU runs and this build compiled stays within the same tolerances (the
 // transforms round differently per target: FMA or not, 4 / 8 / 16 lanes).
 TEST(WinogradTargets, EveryTargetWithinTolerance) {
