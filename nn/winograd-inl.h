@@ -339,16 +339,17 @@ HWY_INLINE void WinoConv2(const LeNet::Packed& P, Slot& s) {
 //      nn/winograd.h): column c of the tiles tx .. tx+7 is one load;
 //   1. input transform: the y-step on whole de-interleaved rows as before, the x-step over
 //      vectors of 8 tiles (tiles 0-7 and 8-15 of a tile row, 14 and 15 padding lanes);
-//   2. the 64 GEMMs of a block of 2 tile rows (32 tile slots = 4 vectors) with broadcast
-//      weights, register-blocked 2 tile vectors x 5 output channels;
+//   2. the 64 GEMMs of one tile row (16 tile slots = 2 vectors) with broadcast weights,
+//      register-blocked 2 tile vectors x 5 output channels;
 //   3. output transform A^T M A over vectors of 8 tiles, then the 2x2 max pool in registers
 //      (Pool1 fused: pooled x = 2 tx + j / 2) + bias (max commutes with adding the bias: rounding
 //      is monotonic), written into p1 in its layout. `capture` also writes conv1 (c1) for
 //      ForwardActivations, the same values the fused pool saw.
-// Layouts: U [p][ic][32 slots], M [p][oc][32 slots] (slot 16 ry + tx), V (P.wino1t) [p][ic][oc].
-// Every vector access to U and M is aligned. A row of 14 tiles in 14 slots instead (blocks of 4
-// rows = 56 tiles = 7 vectors, no padding lane in the GEMM) measured slower on Zen 3: the x-step
-// stores and the output loads straddle cache lines, and U + M of a block (0.5 MB) leave L2.
+// Layouts: U [p][ic][16 slots], M [p][oc][16 slots] (slot = tx), V (P.wino1t) [p][ic][oc].
+// Every vector access to U and M is aligned. Measured on Zen 3 (nn/README.md): blocks of 2 tile
+// rows were ~12 % slower in a forward pass (U + M 0.3 MB instead of 0.14 MB, evicted between
+// images by conv2 and ip1), and rows of 14 slots (blocks of 4 rows = 56 tiles = 7 vectors, no
+// padding lane in the GEMM) no faster: their x-step stores and output loads straddle cache lines.
 #if HWY_TARGET == HWY_AVX2
 using VT = wn::Vec<DW8>;                                    // 8 tiles
 constexpr std::size_t kWinoU1Pos = std::size_t{kWinoBlockTiles1} * S::kInChannels;  // U floats per position
@@ -399,7 +400,7 @@ HWY_INLINE void WinoInputTiles1(const float* HWY_RESTRICT x, float* HWY_RESTRICT
 
 // kT tile vectors x kO output channels at one position: m = sum_ic u * v, ic in order (so a
 // lane's sum does not depend on the block or the lane that computed it).
-// u: [ic][32] at the first tile vector; v: [ic][20] at the first channel; m: [oc][32].
+// u: [ic][16] at the first tile vector; v: [ic][20] at the first channel; m: [oc][16].
 template <int kT, int kO>
 HWY_INLINE void WinoGemmTilesBlock(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v,
                                    float* HWY_RESTRICT m) {
@@ -425,10 +426,10 @@ HWY_INLINE void WinoGemmTilesBlock(const float* HWY_RESTRICT u, const float* HWY
     for (int o = 0; o < kO; ++o) wn::Store(acc[t][o], d, m + o * kWinoBlockTiles1 + 8 * t);
 }
 
-// M of a block (4 tile vectors). Position outermost: its U (1.9 KiB) and V (1.2 KiB) slices stay
-// in L1 while every block uses them. 2 x 5 blocks (10 accumulators + 2 inputs + 1 weight, 7
-// loads per 10 multiply-adds) measured 6-10 % faster for conv1 on Zen 3 than 3 x 4 plus a 1 x 10
-// remainder (7 per 12, 11 per 10) and than 4 x 2 (6 per 8).
+// M of a block (one tile row, 2 tile vectors), one position at a time: 2 x 5 blocks (10
+// accumulators + 2 inputs + 1 weight, 7 loads per 10 multiply-adds). With 4 tile vectors (2-row
+// blocks) they measured 6-10 % faster for conv1 on Zen 3 than 3 x 4 plus a 1 x 10 remainder (7
+// loads per 12, 11 per 10) and than 4 x 2 (6 per 8).
 HWY_NOINLINE void WinoGemmTiles1(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, float* HWY_RESTRICT m) {
   static_assert(S::kC1 % 5 == 0 && kWinoBlockTiles1 % 16 == 0, "whole 2 x 5 blocks");
   for (int p = 0; p < kWinoPos; ++p) {

@@ -131,10 +131,9 @@ inline constexpr int kWinoRows1 = 1, kWinoRows2 = 2;
 inline constexpr int kWinoXPhase = 16;
 inline constexpr int kWinoXRow = 4 * kWinoXPhase;             // 64 floats per input row
 inline constexpr std::size_t kWinoX1Plane = 60 * kWinoXRow;   // 3840 per channel
-// Blocks of 2 tile rows; a tile row takes 16 tile slots (2 aligned vectors, tiles 14 and 15 are
-// padding lanes), so a block is 32 slots = 4 vectors. U and M of a block: [p][channel][32 slots],
-// the transformed weights [p][ic][oc] (broadcast).
-inline constexpr int kWinoBlockRows1 = 2;
+// Blocks of 1 tile row in 16 tile slots (2 aligned vectors; tiles 14 and 15 are padding lanes).
+// U and M of a block: [p][channel][16 slots], the transformed weights [p][ic][oc] (broadcast).
+inline constexpr int kWinoBlockRows1 = 1;
 inline constexpr int kWinoRowSlots1 = 16;
 inline constexpr int kWinoBlockTiles1 = kWinoBlockRows1 * kWinoRowSlots1;
 static_assert(kWinoTiles1 % kWinoBlockRows1 == 0, "whole blocks");

@@ -23,15 +23,15 @@ using nn_internal::kWinoF;
 using test::Conformance;
 
 // Tolerances, |winograd - reference| / max(|reference|, 1) per element. Measured worst cases on
-// the 64 conformance images (AVX2, the best target of the development machine; the non-FMA
-// targets are within these too): conv1 7.9e-4, conv2 1.1e-3, score 5.2e-6. The convolution
-// errors sit on outputs near zero: against the layer's largest output (|conv1| <= 1169,
-// |conv2| <= 2032) they are ~1e-6. These bounds leave 2.5-4x room.
+// the 64 conformance images (AVX2, the best target of the development machine, with its
+// lanes-over-tiles conv1; the other targets are within these too): conv1 7.9e-4, conv2 1.5e-3,
+// score 3.9e-6. The convolution errors sit on outputs near zero: against the layer's largest
+// output (|conv1| <= 1169, |conv2| <= 2032) they are ~2e-6. These bounds leave 2-5x room.
 constexpr float kConv1Tol = 2e-3f;
 constexpr float kConv2Tol = 3e-3f;
 constexpr float kScoreTol = 2e-5f;
 // Against the image's largest |output| of the layer the worst errors are 1.8e-6 (conv1) and
-// 2.5e-6 (conv2): inside the 1e-5 * max|layer| conformance tolerance the fp32 path meets against
+// 2.3e-6 (conv2): inside the 1e-5 * max|layer| conformance tolerance the fp32 path meets against
 // GPD (LeNetConformance.SimdActivationsMatchGpd).
 constexpr float kLayerTol = 1e-5f;
 
