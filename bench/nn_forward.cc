@@ -202,7 +202,8 @@ BENCHMARK(BM_ForwardAvx2Int8)
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
 // fp32 kernel could be). For fp32_winograd the FLOPs counted are the direct convolution's, so
-// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak.
+// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak; its conv1
+// includes Pool1 (fused into the AVX2 kernel's output transform).
 void BM_Layer(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0));
   const Precision p = static_cast<Precision>(state.range(1));
@@ -231,24 +232,6 @@ BENCHMARK(BM_Layer)
     ->ArgNames({"layer", "precision"})
     ->Args({1, 0})->Args({2, 0})->Args({3, 0})->Args({1, 1})->Args({2, 1})->Args({3, 2})->Args({1, 3})->Args({2, 3})
     ->Unit(benchmark::kMicrosecond);
-
-// A/B (temporary): fp32_winograd with conv1 through the lanes-over-positions kernel + Pool1.
-void BM_ForwardWinoLegacy(benchmark::State& state) {
-  nn_internal::g_wino_conv1_legacy = true;
-  BM_Forward(state);
-  nn_internal::g_wino_conv1_legacy = false;
-}
-BENCHMARK(BM_ForwardWinoLegacy)
-    ->ArgNames({"batch", "threads", "precision"})
-    ->ArgsProduct({{64}, {1, 2}, {3}})
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
-void BM_LayerWinoLegacy(benchmark::State& state) {
-  nn_internal::g_wino_conv1_legacy = true;
-  BM_Layer(state);
-  nn_internal::g_wino_conv1_legacy = false;
-}
-BENCHMARK(BM_LayerWinoLegacy)->ArgNames({"layer", "precision"})->Args({1, 3})->Unit(benchmark::kMicrosecond);
 
 }  // namespace bench_nn
 }  // namespace tongs

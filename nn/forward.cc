@@ -173,7 +173,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
     if (int8) {
       Conv1Int8(P, img, s, int8_path, /*interleave=*/true);
       Pool1(s.c1.data(), s.p1.data());
-    } else if (!wino || g_wino_conv1_legacy || !WinoConv1Pooled(P, img, s, act != nullptr)) {
+    } else if (!wino || !WinoConv1Pooled(P, img, s, act != nullptr)) {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
       if (wino) {
@@ -229,7 +229,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 }
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
-// layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
+// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2, 3 = ip1
+// over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
   const bool int8 = IsInt8(precision);
   const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
@@ -237,12 +238,8 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int
     if (layer == 1) {
       if (int8) {
         Conv1Int8(P, s.q1.data(), s, int8_path, /*interleave=*/false);
-      } else if (wino && g_wino_conv1_legacy) {
-        WinoConv1(P, s.in1.data(), s);
-        Pool1(s.c1.data(), s.p1.data());
       } else if (wino) {
-        // The AVX2 kernel reads s.in1 as left by the warm-up image (its de-interleaved layout);
-        // both include Pool1.
+        // The AVX2 kernel reads s.in1 as the warm-up image left it (its de-interleaved layout).
 #if HWY_TARGET == HWY_AVX2
         WinoConv1Tiles<false>(P, s);
 #else
@@ -276,7 +273,6 @@ HWY_AFTER_NAMESPACE();
 #if HWY_ONCE
 namespace tongs {
 namespace nn_internal {
-bool g_wino_conv1_legacy = false;
 HWY_EXPORT(ForwardChunk);
 HWY_EXPORT(RunLayer);
 

@@ -145,8 +145,6 @@ void PackWinograd(LeNet::Packed& p);  // nn/winograd.cc
 void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
 bool UsesInt8(Precision p);  // kInt8 or kInt8Full (the paths that run int8 convolutions)
-// A/B hook (temporary): true runs conv1 of fp32_winograd through WinoConv1 + Pool1 on every target.
-extern bool g_wino_conv1_legacy;
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).
