@@ -13,6 +13,8 @@
 //      (4 outputs per row), written to the same row-strided c1/c2 buffers the direct path writes.
 // Layouts: U [p/16][tile][ic][16], M [p/16][tile][oc][16], V (packed once, nn/winograd.cc)
 // [p/16][ic][oc][16], p = 8 * (y index) + (x index) the position in the transformed tile.
+// That is every target's conv2 and the conv1 of every target but AVX2, whose conv1 runs with
+// lanes over tiles and Pool1 fused (WinoConv1Tiles, at the end of this file).
 #if defined(TONGS_NN_WINOGRAD_INL_H_) == defined(HWY_TARGET_TOGGLE)
 #ifdef TONGS_NN_WINOGRAD_INL_H_
 #undef TONGS_NN_WINOGRAD_INL_H_
@@ -43,7 +45,7 @@ constexpr int kRowV = static_cast<int>(8 / kW8);  // vectors per row of 8
 
 // GEMM register blocks (tiles x output channels), per layer: conv1 has 20 output channels,
 // conv2 50. AVX2 conv1 3 x 4 (7 loads per 12 FMAs) measured the same as 2 x 5 within this
-// machine's noise (+-5 %).
+// machine's noise (+-5 %); AVX2 runs conv1 through WinoConv1Tiles now, so its 3 x 4 is unused.
 #if HWY_TARGET <= HWY_AVX3
 constexpr int kWinoT1 = 4, kWinoO1 = 5, kWinoT2 = 4, kWinoO2 = 5;
 #else
