@@ -44,7 +44,7 @@ inline constexpr int kIp1KBlock = 240;
 inline constexpr std::size_t kMaxGrain = 16;  // images per chunk (ip1 weight reuse)
 
 // Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel);
-// the AVX2 conv1 kernel's blocks of 56 tiles are the largest.
+// the AVX2 conv1 kernel's block is one tile row of 16 tile slots.
 inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
     std::max({kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1,
               kWinoBlockTiles1 * S::kInChannels});
