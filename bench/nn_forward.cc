@@ -202,7 +202,8 @@ BENCHMARK(BM_ForwardAvx2Int8)
 // One layer of one image on one thread: GFLOP/s (useful multiply-adds x 2) and its fraction of
 // the 1-thread FMA peak (for int8 the fraction is of the fp32 peak too: > 1 means faster than any
 // fp32 kernel could be). For fp32_winograd the FLOPs counted are the direct convolution's, so
-// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak.
+// GFLOP/s is an "effective" rate, comparable with fp32's, and may exceed the peak; its conv1
+// includes Pool1 (fused into the AVX2 kernel's output transform).
 void BM_Layer(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0));
   const Precision p = static_cast<Precision>(state.range(1));

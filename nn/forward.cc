@@ -172,7 +172,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
     const uint8_t* img = images + (b + j) * stride;
     if (int8) {
       Conv1Int8(P, img, s, int8_path, /*interleave=*/true);
-    } else {
+      Pool1(s.c1.data(), s.p1.data());
+    } else if (!wino || !WinoConv1Pooled(P, img, s, act != nullptr)) {
       float* HWY_RESTRICT x = s.in1.data();
       for (std::size_t i = 0; i < S::kInChannels * kIn1Plane; ++i) x[i] = static_cast<float>(img[i]);
       if (wino) {
@@ -180,8 +181,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       } else {
         ConvLayer<kVec1>(x, P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
+      Pool1(s.c1.data(), s.p1.data());
     }
-    Pool1(s.c1.data(), s.p1.data());
     if (int8) {
       Conv2Int8(P, s, int8_path);
     } else if (wino) {
@@ -228,7 +229,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 }
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
-// layer 1 = conv1, 2 = conv2, 3 = ip1 over kMaxGrain images.
+// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2, 3 = ip1
+// over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
   const bool int8 = IsInt8(precision);
   const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
@@ -237,7 +239,13 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int
       if (int8) {
         Conv1Int8(P, s.q1.data(), s, int8_path, /*interleave=*/false);
       } else if (wino) {
+        // The AVX2 kernel reads s.in1 as the warm-up image left it (its de-interleaved layout).
+#if HWY_TARGET == HWY_AVX2
+        WinoConv1Tiles<false>(P, s);
+#else
         WinoConv1(P, s.in1.data(), s);
+        Pool1(s.c1.data(), s.p1.data());
+#endif
       } else {
         ConvLayer<kVec1>(s.in1.data(), P.off1, kK1, P.w1.data(), P.w.conv1_b.data(), S::kC1, kC1Pos, s.c1.data(), kC1Pos);
       }
@@ -278,7 +286,7 @@ void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision
 }
 
 void Slot::Allocate() {
-  in1.assign(S::kInChannels * kIn1Plane + kPad, 0.0f);
+  in1.assign(kIn1Floats + kPad, 0.0f);
   c1.assign(S::kC1 * kC1Pos + kPad, 0.0f);
   p1.assign(S::kC1 * kIn2Plane + kPad, 0.0f);
   c2.assign(S::kC2 * kC2Pos + kPad, 0.0f);
@@ -290,7 +298,7 @@ void Slot::Allocate() {
   qfp.assign(kMaxGrain * S::kFlat / 2, 0);
   wu.assign(kWinoU, 0.0f);
   wm.assign(kWinoM, 0.0f);
-  wt.assign(8 * 64, 0.0f);
+  wt.assign(8 * 64 + kPad, 0.0f);
 }
 
 namespace {

@@ -46,11 +46,15 @@ inline constexpr int kIp1KBlock = 240;
 // GFLOP/s with 16, 58-60 with 32; forward +5 %). 32 chunks of features are 0.9 MB per slot.
 inline constexpr std::size_t kMaxGrain = 32;
 
-// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel).
+// Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel);
+// the AVX2 conv1 kernel's block is one tile row of 16 tile slots.
 inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
-    std::max(kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1);
+    std::max({kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1,
+              kWinoBlockTiles1 * S::kInChannels});
 inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
-    std::max(kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2);
+    std::max({kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2, kWinoBlockTiles1 * S::kC1});
+// conv1's float input: 15 planes of 60 x 60, or (AVX2 Winograd) 15 x 60 de-interleaved rows.
+inline constexpr std::size_t kIn1Floats = std::max(S::kInChannels * kIn1Plane, S::kInChannels * kWinoX1Plane);
 
 // int8: channels interleaved in groups of 4 (the 4 bytes one VNNI lane sums).
 inline constexpr int kG1 = 4;                        // ceil(15 / 4), channel 15 is zero
@@ -85,6 +89,7 @@ struct LeNet::Packed {
   // Winograd F(4x4, 5x5) (nn/winograd.h): G g G^T of every (oc, ic), position 8a + b.
   AlignedVec<float> wino1;        // [64/16][15][20][16]: [p / 16][ic][oc][p % 16]
   AlignedVec<float> wino2;        // [64/16][20][50][16]
+  AlignedVec<float> wino1t;       // [64][15][20]: the AVX2 conv1 kernel's (lanes over tiles) layout
 };
 }  // namespace tongs
 
@@ -92,7 +97,7 @@ namespace tongs::nn_internal {
 
 // Per-thread scratch of one chunk (at most kMaxGrain images).
 struct Slot {
-  AlignedVec<float> in1;    // 15 x 3600 + pad
+  AlignedVec<float> in1;    // conv1's float input (kIn1Floats) + pad
   AlignedVec<float> c1;     // 20 x 3360 + pad
   AlignedVec<float> p1;     // 20 x 784 + pad
   AlignedVec<float> c2;     // 50 x 672 + pad
@@ -102,8 +107,8 @@ struct Slot {
   AlignedVec<uint8_t> q2;   // 5 x kQ2Plane x 4
   AlignedVec<uint8_t> qf;   // kMaxGrain x 7200: quantized ip1 inputs (u8, per-image zero point)
   AlignedVec<int32_t> qfp;  // kMaxGrain x 3600: the same as int16 pairs (f0, f2), (f1, f3) (AVX2)
-  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles [tile][ic][64]
-  AlignedVec<float> wm;     // ... GEMM results [tile][oc][64]
+  AlignedVec<float> wu;     // Winograd: transformed inputs of one block of tiles (kWinoU)
+  AlignedVec<float> wm;     // ... GEMM results (kWinoM)
   AlignedVec<float> wt;     // ... y-transformed rows of one channel, 8 x 64
   void Allocate();
 };
