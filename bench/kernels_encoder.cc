@@ -13,6 +13,7 @@
 #include "geometry/spatial_index.h"
 #include "kernels/candidates.h"
 #include "kernels/image_encoder.h"
+#include "kernels/image_encoder_workspace.h"
 #include "tests/kernels/candidate_fixtures.h"
 #include "tests/kernels/encoder_npy.h"
 #include "tests/kernels/encoder_synthetic.h"
@@ -26,8 +27,16 @@ const test::EncoderConformance& Gpd() {
   return d;
 }
 
+// level: the highest kernel level the fast path may take (encoder_detail::CapKernelLevel: 0 the
+// AVX2+FMA baseline, 1 the AVX2 kernels, 2 AVX-512), so that levels compare in one binary.
 void Run(benchmark::State& state, const EncoderInputs& in, std::span<const HandPose> poses, ShadowMode mode,
-         int threads) {
+         int threads, int level = 2) {
+  encoder_detail::CapKernelLevel(2);
+  if (level > encoder_detail::KernelLevel()) {
+    state.SkipWithError("kernel level not available on this CPU");
+    return;
+  }
+  encoder_detail::CapKernelLevel(level);
   ImageEncoderConfig cfg;
   cfg.shadow.mode = mode;
   Executor exec(Backend::kTbb, threads);
@@ -42,19 +51,20 @@ void Run(benchmark::State& state, const EncoderInputs& in, std::span<const HandP
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations() * poses.size()));
   state.counters["images/s"] =
       benchmark::Counter(static_cast<double>(poses.size()), benchmark::Counter::kIsIterationInvariantRate);
+  encoder_detail::CapKernelLevel(2);
 }
 
-// args: shadow mode (0 generate, 1 GPD's points, 2 none), threads
+// args: shadow mode (0 generate, 1 GPD's points, 2 none), threads, kernel level cap (see Run)
 void BM_EncodeGpdHands(benchmark::State& state) {
   const auto& d = Gpd();
   const ShadowMode mode = state.range(0) == 0 ? ShadowMode::kGenerate
                           : state.range(0) == 1 ? ShadowMode::kGiven
                                                 : ShadowMode::kNone;
-  Run(state, d.inputs(), d.poses, mode, static_cast<int>(state.range(1)));
+  Run(state, d.inputs(), d.poses, mode, static_cast<int>(state.range(1)), static_cast<int>(state.range(2)));
 }
 BENCHMARK(BM_EncodeGpdHands)
-    ->ArgNames({"shadow", "threads"})
-    ->ArgsProduct({{0, 1, 2}, {1, 2}})
+    ->ArgNames({"shadow", "threads", "level"})
+    ->ArgsProduct({{0, 1, 2}, {1, 2}, {0, 1, 2}})
     ->UseRealTime()
     ->Unit(benchmark::kMicrosecond);
 
@@ -128,17 +138,19 @@ const PlannerLikeInputs& PlannerLike(int samples) {
   return *slot;
 }
 
-// args: samples, threads (generated shadow). Process CPU time: with 2 threads it is the total work.
+// args: samples, threads (generated shadow), kernel level cap (see Run). Process CPU time: with 2
+// threads it is the total work.
 void BM_EncodePlannerLike(benchmark::State& state) {
   const auto& d = PlannerLike(static_cast<int>(state.range(0)));
-  Run(state, d.inputs(), d.poses, ShadowMode::kGenerate, static_cast<int>(state.range(1)));
+  Run(state, d.inputs(), d.poses, ShadowMode::kGenerate, static_cast<int>(state.range(1)),
+      static_cast<int>(state.range(2)));
   state.SetLabel("table_mug improved, " + std::to_string(d.poses.size()) + " hands, " +
                  std::to_string(d.nn_indices.size() / std::max<std::size_t>(d.nn_offsets.size() - 1, 1)) +
                  " nb/sample");
 }
 BENCHMARK(BM_EncodePlannerLike)
-    ->ArgNames({"samples", "threads"})
-    ->ArgsProduct({{30}, {1, 2}})
+    ->ArgNames({"samples", "threads", "level"})
+    ->ArgsProduct({{30}, {1, 2}, {0, 1, 2}})
     ->UseRealTime()
     ->MeasureProcessCPUTime()
     ->Unit(benchmark::kMicrosecond);

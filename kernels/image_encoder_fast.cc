@@ -49,7 +49,12 @@
 namespace tongs::encoder_detail {
 namespace {
 
-bool g_force_no_avx512 = false;
+// Kernel level of the hot kernels (shadow bitmap, jitter, shadow filter): 2 = AVX-512 where the
+// CPU has it, 1 = the AVX2 kernels (the counter-based hash in four 64-bit lanes, lane compaction
+// by permutation tables), 0 = the AVX2+FMA code the file had before them (one hash per word in a
+// general register, per-lane appends). All give the same bytes; the test hook caps the level,
+// so tests and benchmarks reach every level the CPU has in one binary.
+int g_level_cap = 2;
 bool CpuHasAvx512() {
 #if defined(TONGS_ENC_X86)
   static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
@@ -59,11 +64,71 @@ bool CpuHasAvx512() {
   return false;
 #endif
 }
+inline int KernelLevelNow() { return std::min(g_level_cap, CpuHasAvx512() ? 2 : 1); }
 // The AVX-512 kernels run when the CPU has them and the test hook does not forbid them.
-inline bool UseAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
+inline bool UseAvx512() { return KernelLevelNow() >= 2; }
+inline bool UseAvx2Kernels() { return KernelLevelNow() >= 1; }
 
 inline double Fma(double a, double b, double c) { return __builtin_fma(a, b, c); }
 inline float Fmaf(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
+
+#if defined(TONGS_ENC_X86)
+// a * b mod 2^64 in four 64-bit lanes for a constant b: AVX2 has no 64-bit multiply-low
+// (vpmullq is AVX-512DQ), so with b = bh * 2^32 + bl it is lo(a) * bl + ((hi(a) * bl + lo(a) * bh)
+// << 32) from three vpmuludq (32 x 32 -> 64 bits); the hi * bh term vanishes mod 2^64.
+struct MulConst64 {
+  __m256i lo, hi;  // bl, bh in the low 32 bits of every lane
+  explicit MulConst64(uint64_t b)
+      : lo(_mm256_set1_epi64x(static_cast<long long>(b & 0xFFFFFFFFull))),
+        hi(_mm256_set1_epi64x(static_cast<long long>(b >> 32))) {}
+};
+inline __m256i MulLo64(__m256i a, const MulConst64& b) {
+  const __m256i cross = _mm256_add_epi64(_mm256_mul_epu32(_mm256_srli_epi64(a, 32), b.lo), _mm256_mul_epu32(a, b.hi));
+  return _mm256_add_epi64(_mm256_mul_epu32(a, b.lo), _mm256_slli_epi64(cross, 32));
+}
+// Mix64 (geometry/random.h, the SplitMix64 finaliser) in four 64-bit lanes: the same bits.
+struct Mix64x4 {
+  __m256i gold;
+  MulConst64 m1, m2;
+  // Written out: GCC 12 does not give an implicit constructor the file's target pragma.
+  Mix64x4()
+      : gold(_mm256_set1_epi64x(static_cast<long long>(0x9E3779B97F4A7C15ull))),
+        m1(0xBF58476D1CE4E5B9ull),
+        m2(0x94D049BB133111EBull) {}
+  __m256i operator()(__m256i z) const {
+    z = _mm256_add_epi64(z, gold);
+    z = MulLo64(_mm256_xor_si256(z, _mm256_srli_epi64(z, 30)), m1);
+    z = MulLo64(_mm256_xor_si256(z, _mm256_srli_epi64(z, 27)), m2);
+    return _mm256_xor_si256(z, _mm256_srli_epi64(z, 31));
+  }
+};
+// Lane compaction for groups of four (AVX2 has no vcompress): for each 4-bit mask, the dword
+// indices that move the set lanes to the front in order, for 32-bit lanes (vpermilps) and for
+// 64-bit lanes (vpermd, two dwords per double). Lanes past the count are don't-care.
+struct CompressTables {
+  alignas(32) int32_t d64[16][8];
+  alignas(16) int32_t d32[16][4];
+  constexpr CompressTables() : d64{}, d32{} {
+    for (int m = 0; m < 16; ++m) {
+      int k = 0;
+      for (int l = 0; l < 4; ++l)
+        if (m >> l & 1) {
+          d32[m][k] = l;
+          d64[m][2 * k] = 2 * l;
+          d64[m][2 * k + 1] = 2 * l + 1;
+          ++k;
+        }
+    }
+  }
+};
+constexpr CompressTables kCompress{};
+inline __m128i Compress32(__m128i x, __m128i sel) {
+  return _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(x), sel));
+}
+inline __m256d Compress64(__m256d x, __m256i sel) {
+  return _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(x), sel));
+}
+#endif
 
 struct Box {
   double bottom, top, ylo, yhi, zlo, zhi;  // strict bounds, GPD's expressions
@@ -721,6 +786,118 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
   }
   FlushShadowList(s, n_list);
 }
+
+// ShadowFromRegion512 in AVX2 (four doubles per vector): the block test, transform, strict box
+// test, divisions and cells of ShadowFromRegion, then the pixels in lanes and the in-box lanes
+// appended to the lists by permutation (kCompress) and whole-vector stores instead of one
+// scalar append per point; the lists have kVoxelBlock slots of slack for the tail.
+void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m256d s0 = _mm256_set1_pd(h.pose->sample[0]), s1 = _mm256_set1_pd(h.pose->sample[1]),
+                s2 = _mm256_set1_pd(h.pose->sample[2]);
+  __m256d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm256_set1_pd(h.R[r][c]);
+      A[r][c] = _mm256_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d margin = _mm256_set1_pd(1e-9);
+  const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
+                          _mm256_set1_pd(h.box.zlo - 1e-9)};
+  const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
+                          _mm256_set1_pd(h.box.zhi + 1e-9)};
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
+  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+    // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
+    const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
+    const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
+    const __m256d c2 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[2].data() + b4), s2);
+    const __m256d e0 = _mm256_loadu_pd(s.block_e[0].data() + b4);
+    const __m256d e1 = _mm256_loadu_pd(s.block_e[1].data() + b4);
+    const __m256d e2 = _mm256_loadu_pd(s.block_e[2].data() + b4);
+    __m256d hit = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int i = 0; i < 3; ++i) {
+      const __m256d hc = _mm256_fmadd_pd(R[2][i], c2, _mm256_fmadd_pd(R[1][i], c1, _mm256_mul_pd(R[0][i], c0)));
+      const __m256d he = _mm256_add_pd(
+          _mm256_fmadd_pd(A[2][i], e2, _mm256_fmadd_pd(A[1][i], e1, _mm256_mul_pd(A[0][i], e0))), margin);
+      hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
+                                             _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
+    }
+    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
+      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 4) {
+        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+        __m256d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+        const int m = _mm256_movemask_pd(in);
+        if (!m) continue;
+        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
+                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+        __m128i c[3];
+        int near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m256d t = _mm256_mul_pd(u[q], k60);
+          const __m256d f = _mm256_floor_pd(t);
+          const __m256d fr = _mm256_sub_pd(t, f);
+          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
+              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
+          c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+        }
+        if (near_edge) {  // rare: the exact division decides (Cell)
+          alignas(32) double ua[4];
+          alignas(16) int32_t ca[4];
+          for (int q = 0; q < 3; ++q) {
+            _mm256_store_pd(ua, u[q]);
+            _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+            for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+            c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+          }
+        }
+        const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
+        const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
+        const __m128i p0 = _mm_add_epi32(r0, c[1]);
+        const __m128i p1 = _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1);
+        const __m128i p2 = _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2);
+        const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
+        const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[0] + n_list), Compress32(p0, sel32));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[1] + n_list), Compress32(p1, sel32));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[2] + n_list), Compress32(p2, sel32));
+        _mm256_storeu_pd(lz[0] + n_list, Compress64(u[2], sel64));
+        _mm256_storeu_pd(lz[1] + n_list, Compress64(u[0], sel64));
+        _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
+        n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+          FlushShadowList(s, n_list);
+          n_list = 0;
+        }
+      }
+    }
+  }
+  FlushShadowList(s, n_list);
+}
 #endif
 
 
@@ -848,6 +1025,8 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
 #if defined(TONGS_ENC_X86)
     if (UseAvx512()) {
       ShadowFromRegion512(s, h);
+    } else if (UseAvx2Kernels()) {
+      ShadowFromRegion256(s, h);
     } else {
       ShadowFromRegion(s, h);
     }
@@ -1146,11 +1325,89 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 }
 #endif
 
-// Dispatch: the AVX-512 bitmap kernel where the CPU has it, the AVX2 one otherwise.
+#if defined(TONGS_ENC_X86)
+// BuildShadowBitmap512 in AVX2: the 64-bit words of one neighbour four at a time (Mix64x4: the
+// multiplies from vpmuludq pieces; the draw counters' products with the stream constant by
+// adding l * C, since (i + l) * C = i * C + l * C mod 2^64), their four 15-bit draws as four
+// vectors of four, converted exactly (q < 2^15: or-ing into the mantissa of 2^52, minus 2^52),
+// each through VoxelOf's IEEE operations and the unsigned range test; the bitmap word index and
+// bit of every lane in lanes, the bit sets of the draws inside the region scalar.
+void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
+                          const Vec3& vec, const IBox& region, uint32_t sample) {
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int nzv = region.hi[2] - region.lo[2] + 1;
+  const int words = (nzv + 63) / 64;
+  const double inv_voxel = 1.0 / sc.voxel_m;
+  const DrawStream draws(sc.seed, sample);
+  const int wpp = WordsPerPoint(sc.steps);
+  const double v[3] = {vec.x(), vec.y(), vec.z()};
+  constexpr uint64_t kC = 0xD1B54A32D192ED03ull;  // DrawStream::Bits' counter constant
+  const Mix64x4 mix;
+  const __m256i base = _mm256_set1_epi64x(static_cast<long long>(draws.base));
+  const __m256i lane_c = _mm256_setr_epi64x(0, static_cast<long long>(kC), static_cast<long long>(2 * kC),
+                                            static_cast<long long>(3 * kC));
+  const __m256i k15 = _mm256_set1_epi64x(0x7FFF), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
+  const __m256d two52 = _mm256_set1_pd(0x1.0p52);
+  const __m256d scale = _mm256_set1_pd(kRandScale), inv = _mm256_set1_pd(inv_voxel);
+  const __m256d vv[3] = {_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]), _mm256_set1_pd(v[2])};
+  const int dims[3] = {nx, ny, nzv};
+  __m128i lo[3], lim[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = _mm_set1_epi32(region.lo[a]);
+    lim[a] = _mm_set1_epi32(dims[a] - 1);
+  }
+  const __m128i kny = _mm_set1_epi32(ny), kwords = _mm_set1_epi32(words), k63 = _mm_set1_epi32(63);
+  const __m128i lane_idx = _mm_setr_epi32(0, 1, 2, 3);
+  uint64_t* bitmap = s.bitmap.data();
+  for (std::size_t k = 0; k < n_nn; ++k) {
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
+    bool hit = true;
+    for (int w = 0; w < 3 && hit; ++w) {
+      const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
+      hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
+    }
+    if (!hit) continue;
+    const __m256d pa[3] = {_mm256_set1_pd(p[0]), _mm256_set1_pd(p[1]), _mm256_set1_pd(p[2])};
+    for (int w0 = 0; w0 < wpp; w0 += 4) {
+      const uint64_t first = k * static_cast<uint64_t>(wpp) + static_cast<uint64_t>(w0);
+      const __m256i z = mix(_mm256_xor_si256(
+          base, _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(first * kC)), lane_c)));
+      for (int j = 0; j < 4; ++j) {
+        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
+        const int n_valid = std::min(4, (sc.steps - j + 3) / 4 - w0);
+        if (n_valid <= 0) continue;
+        __m128i ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_valid), lane_idx);
+        const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
+        const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
+        __m128i rel[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m256d t = _mm256_add_pd(pa[a], _mm256_mul_pd(r, vv[a]));
+          rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
+          ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
+        }
+        int mask = _mm_movemask_ps(_mm_castsi128_ps(ok));
+        if (!mask) continue;
+        alignas(16) int32_t wi[4], bi[4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(wi),
+                        _mm_add_epi32(_mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords),
+                                      _mm_srli_epi32(rel[2], 6)));
+        _mm_store_si128(reinterpret_cast<__m128i*>(bi), _mm_and_si128(rel[2], k63));
+        for (; mask; mask &= mask - 1) {
+          const int l = __builtin_ctz(static_cast<unsigned>(mask));
+          bitmap[wi[l]] |= uint64_t{1} << bi[l];
+        }
+      }
+    }
+  }
+}
+#endif
+
+// Dispatch: the AVX-512 bitmap kernel where the CPU has it, then the AVX2 one, then the baseline.
 void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
                           const Vec3& vec, const IBox& region, uint32_t sample) {
 #if defined(TONGS_ENC_X86)
   if (UseAvx512()) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
+  if (UseAvx2Kernels()) return BuildShadowBitmap256(sc, s, n_nn, vec, region, sample);
 #endif
   BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
 }
@@ -1213,6 +1470,66 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) std::size
   }
   return i;
 }
+
+// JitterVoxels512 in AVX2, four voxels per vector: VoxelKey from the parked integers (exact
+// doubles, truncated to int32 and sign-extended as the scalar casts do), Mix64x4 with the key's
+// product by the stream constant from MulLo64, bits >> 11 (< 2^53) converted exactly from its two
+// 32-bit halves (2^84 + hi * 2^32 and 2^52 + lo through the mantissa, minus the offsets, summed:
+// exact, so the value vcvtuqq2pd gives), the layer tables gathered, the rejected lanes scalar.
+std::size_t JitterVoxels256(const ShadowConfig& sc, const DrawStream& jitter, double* X, double* Y, double* Z,
+                            std::size_t n) {
+  const ZigTables& zig = ZigTablesInstance();
+  const Mix64x4 mix;
+  const MulConst64 kdraw(0xD1B54A32D192ED03ull);
+  const __m256i base = _mm256_set1_epi64x(static_cast<long long>(jitter.base));
+  const __m256i m20 = _mm256_set1_epi64x((1 << 20) - 1), k127 = _mm256_set1_epi64x(127);
+  const __m256i m32 = _mm256_set1_epi64x(0xFFFFFFFFll);
+  const __m256i exp84 = _mm256_set1_epi64x(0x4530000000000000ll), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
+  const __m256d two84 = _mm256_set1_pd(0x1.0p84), two52 = _mm256_set1_pd(0x1.0p52);
+  const __m256d two = _mm256_set1_pd(2.0), one = _mm256_set1_pd(1.0), p53 = _mm256_set1_pd(0x1.0p-53);
+  const __m256d clamp = _mm256_set1_pd(sc.jitter_clamp), nclamp = _mm256_set1_pd(-sc.jitter_clamp);
+  const __m256d sigma = _mm256_set1_pd(sc.jitter_sigma_m), voxel = _mm256_set1_pd(sc.voxel_m);
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  std::size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    const __m256d fx = _mm256_loadu_pd(X + i), fy = _mm256_loadu_pd(Y + i), fz = _mm256_loadu_pd(Z + i);
+    const __m256i ix = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fx));
+    const __m256i iy = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fy));
+    const __m256i iz = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fz));
+    const __m256i key = _mm256_or_si256(_mm256_or_si256(_mm256_slli_epi64(_mm256_and_si256(ix, m20), 40),
+                                                        _mm256_slli_epi64(_mm256_and_si256(iy, m20), 20)),
+                                        _mm256_and_si256(iz, m20));
+    // Bits(key * 8) = Mix64(base ^ (key * 8 * C)).
+    const __m256i z = mix(_mm256_xor_si256(base, MulLo64(_mm256_slli_epi64(key, 3), kdraw)));
+    const __m256i layer = _mm256_and_si256(z, k127);
+    const __m256i b = _mm256_srli_epi64(z, 11);
+    const __m256d bhi = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(_mm256_srli_epi64(b, 32), exp84)), two84);
+    const __m256d blo = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(_mm256_and_si256(b, m32), exp52)), two52);
+    const __m256d u = _mm256_sub_pd(_mm256_mul_pd(two, _mm256_mul_pd(_mm256_add_pd(bhi, blo), p53)), one);
+    const __m256d xl = _mm256_i64gather_pd(zig.x, layer, 8);
+    const __m256d rl = _mm256_i64gather_pd(zig.ratio, layer, 8);
+    const int accept = _mm256_movemask_pd(_mm256_cmp_pd(_mm256_andnot_pd(sign, u), rl, _CMP_LT_OQ));
+    __m256d g = _mm256_mul_pd(u, xl);
+    g = _mm256_blendv_pd(g, nclamp, _mm256_cmp_pd(g, nclamp, _CMP_LT_OQ));
+    g = _mm256_blendv_pd(g, clamp, _mm256_cmp_pd(g, clamp, _CMP_GT_OQ));
+    if (accept != 0xF) {  // rare: the rejected lanes go through the full ziggurat
+      alignas(32) double ga[4];
+      alignas(32) int64_t ka[4];
+      _mm256_store_pd(ga, g);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(ka), key);
+      for (unsigned m = ~static_cast<unsigned>(accept) & 0xFu; m; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        ga[l] = ZigguratNormal(jitter, static_cast<uint64_t>(ka[l]), sc.jitter_clamp);
+      }
+      g = _mm256_load_pd(ga);
+    }
+    const __m256d off = _mm256_mul_pd(g, sigma);
+    _mm256_storeu_pd(X + i, _mm256_add_pd(_mm256_mul_pd(fx, voxel), off));
+    _mm256_storeu_pd(Y + i, _mm256_add_pd(_mm256_mul_pd(fy, voxel), off));
+    _mm256_storeu_pd(Z + i, _mm256_add_pd(_mm256_mul_pd(fz, voxel), off));
+  }
+  return i;
+}
 #endif
 
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
@@ -1250,7 +1567,11 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   // Pass 2: jitter, corner + offset (the reference's arithmetic).
   std::size_t q = 0;
 #if defined(TONGS_ENC_X86)
-  if (UseAvx512()) q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+  if (UseAvx512()) {
+    q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+  } else if (UseAvx2Kernels()) {
+    q = JitterVoxels256(sc, jitter, X, Y, Z, k);
+  }
 #endif
   for (; q < k; ++q) {
     const int ix = static_cast<int>(X[q]), iy = static_cast<int>(Y[q]), iz = static_cast<int>(Z[q]);
@@ -1334,8 +1655,16 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
 }  // namespace
 
 void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
-void ForceNoAvx512(bool on) { g_force_no_avx512 = on; }
+void ForceNoAvx512(bool on) { g_level_cap = on ? 1 : 2; }
 bool UsesAvx512() { return UseAvx512(); }
+void CapKernelLevel(int level) { g_level_cap = std::clamp(level, 0, 2); }
+int KernelLevel() {
+#if defined(TONGS_ENC_X86)
+  return KernelLevelNow();
+#else
+  return 0;
+#endif
+}
 
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;

@@ -92,6 +92,12 @@ void ForceFloatFinalise(bool on);
 void ForceNoAvx512(bool on);
 /// True when the fast path runs its AVX-512 kernels on this CPU (and they are not disabled).
 bool UsesAvx512();
+/// Test and benchmark hook: the highest level of the hot kernels the fast path may take (2 AVX-512,
+/// 1 the AVX2 kernels, 0 the AVX2+FMA code before them); the CPU still bounds it. ForceNoAvx512
+/// sets the cap to 1 (on) or 2 (off). Every level gives the same bytes.
+void CapKernelLevel(int level);
+/// The level the fast path runs at now: min(cap, 2 with AVX-512, else 1); 0 off x86-64 GCC.
+int KernelLevel();
 /// Voxels per axis a single hand's shadow region can span (sizes the bitmap).
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s);
 }  // namespace encoder_detail

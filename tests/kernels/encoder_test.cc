@@ -89,28 +89,58 @@ TEST(Encoder, ByteDilationPathEqualsFloatPath) {
   EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
 }
 
-// Every SIMD target the fast path dispatches to gives the same bytes (DESIGN.md: determinism):
-// the AVX2 kernels, forced, against the default ones (AVX-512 where the CPU has it; those are
-// held to the reference by the tests above), in the generated-shadow mode on GPD's hands and on
-// the synthetic scene with several hands per sample.
-TEST(Encoder, Avx2KernelsEqualAvx512Kernels) {
+// Every kernel level the CPU has (0: the AVX2+FMA baseline, 1: the AVX2 kernels, 2: AVX-512)
+// equals the reference byte for byte, serial and on 2 TBB threads, in the generated-shadow mode:
+// on GPD's hands, on the synthetic scene (several hands per sample) and with hands spread beyond
+// one shared region (per-hand regions).
+TEST(Encoder, EveryKernelLevelEqualsReference) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  const auto w = test::MakeSyntheticEncoderScene(3, 6, 5, false, /*spread_m=*/0.25);
+  const auto& s = Scene();
+  ImageEncoderConfig cfg;
+  std::span<const HandPose> gpd(d.poses.data(), 24);
+  const ImageBatch ref_d = RunRef(d.inputs(), gpd, cfg);
+  const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
+  const ImageBatch ref_w = RunRef(w.inputs(), w.poses, cfg);
+  encoder_detail::CapKernelLevel(2);
+  const int top = encoder_detail::KernelLevel();
+  for (int level = 0; level <= top; ++level) {
+    encoder_detail::CapKernelLevel(level);
+    ASSERT_EQ(encoder_detail::KernelLevel(), level);
+    for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
+      EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
+          << "level " << level << " threads " << threads;
+      EXPECT_EQ(DifferingBytes(ref_s, RunFast(s.inputs(), s.poses, cfg, backend, threads), s.poses.size()), 0u)
+          << "level " << level << " threads " << threads;
+      EXPECT_EQ(DifferingBytes(ref_w, RunFast(w.inputs(), w.poses, cfg, backend, threads), w.poses.size()), 0u)
+          << "level " << level << " threads " << threads;
+    }
+  }
+  encoder_detail::CapKernelLevel(2);
+  RecordProperty("kernel_levels_checked", top + 1);  // 2 on a CPU without AVX-512
+}
+
+// The levels agree on larger batches than the reference can afford in a unit test: all 64 GPD
+// hands and 8 samples x 12 hands, every level against the CPU's default (DESIGN.md: determinism);
+// ForceNoAvx512 caps at the AVX2 kernels.
+TEST(Encoder, KernelLevelsAgreeOnLargerBatches) {
   const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
   const auto s = test::MakeSyntheticEncoderScene(8, 12, 23);
-  const auto w = test::MakeSyntheticEncoderScene(3, 6, 5, false, /*spread_m=*/0.25);  // per-hand regions
   ImageEncoderConfig cfg;
+  encoder_detail::CapKernelLevel(2);
+  const int top = encoder_detail::KernelLevel();
   const ImageBatch a = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
   const ImageBatch c = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
-  const ImageBatch f = RunFast(w.inputs(), w.poses, cfg, Backend::kSerial, 1);
+  for (int level = 0; level < top; ++level) {
+    encoder_detail::CapKernelLevel(level);
+    EXPECT_EQ(DifferingBytes(a, RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1), d.hands), 0u) << level;
+    EXPECT_EQ(DifferingBytes(c, RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2), s.poses.size()), 0u) << level;
+  }
   encoder_detail::ForceNoAvx512(true);
   EXPECT_FALSE(encoder_detail::UsesAvx512());
-  const ImageBatch b = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
-  const ImageBatch e = RunFast(s.inputs(), s.poses, cfg, Backend::kTbb, 2);
-  const ImageBatch g = RunFast(w.inputs(), w.poses, cfg, Backend::kSerial, 1);
+  EXPECT_EQ(encoder_detail::KernelLevel(), 1);
   encoder_detail::ForceNoAvx512(false);
-  EXPECT_EQ(DifferingBytes(a, b, d.hands), 0u);
-  EXPECT_EQ(DifferingBytes(c, e, s.poses.size()), 0u);
-  EXPECT_EQ(DifferingBytes(f, g, w.poses.size()), 0u);
-  if (!encoder_detail::UsesAvx512()) GTEST_SKIP() << "CPU without AVX-512: only the AVX2 kernels ran";
+  EXPECT_EQ(encoder_detail::KernelLevel(), top);
 }
 
 // Hands of one sample spread so far apart that their union region exceeds the bitmap: the
