@@ -534,6 +534,30 @@ void FlushShadowList(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
   }
 }
 
+// FlushShadowList with the three views interleaved point by point: the views' cells are disjoint
+// (the pixels carry the view's plane offset), so each view still sees its points in order, and
+// consecutive points that share a cell (common: neighbouring voxels) chain ~18 cycles of
+// load-convert-fma-store per update; three independent chains overlap.
+void FlushShadowList3(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
+  float* scnt = s.scount.data();
+  float* savg = s.savg.data();
+  const double* inv_count = s.inv_count.data();
+  const int n_inv = static_cast<int>(s.inv_count.size());
+  const int32_t* pix[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  const double* z[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  for (std::size_t k = 0; k < n; ++k) {
+    for (int v = 0; v < 3; ++v) {
+      const int p = pix[v][k];
+      const float cnt = static_cast<float>(static_cast<double>(scnt[p]) + 1.0);
+      scnt[p] = cnt;
+      const int ic = static_cast<int>(cnt);
+      const double inv = ic < n_inv ? inv_count[ic] : 1.0 / static_cast<double>(cnt);
+      const double a = savg[p];
+      savg[p] = static_cast<float>(Fma(z[v][k] - a, inv, a));
+    }
+  }
+}
+
 // The hand's shadow from the region's jittered points (JitterRegion), in their order.
 //  - Blocks of kVoxelBlock points are culled four at a time: a block is skipped when its AABB,
 //    taken to the hand frame (centre R^T (c - s), half extents |R|^T e), misses the box by more
@@ -890,13 +914,13 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
         _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
         n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
         if (n_list >= EncoderWorkspace::Impl::kShadowList) {
-          FlushShadowList(s, n_list);
+          FlushShadowList3(s, n_list);
           n_list = 0;
         }
       }
     }
   }
-  FlushShadowList(s, n_list);
+  FlushShadowList3(s, n_list);
 }
 #endif
 
@@ -1358,6 +1382,7 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   }
   const __m128i kny = _mm_set1_epi32(ny), kwords = _mm_set1_epi32(words), k63 = _mm_set1_epi32(63);
   const __m128i lane_idx = _mm_setr_epi32(0, 1, 2, 3);
+  const __m256i one64 = _mm256_set1_epi64x(1);
   uint64_t* bitmap = s.bitmap.data();
   for (std::size_t k = 0; k < n_nn; ++k) {
     const double p[3] = {s.px[k], s.py[k], s.pz[k]};
@@ -1385,17 +1410,22 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
           rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
           ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
         }
-        int mask = _mm_movemask_ps(_mm_castsi128_ps(ok));
-        if (!mask) continue;
-        alignas(16) int32_t wi[4], bi[4];
-        _mm_store_si128(reinterpret_cast<__m128i*>(wi),
-                        _mm_add_epi32(_mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords),
-                                      _mm_srli_epi32(rel[2], 6)));
-        _mm_store_si128(reinterpret_cast<__m128i*>(bi), _mm_and_si128(rel[2], k63));
-        for (; mask; mask &= mask - 1) {
-          const int l = __builtin_ctz(static_cast<unsigned>(mask));
-          bitmap[wi[l]] |= uint64_t{1} << bi[l];
-        }
+        if (_mm_testz_si128(ok, ok)) continue;
+        // Most vectors that reach here have several lanes in the region, and a loop over the set
+        // lanes mispredicts its exit: all four lanes OR into the bitmap, the others OR 0 into
+        // word 0 (36% of this kernel's samples were that loop, 1.2x for the kernel).
+        alignas(16) int32_t wi[4];
+        alignas(32) uint64_t bv[4];
+        const __m128i word = _mm_add_epi32(
+            _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords), _mm_srli_epi32(rel[2], 6));
+        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_and_si128(word, ok));
+        _mm256_store_si256(reinterpret_cast<__m256i*>(bv),
+                           _mm256_and_si256(_mm256_sllv_epi64(one64, _mm256_cvtepi32_epi64(_mm_and_si128(rel[2], k63))),
+                                            _mm256_cvtepi32_epi64(ok)));
+        bitmap[wi[0]] |= bv[0];
+        bitmap[wi[1]] |= bv[1];
+        bitmap[wi[2]] |= bv[2];
+        bitmap[wi[3]] |= bv[3];
       }
     }
   }
