@@ -1383,6 +1383,8 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   const __m128i kny = _mm_set1_epi32(ny), kwords = _mm_set1_epi32(words), k63 = _mm_set1_epi32(63);
   const __m128i lane_idx = _mm_setr_epi32(0, 1, 2, 3);
   const __m256i one64 = _mm256_set1_epi64x(1);
+  const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
+  const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
   uint64_t* bitmap = s.bitmap.data();
   for (std::size_t k = 0; k < n_nn; ++k) {
     const double p[3] = {s.px[k], s.py[k], s.pz[k]};
@@ -1410,15 +1412,15 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
           rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
           ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
         }
-        if (_mm_testz_si128(ok, ok)) continue;
-        // Most vectors that reach here have several lanes in the region, and a loop over the set
-        // lanes mispredicts its exit: all four lanes OR into the bitmap, the others OR 0 into
-        // word 0 (36% of this kernel's samples were that loop, 1.2x for the kernel).
+        // Half the lanes that reach here are in the region, each in another word than the lane
+        // before (GPD's hands and PlannerLike alike): a loop over the set lanes mispredicts its
+        // exit, so all four lanes OR into memory, the out-of-region lanes 0 into a spare word of
+        // their own (one spare shared by all of them chained their read-modify-writes).
         alignas(16) int32_t wi[4];
         alignas(32) uint64_t bv[4];
         const __m128i word = _mm_add_epi32(
             _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords), _mm_srli_epi32(rel[2], 6));
-        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_and_si128(word, ok));
+        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_blendv_epi8(spare, word, ok));
         _mm256_store_si256(reinterpret_cast<__m256i*>(bv),
                            _mm256_and_si256(_mm256_sllv_epi64(one64, _mm256_cvtepi32_epi64(_mm_and_si128(rel[2], k63))),
                                             _mm256_cvtepi32_epi64(ok)));
@@ -1802,7 +1804,8 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.inv_count.resize(kInvCount);
     s.inv_count[0] = 0.0;
     for (int k = 1; k < kInvCount; ++k) s.inv_count[k] = 1.0 / static_cast<double>(k);  // exact 1.0 / count
-    s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
+    // + kBitmapSpare: one spare word per lane for the AVX2 kernel's out-of-region draws.
+    s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);

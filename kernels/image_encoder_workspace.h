@@ -15,6 +15,7 @@ namespace tongs {
 struct EncoderWorkspace::Impl {
   static constexpr std::size_t kVoxelBlock = 8;  ///< jittered shadow points per culling block
   static constexpr std::size_t kShadowList = 1024;  ///< in-box shadow points buffered per flush
+  static constexpr std::size_t kBitmapSpare = 4;    ///< words after the bitmap that take the AVX2 kernel's misses
   /// Scratch of one running task; slots are handed out through a lock-free bit mask.
   struct Slot {
     // Neighbourhood of the current sample, gathered once per group (double, SoA).
