@@ -945,13 +945,10 @@ void ShadowOccupancy(const float* scnt, uint64_t* occ) {
 
 bool g_force_float_finalise = false;
 
-void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
-                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
-  HandCtx h{&pose, Box(pose, cfg.geometry), {}};
-  for (int r = 0; r < 3; ++r)
-    for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
-  const double s0 = pose.sample[0], s1 = pose.sample[1], s2 = pose.sample[2];
-
+// Steps 1-2 of EncodeHand: every neighbour to the hand frame, then the box crop in neighbour
+// order (unit coordinates, cells, |R^T n|); returns how many are inside.
+std::size_t CropNeighbours(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n_nn) {
+  const double s0 = h.pose->sample[0], s1 = h.pose->sample[1], s2 = h.pose->sample[2];
   // 1. All neighbours to the hand frame (streaming, vectorised).
   {
     const double* px = s.px.data();
@@ -1035,6 +1032,119 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     s.cell[2][n_in] = static_cast<uint8_t>(Cell(u2));
     ++n_in;
   }
+
+  return n_in;
+}
+
+#if defined(TONGS_ENC_X86)
+// CropNeighbours in one AVX2 pass, four neighbours per step: the transform (same fma chain),
+// strict box test, |R^T n| and unit coordinates of CropNeighbours, the cells in lanes (Cell's
+// rule, the exact division near a cell edge), the in-box lanes appended by permutation
+// (kCompress) instead of one scalar append per lane, and no h0..h2 round trip through memory.
+// The arrays have PadToBlock(max_neighbours) entries and a step writes at most 4 past n_in <= k.
+std::size_t CropNeighbours256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n_nn) {
+  const double sp[3] = {h.pose->sample[0], h.pose->sample[1], h.pose->sample[2]};
+  const __m256d s0 = _mm256_set1_pd(sp[0]), s1 = _mm256_set1_pd(sp[1]), s2 = _mm256_set1_pd(sp[2]);
+  __m256d R[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R[r][c] = _mm256_set1_pd(h.R[r][c]);
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1);
+  const __m128i low_bytes = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+  const double* px = s.px.data();
+  const double* py = s.py.data();
+  const double* pz = s.pz.data();
+  std::size_t n_in = 0, k = 0;
+  for (; k + 4 <= n_nn; k += 4) {
+    const __m256d d0 = _mm256_sub_pd(_mm256_loadu_pd(px + k), s0);
+    const __m256d d1 = _mm256_sub_pd(_mm256_loadu_pd(py + k), s1);
+    const __m256d d2 = _mm256_sub_pd(_mm256_loadu_pd(pz + k), s2);
+    __m256d hp[3];
+    for (int q = 0; q < 3; ++q)
+      hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+    __m256d ok = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+    ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+    ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+    const int m = _mm256_movemask_pd(ok);
+    if (!m) continue;
+    const __m256d nx = _mm256_loadu_pd(s.nx.data() + k), ny = _mm256_loadu_pd(s.ny.data() + k),
+                  nz = _mm256_loadu_pd(s.nz.data() + k);
+    const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep), _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                          _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+    __m128i c[3];
+    int near_edge = 0;
+    for (int q = 0; q < 3; ++q) {
+      const __m256d t = _mm256_mul_pd(u[q], k60);
+      const __m256d f = _mm256_floor_pd(t);
+      const __m256d fr = _mm256_sub_pd(t, f);
+      near_edge |= _mm256_movemask_pd(
+          _mm256_andnot_pd(_mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), ok));
+      c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+    }
+    if (near_edge) {  // rare: the exact division decides (Cell)
+      alignas(32) double ua[4];
+      alignas(16) int32_t ca[4];
+      for (int q = 0; q < 3; ++q) {
+        _mm256_store_pd(ua, u[q]);
+        _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+        c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+      }
+    }
+    const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
+    const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+    for (int q = 0; q < 3; ++q) {
+      const __m256d v = _mm256_fmadd_pd(R[2][q], nz, _mm256_fmadd_pd(R[1][q], ny, _mm256_mul_pd(R[0][q], nx)));
+      const __m128 an = _mm256_cvtpd_ps(_mm256_andnot_pd(sign, v));
+      _mm_storeu_ps(s.an[q].data() + n_in, _mm_permutevar_ps(an, sel32));
+      _mm256_storeu_pd(s.u[q].data() + n_in, Compress64(u[q], sel64));
+      const int cells = _mm_cvtsi128_si32(_mm_shuffle_epi8(Compress32(c[q], sel32), low_bytes));
+      std::memcpy(s.cell[q].data() + n_in, &cells, 4);
+    }
+    n_in += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+  }
+  for (; k < n_nn; ++k) {
+    const double d0 = px[k] - sp[0], d1 = py[k] - sp[1], d2 = pz[k] - sp[2];
+    double hp[3];
+    for (int q = 0; q < 3; ++q) hp[q] = Fma(h.R[2][q], d2, Fma(h.R[1][q], d1, h.R[0][q] * d0));
+    if (!h.box.Inside(hp[0], hp[1], hp[2])) continue;
+    const double nx = s.nx[k], ny = s.ny[k], nz = s.nz[k];
+    for (int i = 0; i < 3; ++i)
+      s.an[i][n_in] = static_cast<float>(std::fabs(Fma(h.R[2][i], nz, Fma(h.R[1][i], ny, h.R[0][i] * nx))));
+    const double u0 = (hp[0] - h.box.bottom) / h.box.depth;
+    const double u1 = (hp[1] - h.box.ylo) / h.box.outer;
+    const double u2 = (hp[2] + h.box.height) / h.box.double_height;
+    s.u[0][n_in] = u0;
+    s.u[1][n_in] = u1;
+    s.u[2][n_in] = u2;
+    s.cell[0][n_in] = static_cast<uint8_t>(Cell(u0));
+    s.cell[1][n_in] = static_cast<uint8_t>(Cell(u1));
+    s.cell[2][n_in] = static_cast<uint8_t>(Cell(u2));
+    ++n_in;
+  }
+  return n_in;
+}
+#endif
+
+void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
+                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
+  HandCtx h{&pose, Box(pose, cfg.geometry), {}};
+  for (int r = 0; r < 3; ++r)
+    for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
+
+  // 1-2. Neighbours to the hand frame, box crop in neighbour order.
+#if defined(TONGS_ENC_X86)
+  const std::size_t n_in = UseAvx2Kernels() ? CropNeighbours256(s, h, n_nn) : CropNeighbours(s, h, n_nn);
+#else
+  const std::size_t n_in = CropNeighbours(s, h, n_nn);
+#endif
 
   // 3. Shadow into the three views' running means.
   const ShadowConfig& sc = cfg.shadow;
