@@ -534,30 +534,6 @@ void FlushShadowList(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
   }
 }
 
-// FlushShadowList with the three views interleaved point by point: the views' cells are disjoint
-// (the pixels carry the view's plane offset), so each view still sees its points in order, and
-// consecutive points that share a cell (common: neighbouring voxels) chain ~18 cycles of
-// load-convert-fma-store per update; three independent chains overlap.
-void FlushShadowList3(EncoderWorkspace::Impl::Slot& s, std::size_t n) {
-  float* scnt = s.scount.data();
-  float* savg = s.savg.data();
-  const double* inv_count = s.inv_count.data();
-  const int n_inv = static_cast<int>(s.inv_count.size());
-  const int32_t* pix[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
-  const double* z[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
-  for (std::size_t k = 0; k < n; ++k) {
-    for (int v = 0; v < 3; ++v) {
-      const int p = pix[v][k];
-      const float cnt = static_cast<float>(static_cast<double>(scnt[p]) + 1.0);
-      scnt[p] = cnt;
-      const int ic = static_cast<int>(cnt);
-      const double inv = ic < n_inv ? inv_count[ic] : 1.0 / static_cast<double>(cnt);
-      const double a = savg[p];
-      savg[p] = static_cast<float>(Fma(z[v][k] - a, inv, a));
-    }
-  }
-}
-
 // The hand's shadow from the region's jittered points (JitterRegion), in their order.
 //  - Blocks of kVoxelBlock points are culled four at a time: a block is skipped when its AABB,
 //    taken to the hand frame (centre R^T (c - s), half extents |R|^T e), misses the box by more
@@ -914,13 +890,13 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
         _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
         n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
         if (n_list >= EncoderWorkspace::Impl::kShadowList) {
-          FlushShadowList3(s, n_list);
+          FlushShadowList(s, n_list);
           n_list = 0;
         }
       }
     }
   }
-  FlushShadowList3(s, n_list);
+  FlushShadowList(s, n_list);
 }
 #endif
 
