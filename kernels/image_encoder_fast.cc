@@ -407,6 +407,22 @@ void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
   for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
 }
 
+// DilateBytes without the guarded copy (its memcpy was about a quarter of DilateBytes' samples on
+// Zen 3): the horizontal max reads the plane itself for i in [1, kPlane - 1), where i +- 1 stay
+// inside it; positions 0 and kPlane - 1 are row borders, which the border loop sets from the
+// plane as DilateBytes does. t: byte scratch of kPlane bytes.
+void DilateBytesInPlace(uint8_t* p, uint8_t* t) {
+  for (int i = 1; i < kPlane - 1; ++i) t[i] = std::max(std::max(p[i - 1], p[i]), p[i + 1]);
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(p[o], p[o + 1]);
+    t[o + kSize - 1] = std::max(p[o + kSize - 2], p[o + kSize - 1]);
+  }
+  for (int c = 0; c < kSize; ++c) p[c] = std::max(t[c], t[kSize + c]);
+  for (int i = kSize; i < kPlane - kSize; ++i) p[i] = std::max(std::max(t[i - kSize], t[i]), t[i + kSize]);
+  for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
+}
+
 #if defined(TONGS_ENC_X86)
 // DilateBytes in AVX-512 (64 bytes per vector) straight from the plane, no guarded copy: the
 // loads that would cross the plane's ends are masked (masked lanes read as 0, and max(x, 0) = x
@@ -504,6 +520,10 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
 #if defined(TONGS_ENC_X86)
     if (UseAvx512()) {
       DilateBytes512(o, t);
+      continue;
+    }
+    if (UseAvx2Kernels()) {
+      DilateBytesInPlace(o, t);
       continue;
     }
 #endif
