@@ -1670,6 +1670,38 @@ std::size_t JitterVoxels256(const ShadowConfig& sc, const DrawStream& jitter, do
 }
 #endif
 
+// The block AABBs of JitterRegion for whole groups of four full blocks (returns how many blocks
+// it did): per axis the eight points of a block as two vectors, their min and max, the four
+// blocks' horizontal reductions by transposition; min and max are exact, so the same bounds in
+// any order (no NaN: padding only follows the last, partial block).
+std::size_t BlockBounds256(const double* X, const double* Y, const double* Z, std::size_t full_blocks,
+                           AlignedVec<double>* block_c, AlignedVec<double>* block_e) {
+  static_assert(EncoderWorkspace::Impl::kVoxelBlock == 8);
+  const double* P[3] = {X, Y, Z};
+  const __m256d half = _mm256_set1_pd(0.5);
+  std::size_t blk = 0;
+  for (; blk + 4 <= full_blocks; blk += 4) {
+    for (int a = 0; a < 3; ++a) {
+      const double* q = P[a] + blk * 8;
+      __m256d lo[4], hi[4];
+      for (int b = 0; b < 4; ++b) {
+        const __m256d v0 = _mm256_load_pd(q + 8 * b), v1 = _mm256_load_pd(q + 8 * b + 4);
+        lo[b] = _mm256_min_pd(v0, v1);
+        hi[b] = _mm256_max_pd(v0, v1);
+      }
+      const __m256d l01 = _mm256_min_pd(_mm256_unpacklo_pd(lo[0], lo[1]), _mm256_unpackhi_pd(lo[0], lo[1]));
+      const __m256d l23 = _mm256_min_pd(_mm256_unpacklo_pd(lo[2], lo[3]), _mm256_unpackhi_pd(lo[2], lo[3]));
+      const __m256d h01 = _mm256_max_pd(_mm256_unpacklo_pd(hi[0], hi[1]), _mm256_unpackhi_pd(hi[0], hi[1]));
+      const __m256d h23 = _mm256_max_pd(_mm256_unpacklo_pd(hi[2], hi[3]), _mm256_unpackhi_pd(hi[2], hi[3]));
+      const __m256d l = _mm256_min_pd(_mm256_permute2f128_pd(l01, l23, 0x20), _mm256_permute2f128_pd(l01, l23, 0x31));
+      const __m256d h = _mm256_max_pd(_mm256_permute2f128_pd(h01, h23, 0x20), _mm256_permute2f128_pd(h01, h23, 0x31));
+      _mm256_storeu_pd(block_c[a].data() + blk, _mm256_mul_pd(half, _mm256_add_pd(l, h)));
+      _mm256_storeu_pd(block_e[a].data() + blk, _mm256_mul_pd(half, _mm256_sub_pd(h, l)));
+    }
+  }
+  return blk;
+}
+
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
 // one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
 // in lexicographic (ix, iy, iz) order: the order of the reference's sorted set, which every
@@ -1721,7 +1753,11 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   s.n_vox = k;
   for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
-  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+  std::size_t blk = 0;
+#if defined(TONGS_ENC_X86)
+  if (UseAvx2Kernels() && !UseAvx512()) blk = BlockBounds256(X, Y, Z, s.n_vox / kBlk, s.block_c, s.block_e);
+#endif
+  for (; blk < n_blocks; ++blk) {
     const std::size_t b0 = blk * kBlk, e = std::min(s.n_vox, b0 + kBlk);
     const double* P[3] = {X, Y, Z};
     for (int a = 0; a < 3; ++a) {
@@ -1734,10 +1770,10 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
       s.block_e[a][blk] = 0.5 * (hi - lo);
     }
   }
-  for (std::size_t blk = n_blocks; blk % 8 != 0; ++blk)  // whole vectors of blocks; never hit
+  for (std::size_t pad = n_blocks; pad % 8 != 0; ++pad)  // whole vectors of blocks; never hit
     for (int a = 0; a < 3; ++a) {
-      s.block_c[a][blk] = std::numeric_limits<double>::quiet_NaN();
-      s.block_e[a][blk] = 0.0;
+      s.block_c[a][pad] = std::numeric_limits<double>::quiet_NaN();
+      s.block_e[a][pad] = 0.0;
     }
 }
 
