@@ -3,6 +3,9 @@
 // Reference point: GPD encodes one image in 1.2-1.9 ms (TIMINGS.md); goal >= 50,000 images/s on 2 cores.
 //
 //   build/<dir>/bench/tongs_kernels_bench --benchmark_filter=Encode
+//
+// GpdHands and PlannerLike take a kernel level cap (arg "level": 0 the AVX2+FMA baseline, 1 the
+// AVX2 kernels, 2 AVX-512); a level the CPU lacks reports an error instead of a time.
 #include <benchmark/benchmark.h>
 
 #include <map>

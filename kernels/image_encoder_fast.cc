@@ -5,8 +5,13 @@
 // Arithmetic: GPD's results depend on FMAs its -mfma build contracts (SPEC (c)), so this file is
 // compiled for AVX2+FMA on x86-64 (one target for the whole batch, STYLE.md §6) with implicit
 // contraction off and every FMA written as __builtin_fma; a CPU without FMA takes the reference.
-// The hottest kernels also exist in AVX-512 (target attributes, chosen once per CPU, UseAvx512):
-// the same IEEE operations lane by lane, so the same bytes (test: Avx2KernelsEqualAvx512Kernels).
+// The hottest kernels exist at three levels, chosen once per CPU (STYLE.md §6) and capped by a
+// test hook (CapKernelLevel): AVX-512 (target attributes, UseAvx512), the AVX2 kernels (the
+// counter-based hash in four 64-bit lanes with the multiplies built from vpmuludq, lane
+// compaction by permutation tables, the neighbour transform and crop in one pass; suffix 256,
+// UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0, kept
+// so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
+// same bytes (tests: EveryKernelLevelEqualsReference, KernelLevelsAgreeOnLargerBatches).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
 //  1. per sample (= hand set), the union over its hands of the world-voxel AABB of the image box
