@@ -72,7 +72,9 @@ bool CpuHasAvx512() {
 inline int KernelLevelNow() { return std::min(g_level_cap, CpuHasAvx512() ? 2 : 1); }
 // The AVX-512 kernels run when the CPU has them and the test hook does not forbid them.
 inline bool UseAvx512() { return KernelLevelNow() >= 2; }
+#if defined(TONGS_ENC_X86)
 inline bool UseAvx2Kernels() { return KernelLevelNow() >= 1; }
+#endif
 
 inline double Fma(double a, double b, double c) { return __builtin_fma(a, b, c); }
 inline float Fmaf(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
@@ -412,6 +414,7 @@ void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
   for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
 }
 
+#if defined(TONGS_ENC_X86)
 // DilateBytes without the guarded copy (its memcpy was about a quarter of DilateBytes' samples on
 // Zen 3): the horizontal max reads the plane itself for i in [1, kPlane - 1), where i +- 1 stay
 // inside it; positions 0 and kPlane - 1 are row borders, which the border loop sets from the
@@ -428,7 +431,6 @@ void DilateBytesInPlace(uint8_t* p, uint8_t* t) {
   for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
 }
 
-#if defined(TONGS_ENC_X86)
 // DilateBytes in AVX-512 (64 bytes per vector) straight from the plane, no guarded copy: the
 // loads that would cross the plane's ends are masked (masked lanes read as 0, and max(x, 0) = x
 // for bytes, i.e. "outside ignored"); row borders are fixed from the plane as in DilateBytes.
@@ -1675,6 +1677,7 @@ std::size_t JitterVoxels256(const ShadowConfig& sc, const DrawStream& jitter, do
 }
 #endif
 
+#if defined(TONGS_ENC_X86)
 // The block AABBs of JitterRegion for whole groups of four full blocks (returns how many blocks
 // it did): per axis the eight points of a block as two vectors, their min and max, the four
 // blocks' horizontal reductions by transposition; min and max are exact, so the same bounds in
@@ -1706,6 +1709,7 @@ std::size_t BlockBounds256(const double* X, const double* Y, const double* Z, st
   }
   return blk;
 }
+#endif
 
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
 // one N(0, sigma) draw per voxel along (1, 1, 1), the reference's corner + offset arithmetic),
