@@ -1525,10 +1525,11 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
           rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
           ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
         }
-        // Half the lanes that reach here are in the region, each in another word than the lane
-        // before (GPD's hands and PlannerLike alike): a loop over the set lanes mispredicts its
-        // exit, so all four lanes OR into memory, the out-of-region lanes 0 into a spare word of
-        // their own (one spare shared by all of them chained their read-modify-writes).
+        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, 72-80%
+        // of them in another word than the in-region draw before: a loop over the set lanes
+        // mispredicts its exit, so all four lanes OR into memory, the out-of-region lanes 0 into
+        // a spare word of their own (one spare shared by all of them chained their
+        // read-modify-writes; with it, the all-miss test measured no gain).
         alignas(16) int32_t wi[4];
         alignas(32) uint64_t bv[4];
         const __m128i word = _mm_add_epi32(
