@@ -2,6 +2,7 @@
 // box restriction is exact, invalid candidates, input validation, the jitter's normal law.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -39,6 +40,11 @@ ImageBatch RunRef(const EncoderInputs& in, std::span<const HandPose> poses, cons
   EncodeImagesReference(in, poses, cfg, out);
   return out;
 }
+
+// Puts the kernel level cap back to "the CPU's best" when a test ends, failed assertions included.
+struct LevelCapReset {
+  ~LevelCapReset() { encoder_detail::CapKernelLevel(2); }
+};
 
 const test::SyntheticEncoderScene& Scene() {
   static const test::SyntheticEncoderScene s = test::MakeSyntheticEncoderScene(6, 5, 17, /*with_invalid=*/true);
@@ -102,6 +108,7 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
   const ImageBatch ref_d = RunRef(d.inputs(), gpd, cfg);
   const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
   const ImageBatch ref_w = RunRef(w.inputs(), w.poses, cfg);
+  const LevelCapReset reset;
   encoder_detail::CapKernelLevel(2);
   const int top = encoder_detail::KernelLevel();
   for (int level = 0; level <= top; ++level) {
@@ -116,7 +123,6 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
           << "level " << level << " threads " << threads;
     }
   }
-  encoder_detail::CapKernelLevel(2);
   RecordProperty("kernel_levels_checked", top + 1);  // 2 on a CPU without AVX-512
 }
 
@@ -127,6 +133,7 @@ TEST(Encoder, KernelLevelsAgreeOnLargerBatches) {
   const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
   const auto s = test::MakeSyntheticEncoderScene(8, 12, 23);
   ImageEncoderConfig cfg;
+  const LevelCapReset reset;
   encoder_detail::CapKernelLevel(2);
   const int top = encoder_detail::KernelLevel();
   const ImageBatch a = RunFast(d.inputs(), d.poses, cfg, Backend::kSerial, 1);
@@ -138,7 +145,7 @@ TEST(Encoder, KernelLevelsAgreeOnLargerBatches) {
   }
   encoder_detail::ForceNoAvx512(true);
   EXPECT_FALSE(encoder_detail::UsesAvx512());
-  EXPECT_EQ(encoder_detail::KernelLevel(), 1);
+  EXPECT_EQ(encoder_detail::KernelLevel(), std::min(top, 1));  // 0 where the fast path has no SIMD kernels
   encoder_detail::ForceNoAvx512(false);
   EXPECT_EQ(encoder_detail::KernelLevel(), top);
 }
