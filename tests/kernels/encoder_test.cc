@@ -97,8 +97,8 @@ TEST(Encoder, ByteDilationPathEqualsFloatPath) {
 
 // Every kernel level the CPU has (0: the AVX2+FMA baseline, 1: the AVX2 kernels, 2: AVX-512)
 // equals the reference byte for byte, serial and on 2 TBB threads, in the generated-shadow mode:
-// on GPD's hands, on the synthetic scene (several hands per sample) and with hands spread beyond
-// one shared region (per-hand regions).
+// on GPD's hands, on the synthetic scene (several hands per sample, also with other draw counts)
+// and with hands spread beyond one shared region (per-hand regions).
 TEST(Encoder, EveryKernelLevelEqualsReference) {
   const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
   const auto w = test::MakeSyntheticEncoderScene(3, 6, 5, false, /*spread_m=*/0.25);
@@ -109,11 +109,21 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
   const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
   const ImageBatch ref_w = RunRef(w.inputs(), w.poses, cfg);
   const LevelCapReset reset;
+  // Draw counts whose last word group is partial (18: 5 words, 2 draws in the last; 7: 2 words).
+  ImageEncoderConfig odd = cfg, few = cfg;
+  odd.shadow.steps = 18;
+  few.shadow.steps = 7;
+  const ImageBatch ref_odd = RunRef(s.inputs(), s.poses, odd);
+  const ImageBatch ref_few = RunRef(s.inputs(), s.poses, few);
   encoder_detail::CapKernelLevel(2);
   const int top = encoder_detail::KernelLevel();
   for (int level = 0; level <= top; ++level) {
     encoder_detail::CapKernelLevel(level);
     ASSERT_EQ(encoder_detail::KernelLevel(), level);
+    EXPECT_EQ(DifferingBytes(ref_odd, RunFast(s.inputs(), s.poses, odd, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level << " steps 18";
+    EXPECT_EQ(DifferingBytes(ref_few, RunFast(s.inputs(), s.poses, few, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level << " steps 7";
     for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
       EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
           << "level " << level << " threads " << threads;
