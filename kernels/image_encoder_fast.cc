@@ -54,11 +54,12 @@
 namespace tongs::encoder_detail {
 namespace {
 
-// Kernel level of the hot kernels (shadow bitmap, jitter, shadow filter): 2 = AVX-512 where the
-// CPU has it, 1 = the AVX2 kernels (the counter-based hash in four 64-bit lanes, lane compaction
-// by permutation tables), 0 = the AVX2+FMA code the file had before them (one hash per word in a
-// general register, per-lane appends). All give the same bytes; the test hook caps the level,
-// so tests and benchmarks reach every level the CPU has in one binary.
+// Kernel level of the hot kernels (shadow bitmap, jitter and block bounds, shadow filter,
+// neighbour crop, byte dilation): 2 = AVX-512 where the CPU has it, 1 = the AVX2 kernels (the
+// counter-based hash in four 64-bit lanes, lane compaction by permutation tables), 0 = the
+// AVX2+FMA code the file had before them (one hash per word in a general register, per-lane
+// appends). All give the same bytes; the test hook caps the level, so tests and benchmarks
+// reach every level the CPU has in one binary.
 int g_level_cap = 2;
 bool CpuHasAvx512() {
 #if defined(TONGS_ENC_X86)
