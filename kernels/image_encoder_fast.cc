@@ -5,8 +5,13 @@
 // Arithmetic: GPD's results depend on FMAs its -mfma build contracts (SPEC (c)), so this file is
 // compiled for AVX2+FMA on x86-64 (one target for the whole batch, STYLE.md §6) with implicit
 // contraction off and every FMA written as __builtin_fma; a CPU without FMA takes the reference.
-// The hottest kernels also exist in AVX-512 (target attributes, chosen once per CPU, UseAvx512):
-// the same IEEE operations lane by lane, so the same bytes (test: Avx2KernelsEqualAvx512Kernels).
+// The hottest kernels exist at three levels, chosen once per CPU (STYLE.md §6) and capped by a
+// test hook (CapKernelLevel): AVX-512 (target attributes, UseAvx512), the AVX2 kernels (the
+// counter-based hash in four 64-bit lanes with the multiplies built from vpmuludq, lane
+// compaction by permutation tables, the neighbour transform and crop in one pass; suffix 256,
+// UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0, kept
+// so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
+// same bytes (tests: EveryKernelLevelEqualsReference, KernelLevelsAgreeOnLargerBatches).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
 //  1. per sample (= hand set), the union over its hands of the world-voxel AABB of the image box
@@ -49,7 +54,13 @@
 namespace tongs::encoder_detail {
 namespace {
 
-bool g_force_no_avx512 = false;
+// Kernel level of the hot kernels (shadow bitmap, jitter and block bounds, shadow filter,
+// neighbour crop, byte dilation): 2 = AVX-512 where the CPU has it, 1 = the AVX2 kernels (the
+// counter-based hash in four 64-bit lanes, lane compaction by permutation tables), 0 = the
+// AVX2+FMA code the file had before them (one hash per word in a general register, per-lane
+// appends). All give the same bytes; the test hook caps the level, so tests and benchmarks
+// reach every level the CPU has in one binary.
+int g_level_cap = 2;
 bool CpuHasAvx512() {
 #if defined(TONGS_ENC_X86)
   static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
@@ -59,11 +70,73 @@ bool CpuHasAvx512() {
   return false;
 #endif
 }
+inline int KernelLevelNow() { return std::min(g_level_cap, CpuHasAvx512() ? 2 : 1); }
 // The AVX-512 kernels run when the CPU has them and the test hook does not forbid them.
-inline bool UseAvx512() { return CpuHasAvx512() && !g_force_no_avx512; }
+inline bool UseAvx512() { return KernelLevelNow() >= 2; }
+#if defined(TONGS_ENC_X86)
+inline bool UseAvx2Kernels() { return KernelLevelNow() >= 1; }
+#endif
 
 inline double Fma(double a, double b, double c) { return __builtin_fma(a, b, c); }
 inline float Fmaf(float a, float b, float c) { return __builtin_fmaf(a, b, c); }
+
+#if defined(TONGS_ENC_X86)
+// a * b mod 2^64 in four 64-bit lanes for a constant b: AVX2 has no 64-bit multiply-low
+// (vpmullq is AVX-512DQ), so with b = bh * 2^32 + bl it is lo(a) * bl + ((hi(a) * bl + lo(a) * bh)
+// << 32) from three vpmuludq (32 x 32 -> 64 bits); the hi * bh term vanishes mod 2^64.
+struct MulConst64 {
+  __m256i lo, hi;  // bl, bh in the low 32 bits of every lane
+  explicit MulConst64(uint64_t b)
+      : lo(_mm256_set1_epi64x(static_cast<long long>(b & 0xFFFFFFFFull))),
+        hi(_mm256_set1_epi64x(static_cast<long long>(b >> 32))) {}
+};
+inline __m256i MulLo64(__m256i a, const MulConst64& b) {
+  const __m256i cross = _mm256_add_epi64(_mm256_mul_epu32(_mm256_srli_epi64(a, 32), b.lo), _mm256_mul_epu32(a, b.hi));
+  return _mm256_add_epi64(_mm256_mul_epu32(a, b.lo), _mm256_slli_epi64(cross, 32));
+}
+// Mix64 (geometry/random.h, the SplitMix64 finaliser) in four 64-bit lanes: the same bits.
+struct Mix64x4 {
+  __m256i gold;
+  MulConst64 m1, m2;
+  // Written out: GCC 12 does not give an implicit constructor the file's target pragma.
+  Mix64x4()
+      : gold(_mm256_set1_epi64x(static_cast<long long>(0x9E3779B97F4A7C15ull))),
+        m1(0xBF58476D1CE4E5B9ull),
+        m2(0x94D049BB133111EBull) {}
+  __m256i operator()(__m256i z) const {
+    z = _mm256_add_epi64(z, gold);
+    z = MulLo64(_mm256_xor_si256(z, _mm256_srli_epi64(z, 30)), m1);
+    z = MulLo64(_mm256_xor_si256(z, _mm256_srli_epi64(z, 27)), m2);
+    return _mm256_xor_si256(z, _mm256_srli_epi64(z, 31));
+  }
+};
+// Lane compaction for groups of four (AVX2 has no vcompress): for each 4-bit mask, the dword
+// indices that move the set lanes to the front in order, for 32-bit lanes (vpermilps) and for
+// 64-bit lanes (vpermd, two dwords per double). Lanes past the count are don't-care.
+struct CompressTables {
+  alignas(32) int32_t d64[16][8];
+  alignas(16) int32_t d32[16][4];
+  constexpr CompressTables() : d64{}, d32{} {
+    for (int m = 0; m < 16; ++m) {
+      int k = 0;
+      for (int l = 0; l < 4; ++l)
+        if (m >> l & 1) {
+          d32[m][k] = l;
+          d64[m][2 * k] = 2 * l;
+          d64[m][2 * k + 1] = 2 * l + 1;
+          ++k;
+        }
+    }
+  }
+};
+constexpr CompressTables kCompress{};
+inline __m128i Compress32(__m128i x, __m128i sel) {
+  return _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(x), sel));
+}
+inline __m256d Compress64(__m256d x, __m256i sel) {
+  return _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(x), sel));
+}
+#endif
 
 struct Box {
   double bottom, top, ylo, yhi, zlo, zhi;  // strict bounds, GPD's expressions
@@ -343,6 +416,22 @@ void DilateBytes(uint8_t* p, uint8_t* g, uint8_t* t) {
 }
 
 #if defined(TONGS_ENC_X86)
+// DilateBytes without the guarded copy (its memcpy was about a quarter of DilateBytes' samples on
+// Zen 3): the horizontal max reads the plane itself for i in [1, kPlane - 1), where i +- 1 stay
+// inside it; positions 0 and kPlane - 1 are row borders, which the border loop sets from the
+// plane as DilateBytes does. t: byte scratch of kPlane bytes.
+void DilateBytesInPlace(uint8_t* p, uint8_t* t) {
+  for (int i = 1; i < kPlane - 1; ++i) t[i] = std::max(std::max(p[i - 1], p[i]), p[i + 1]);
+  for (int r = 0; r < kSize; ++r) {
+    const int o = r * kSize;
+    t[o] = std::max(p[o], p[o + 1]);
+    t[o + kSize - 1] = std::max(p[o + kSize - 2], p[o + kSize - 1]);
+  }
+  for (int c = 0; c < kSize; ++c) p[c] = std::max(t[c], t[kSize + c]);
+  for (int i = kSize; i < kPlane - kSize; ++i) p[i] = std::max(std::max(t[i - kSize], t[i]), t[i + kSize]);
+  for (int c = kPlane - kSize; c < kPlane; ++c) p[c] = std::max(t[c - kSize], t[c]);
+}
+
 // DilateBytes in AVX-512 (64 bytes per vector) straight from the plane, no guarded copy: the
 // loads that would cross the plane's ends are masked (masked lanes read as 0, and max(x, 0) = x
 // for bytes, i.e. "outside ignored"); row borders are fixed from the plane as in DilateBytes.
@@ -439,6 +528,10 @@ bool FinaliseSparse(float* const* planes, int nch, bool rtype_is_32f, bool empty
 #if defined(TONGS_ENC_X86)
     if (UseAvx512()) {
       DilateBytes512(o, t);
+      continue;
+    }
+    if (UseAvx2Kernels()) {
+      DilateBytesInPlace(o, t);
       continue;
     }
 #endif
@@ -721,6 +814,118 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
   }
   FlushShadowList(s, n_list);
 }
+
+// ShadowFromRegion512 in AVX2 (four doubles per vector): the block test, transform, strict box
+// test, divisions and cells of ShadowFromRegion, then the pixels in lanes and the in-box lanes
+// appended to the lists by permutation (kCompress) and whole-vector stores instead of one
+// scalar append per point; the lists have kVoxelBlock slots of slack for the tail.
+void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
+  constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
+  const double* X = s.vx.data();
+  const double* Y = s.vy.data();
+  const double* Z = s.vz.data();
+  const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
+  std::size_t n_list = 0;
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m256d s0 = _mm256_set1_pd(h.pose->sample[0]), s1 = _mm256_set1_pd(h.pose->sample[1]),
+                s2 = _mm256_set1_pd(h.pose->sample[2]);
+  __m256d R[3][3], A[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      R[r][c] = _mm256_set1_pd(h.R[r][c]);
+      A[r][c] = _mm256_set1_pd(std::fabs(h.R[r][c]));
+    }
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d margin = _mm256_set1_pd(1e-9);
+  const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
+                          _mm256_set1_pd(h.box.zlo - 1e-9)};
+  const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
+                          _mm256_set1_pd(h.box.zhi + 1e-9)};
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
+  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+    // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
+    const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
+    const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
+    const __m256d c2 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[2].data() + b4), s2);
+    const __m256d e0 = _mm256_loadu_pd(s.block_e[0].data() + b4);
+    const __m256d e1 = _mm256_loadu_pd(s.block_e[1].data() + b4);
+    const __m256d e2 = _mm256_loadu_pd(s.block_e[2].data() + b4);
+    __m256d hit = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int i = 0; i < 3; ++i) {
+      const __m256d hc = _mm256_fmadd_pd(R[2][i], c2, _mm256_fmadd_pd(R[1][i], c1, _mm256_mul_pd(R[0][i], c0)));
+      const __m256d he = _mm256_add_pd(
+          _mm256_fmadd_pd(A[2][i], e2, _mm256_fmadd_pd(A[1][i], e1, _mm256_mul_pd(A[0][i], e0))), margin);
+      hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
+                                             _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
+    }
+    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
+      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
+      for (std::size_t i = 0; i < kBlk; i += 4) {
+        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+        __m256d hp[3];
+        for (int q = 0; q < 3; ++q)
+          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+        const int m = _mm256_movemask_pd(in);
+        if (!m) continue;
+        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
+                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+        __m128i c[3];
+        int near_edge = 0;
+        for (int q = 0; q < 3; ++q) {
+          const __m256d t = _mm256_mul_pd(u[q], k60);
+          const __m256d f = _mm256_floor_pd(t);
+          const __m256d fr = _mm256_sub_pd(t, f);
+          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
+              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
+          c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+        }
+        if (near_edge) {  // rare: the exact division decides (Cell)
+          alignas(32) double ua[4];
+          alignas(16) int32_t ca[4];
+          for (int q = 0; q < 3; ++q) {
+            _mm256_store_pd(ua, u[q]);
+            _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+            for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+            c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+          }
+        }
+        const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
+        const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
+        const __m128i p0 = _mm_add_epi32(r0, c[1]);
+        const __m128i p1 = _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1);
+        const __m128i p2 = _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2);
+        const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
+        const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[0] + n_list), Compress32(p0, sel32));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[1] + n_list), Compress32(p1, sel32));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[2] + n_list), Compress32(p2, sel32));
+        _mm256_storeu_pd(lz[0] + n_list, Compress64(u[2], sel64));
+        _mm256_storeu_pd(lz[1] + n_list, Compress64(u[0], sel64));
+        _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
+        n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+          FlushShadowList(s, n_list);
+          n_list = 0;
+        }
+      }
+    }
+  }
+  FlushShadowList(s, n_list);
+}
 #endif
 
 
@@ -744,13 +949,10 @@ void ShadowOccupancy(const float* scnt, uint64_t* occ) {
 
 bool g_force_float_finalise = false;
 
-void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
-                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
-  HandCtx h{&pose, Box(pose, cfg.geometry), {}};
-  for (int r = 0; r < 3; ++r)
-    for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
-  const double s0 = pose.sample[0], s1 = pose.sample[1], s2 = pose.sample[2];
-
+// Steps 1-2 of EncodeHand: every neighbour to the hand frame, then the box crop in neighbour
+// order (unit coordinates, cells, |R^T n|); returns how many are inside.
+std::size_t CropNeighbours(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n_nn) {
+  const double s0 = h.pose->sample[0], s1 = h.pose->sample[1], s2 = h.pose->sample[2];
   // 1. All neighbours to the hand frame (streaming, vectorised).
   {
     const double* px = s.px.data();
@@ -835,6 +1037,119 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     ++n_in;
   }
 
+  return n_in;
+}
+
+#if defined(TONGS_ENC_X86)
+// CropNeighbours in one AVX2 pass, four neighbours per step: the transform (same fma chain),
+// strict box test, |R^T n| and unit coordinates of CropNeighbours, the cells in lanes (Cell's
+// rule, the exact division near a cell edge), the in-box lanes appended by permutation
+// (kCompress) instead of one scalar append per lane, and no h0..h2 round trip through memory.
+// The arrays have PadToBlock(max_neighbours) entries and a step writes at most 4 past n_in <= k.
+std::size_t CropNeighbours256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n_nn) {
+  const double sp[3] = {h.pose->sample[0], h.pose->sample[1], h.pose->sample[2]};
+  const __m256d s0 = _mm256_set1_pd(sp[0]), s1 = _mm256_set1_pd(sp[1]), s2 = _mm256_set1_pd(sp[2]);
+  __m256d R[3][3];
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R[r][c] = _mm256_set1_pd(h.R[r][c]);
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
+  const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
+  const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1);
+  const __m128i low_bytes = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+  const double* px = s.px.data();
+  const double* py = s.py.data();
+  const double* pz = s.pz.data();
+  std::size_t n_in = 0, k = 0;
+  for (; k + 4 <= n_nn; k += 4) {
+    const __m256d d0 = _mm256_sub_pd(_mm256_loadu_pd(px + k), s0);
+    const __m256d d1 = _mm256_sub_pd(_mm256_loadu_pd(py + k), s1);
+    const __m256d d2 = _mm256_sub_pd(_mm256_loadu_pd(pz + k), s2);
+    __m256d hp[3];
+    for (int q = 0; q < 3; ++q)
+      hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+    __m256d ok = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+    ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+    ok = _mm256_and_pd(ok, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+    const int m = _mm256_movemask_pd(ok);
+    if (!m) continue;
+    const __m256d nx = _mm256_loadu_pd(s.nx.data() + k), ny = _mm256_loadu_pd(s.ny.data() + k),
+                  nz = _mm256_loadu_pd(s.nz.data() + k);
+    const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep), _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
+                          _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
+    __m128i c[3];
+    int near_edge = 0;
+    for (int q = 0; q < 3; ++q) {
+      const __m256d t = _mm256_mul_pd(u[q], k60);
+      const __m256d f = _mm256_floor_pd(t);
+      const __m256d fr = _mm256_sub_pd(t, f);
+      near_edge |= _mm256_movemask_pd(
+          _mm256_andnot_pd(_mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), ok));
+      c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+    }
+    if (near_edge) {  // rare: the exact division decides (Cell)
+      alignas(32) double ua[4];
+      alignas(16) int32_t ca[4];
+      for (int q = 0; q < 3; ++q) {
+        _mm256_store_pd(ua, u[q]);
+        _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+        c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+      }
+    }
+    const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
+    const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+    for (int q = 0; q < 3; ++q) {
+      const __m256d v = _mm256_fmadd_pd(R[2][q], nz, _mm256_fmadd_pd(R[1][q], ny, _mm256_mul_pd(R[0][q], nx)));
+      const __m128 an = _mm256_cvtpd_ps(_mm256_andnot_pd(sign, v));
+      _mm_storeu_ps(s.an[q].data() + n_in, _mm_permutevar_ps(an, sel32));
+      _mm256_storeu_pd(s.u[q].data() + n_in, Compress64(u[q], sel64));
+      const int cells = _mm_cvtsi128_si32(_mm_shuffle_epi8(Compress32(c[q], sel32), low_bytes));
+      std::memcpy(s.cell[q].data() + n_in, &cells, 4);
+    }
+    n_in += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+  }
+  for (; k < n_nn; ++k) {
+    const double d0 = px[k] - sp[0], d1 = py[k] - sp[1], d2 = pz[k] - sp[2];
+    double hp[3];
+    for (int q = 0; q < 3; ++q) hp[q] = Fma(h.R[2][q], d2, Fma(h.R[1][q], d1, h.R[0][q] * d0));
+    if (!h.box.Inside(hp[0], hp[1], hp[2])) continue;
+    const double nx = s.nx[k], ny = s.ny[k], nz = s.nz[k];
+    for (int i = 0; i < 3; ++i)
+      s.an[i][n_in] = static_cast<float>(std::fabs(Fma(h.R[2][i], nz, Fma(h.R[1][i], ny, h.R[0][i] * nx))));
+    const double u0 = (hp[0] - h.box.bottom) / h.box.depth;
+    const double u1 = (hp[1] - h.box.ylo) / h.box.outer;
+    const double u2 = (hp[2] + h.box.height) / h.box.double_height;
+    s.u[0][n_in] = u0;
+    s.u[1][n_in] = u1;
+    s.u[2][n_in] = u2;
+    s.cell[0][n_in] = static_cast<uint8_t>(Cell(u0));
+    s.cell[1][n_in] = static_cast<uint8_t>(Cell(u1));
+    s.cell[2][n_in] = static_cast<uint8_t>(Cell(u2));
+    ++n_in;
+  }
+  return n_in;
+}
+#endif
+
+void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncoderConfig& cfg,
+                EncoderWorkspace::Impl::Slot& s, std::size_t n_nn, bool shadow_ready, uint8_t* img) {
+  HandCtx h{&pose, Box(pose, cfg.geometry), {}};
+  for (int r = 0; r < 3; ++r)
+    for (int i = 0; i < 3; ++i) h.R[r][i] = pose.R(r, i);
+
+  // 1-2. Neighbours to the hand frame, box crop in neighbour order.
+#if defined(TONGS_ENC_X86)
+  const std::size_t n_in = UseAvx2Kernels() ? CropNeighbours256(s, h, n_nn) : CropNeighbours(s, h, n_nn);
+#else
+  const std::size_t n_in = CropNeighbours(s, h, n_nn);
+#endif
+
   // 3. Shadow into the three views' running means.
   const ShadowConfig& sc = cfg.shadow;
   if (sc.mode == ShadowMode::kGiven) {
@@ -848,6 +1163,8 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
 #if defined(TONGS_ENC_X86)
     if (UseAvx512()) {
       ShadowFromRegion512(s, h);
+    } else if (UseAvx2Kernels()) {
+      ShadowFromRegion256(s, h);
     } else {
       ShadowFromRegion(s, h);
     }
@@ -1146,11 +1463,98 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 }
 #endif
 
-// Dispatch: the AVX-512 bitmap kernel where the CPU has it, the AVX2 one otherwise.
+#if defined(TONGS_ENC_X86)
+// BuildShadowBitmap512 in AVX2: the 64-bit words of one neighbour four at a time (Mix64x4: the
+// multiplies from vpmuludq pieces; the draw counters' products with the stream constant by
+// adding l * C, since (i + l) * C = i * C + l * C mod 2^64), their four 15-bit draws as four
+// vectors of four, converted exactly (q < 2^15: or-ing into the mantissa of 2^52, minus 2^52),
+// each through VoxelOf's IEEE operations and the unsigned range test; the bitmap word index and
+// bit of every lane in lanes, the bit sets of the draws inside the region scalar.
+void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
+                          const Vec3& vec, const IBox& region, uint32_t sample) {
+  const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
+  const int nzv = region.hi[2] - region.lo[2] + 1;
+  const int words = (nzv + 63) / 64;
+  const double inv_voxel = 1.0 / sc.voxel_m;
+  const DrawStream draws(sc.seed, sample);
+  const int wpp = WordsPerPoint(sc.steps);
+  const double v[3] = {vec.x(), vec.y(), vec.z()};
+  constexpr uint64_t kC = 0xD1B54A32D192ED03ull;  // DrawStream::Bits' counter constant
+  const Mix64x4 mix;
+  const __m256i base = _mm256_set1_epi64x(static_cast<long long>(draws.base));
+  const __m256i lane_c = _mm256_setr_epi64x(0, static_cast<long long>(kC), static_cast<long long>(2 * kC),
+                                            static_cast<long long>(3 * kC));
+  const __m256i k15 = _mm256_set1_epi64x(0x7FFF), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
+  const __m256d two52 = _mm256_set1_pd(0x1.0p52);
+  const __m256d scale = _mm256_set1_pd(kRandScale), inv = _mm256_set1_pd(inv_voxel);
+  const __m256d vv[3] = {_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]), _mm256_set1_pd(v[2])};
+  const int dims[3] = {nx, ny, nzv};
+  __m128i lo[3], lim[3];
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = _mm_set1_epi32(region.lo[a]);
+    lim[a] = _mm_set1_epi32(dims[a] - 1);
+  }
+  const __m128i kny = _mm_set1_epi32(ny), kwords = _mm_set1_epi32(words), k63 = _mm_set1_epi32(63);
+  const __m128i lane_idx = _mm_setr_epi32(0, 1, 2, 3);
+  const __m256i one64 = _mm256_set1_epi64x(1);
+  const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
+  const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
+  uint64_t* bitmap = s.bitmap.data();
+  for (std::size_t k = 0; k < n_nn; ++k) {
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
+    bool hit = true;
+    for (int w = 0; w < 3 && hit; ++w) {
+      const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
+      hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
+    }
+    if (!hit) continue;
+    const __m256d pa[3] = {_mm256_set1_pd(p[0]), _mm256_set1_pd(p[1]), _mm256_set1_pd(p[2])};
+    for (int w0 = 0; w0 < wpp; w0 += 4) {
+      const uint64_t first = k * static_cast<uint64_t>(wpp) + static_cast<uint64_t>(w0);
+      const __m256i z = mix(_mm256_xor_si256(
+          base, _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(first * kC)), lane_c)));
+      for (int j = 0; j < 4; ++j) {
+        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
+        const int n_valid = std::min(4, (sc.steps - j + 3) / 4 - w0);
+        if (n_valid <= 0) continue;
+        __m128i ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_valid), lane_idx);
+        const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
+        const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
+        __m128i rel[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m256d t = _mm256_add_pd(pa[a], _mm256_mul_pd(r, vv[a]));
+          rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
+          ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
+        }
+        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, 72-80%
+        // of them in another word than the in-region draw before: a loop over the set lanes
+        // mispredicts its exit, so all four lanes OR into memory, the out-of-region lanes 0 into
+        // a spare word of their own (one spare shared by all of them chained their
+        // read-modify-writes; with it, the all-miss test measured no gain).
+        alignas(16) int32_t wi[4];
+        alignas(32) uint64_t bv[4];
+        const __m128i word = _mm_add_epi32(
+            _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords), _mm_srli_epi32(rel[2], 6));
+        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_blendv_epi8(spare, word, ok));
+        _mm256_store_si256(reinterpret_cast<__m256i*>(bv),
+                           _mm256_and_si256(_mm256_sllv_epi64(one64, _mm256_cvtepi32_epi64(_mm_and_si128(rel[2], k63))),
+                                            _mm256_cvtepi32_epi64(ok)));
+        bitmap[wi[0]] |= bv[0];
+        bitmap[wi[1]] |= bv[1];
+        bitmap[wi[2]] |= bv[2];
+        bitmap[wi[3]] |= bv[3];
+      }
+    }
+  }
+}
+#endif
+
+// Dispatch: the AVX-512 bitmap kernel where the CPU has it, then the AVX2 one, then the baseline.
 void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
                           const Vec3& vec, const IBox& region, uint32_t sample) {
 #if defined(TONGS_ENC_X86)
   if (UseAvx512()) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
+  if (UseAvx2Kernels()) return BuildShadowBitmap256(sc, s, n_nn, vec, region, sample);
 #endif
   BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
 }
@@ -1213,6 +1617,100 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) std::size
   }
   return i;
 }
+
+// JitterVoxels512 in AVX2, four voxels per vector: VoxelKey from the parked integers (exact
+// doubles, truncated to int32 and sign-extended as the scalar casts do), Mix64x4 with the key's
+// product by the stream constant from MulLo64, bits >> 11 (< 2^53) converted exactly from its two
+// 32-bit halves (2^84 + hi * 2^32 and 2^52 + lo through the mantissa, minus the offsets, summed:
+// exact, so the value vcvtuqq2pd gives), the layer tables gathered, the rejected lanes scalar.
+std::size_t JitterVoxels256(const ShadowConfig& sc, const DrawStream& jitter, double* X, double* Y, double* Z,
+                            std::size_t n) {
+  const ZigTables& zig = ZigTablesInstance();
+  const Mix64x4 mix;
+  const MulConst64 kdraw(0xD1B54A32D192ED03ull);
+  const __m256i base = _mm256_set1_epi64x(static_cast<long long>(jitter.base));
+  const __m256i m20 = _mm256_set1_epi64x((1 << 20) - 1), k127 = _mm256_set1_epi64x(127);
+  const __m256i m32 = _mm256_set1_epi64x(0xFFFFFFFFll);
+  const __m256i exp84 = _mm256_set1_epi64x(0x4530000000000000ll), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
+  const __m256d two84 = _mm256_set1_pd(0x1.0p84), two52 = _mm256_set1_pd(0x1.0p52);
+  const __m256d two = _mm256_set1_pd(2.0), one = _mm256_set1_pd(1.0), p53 = _mm256_set1_pd(0x1.0p-53);
+  const __m256d clamp = _mm256_set1_pd(sc.jitter_clamp), nclamp = _mm256_set1_pd(-sc.jitter_clamp);
+  const __m256d sigma = _mm256_set1_pd(sc.jitter_sigma_m), voxel = _mm256_set1_pd(sc.voxel_m);
+  const __m256d sign = _mm256_set1_pd(-0.0);
+  std::size_t i = 0;
+  for (; i + 4 <= n; i += 4) {
+    const __m256d fx = _mm256_loadu_pd(X + i), fy = _mm256_loadu_pd(Y + i), fz = _mm256_loadu_pd(Z + i);
+    const __m256i ix = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fx));
+    const __m256i iy = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fy));
+    const __m256i iz = _mm256_cvtepi32_epi64(_mm256_cvttpd_epi32(fz));
+    const __m256i key = _mm256_or_si256(_mm256_or_si256(_mm256_slli_epi64(_mm256_and_si256(ix, m20), 40),
+                                                        _mm256_slli_epi64(_mm256_and_si256(iy, m20), 20)),
+                                        _mm256_and_si256(iz, m20));
+    // Bits(key * 8) = Mix64(base ^ (key * 8 * C)).
+    const __m256i z = mix(_mm256_xor_si256(base, MulLo64(_mm256_slli_epi64(key, 3), kdraw)));
+    const __m256i layer = _mm256_and_si256(z, k127);
+    const __m256i b = _mm256_srli_epi64(z, 11);
+    const __m256d bhi = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(_mm256_srli_epi64(b, 32), exp84)), two84);
+    const __m256d blo = _mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(_mm256_and_si256(b, m32), exp52)), two52);
+    const __m256d u = _mm256_sub_pd(_mm256_mul_pd(two, _mm256_mul_pd(_mm256_add_pd(bhi, blo), p53)), one);
+    const __m256d xl = _mm256_i64gather_pd(zig.x, layer, 8);
+    const __m256d rl = _mm256_i64gather_pd(zig.ratio, layer, 8);
+    const int accept = _mm256_movemask_pd(_mm256_cmp_pd(_mm256_andnot_pd(sign, u), rl, _CMP_LT_OQ));
+    __m256d g = _mm256_mul_pd(u, xl);
+    g = _mm256_blendv_pd(g, nclamp, _mm256_cmp_pd(g, nclamp, _CMP_LT_OQ));
+    g = _mm256_blendv_pd(g, clamp, _mm256_cmp_pd(g, clamp, _CMP_GT_OQ));
+    if (accept != 0xF) {  // rare: the rejected lanes go through the full ziggurat
+      alignas(32) double ga[4];
+      alignas(32) int64_t ka[4];
+      _mm256_store_pd(ga, g);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(ka), key);
+      for (unsigned m = ~static_cast<unsigned>(accept) & 0xFu; m; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        ga[l] = ZigguratNormal(jitter, static_cast<uint64_t>(ka[l]), sc.jitter_clamp);
+      }
+      g = _mm256_load_pd(ga);
+    }
+    const __m256d off = _mm256_mul_pd(g, sigma);
+    _mm256_storeu_pd(X + i, _mm256_add_pd(_mm256_mul_pd(fx, voxel), off));
+    _mm256_storeu_pd(Y + i, _mm256_add_pd(_mm256_mul_pd(fy, voxel), off));
+    _mm256_storeu_pd(Z + i, _mm256_add_pd(_mm256_mul_pd(fz, voxel), off));
+  }
+  return i;
+}
+#endif
+
+#if defined(TONGS_ENC_X86)
+// The block AABBs of JitterRegion for whole groups of four full blocks (returns how many blocks
+// it did): per axis the eight points of a block as two vectors, their min and max, the four
+// blocks' horizontal reductions by transposition; min and max are exact, so the same bounds in
+// any order (no NaN: padding only follows the last, partial block).
+std::size_t BlockBounds256(const double* X, const double* Y, const double* Z, std::size_t full_blocks,
+                           AlignedVec<double>* block_c, AlignedVec<double>* block_e) {
+  static_assert(EncoderWorkspace::Impl::kVoxelBlock == 8);
+  const double* P[3] = {X, Y, Z};
+  const __m256d half = _mm256_set1_pd(0.5);
+  std::size_t blk = 0;
+  for (; blk + 4 <= full_blocks; blk += 4) {
+    for (int a = 0; a < 3; ++a) {
+      const double* q = P[a] + blk * 8;
+      __m256d lo[4], hi[4];
+      for (int b = 0; b < 4; ++b) {
+        const __m256d v0 = _mm256_load_pd(q + 8 * b), v1 = _mm256_load_pd(q + 8 * b + 4);
+        lo[b] = _mm256_min_pd(v0, v1);
+        hi[b] = _mm256_max_pd(v0, v1);
+      }
+      const __m256d l01 = _mm256_min_pd(_mm256_unpacklo_pd(lo[0], lo[1]), _mm256_unpackhi_pd(lo[0], lo[1]));
+      const __m256d l23 = _mm256_min_pd(_mm256_unpacklo_pd(lo[2], lo[3]), _mm256_unpackhi_pd(lo[2], lo[3]));
+      const __m256d h01 = _mm256_max_pd(_mm256_unpacklo_pd(hi[0], hi[1]), _mm256_unpackhi_pd(hi[0], hi[1]));
+      const __m256d h23 = _mm256_max_pd(_mm256_unpacklo_pd(hi[2], hi[3]), _mm256_unpackhi_pd(hi[2], hi[3]));
+      const __m256d l = _mm256_min_pd(_mm256_permute2f128_pd(l01, l23, 0x20), _mm256_permute2f128_pd(l01, l23, 0x31));
+      const __m256d h = _mm256_max_pd(_mm256_permute2f128_pd(h01, h23, 0x20), _mm256_permute2f128_pd(h01, h23, 0x31));
+      _mm256_storeu_pd(block_c[a].data() + blk, _mm256_mul_pd(half, _mm256_add_pd(l, h)));
+      _mm256_storeu_pd(block_e[a].data() + blk, _mm256_mul_pd(half, _mm256_sub_pd(h, l)));
+    }
+  }
+  return blk;
+}
 #endif
 
 // Turns every voxel of the bitmap into its jittered point once per region (GPD SPEC (c) step 4:
@@ -1250,7 +1748,11 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   // Pass 2: jitter, corner + offset (the reference's arithmetic).
   std::size_t q = 0;
 #if defined(TONGS_ENC_X86)
-  if (UseAvx512()) q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+  if (UseAvx512()) {
+    q = JitterVoxels512(sc, jitter, X, Y, Z, k);
+  } else if (UseAvx2Kernels()) {
+    q = JitterVoxels256(sc, jitter, X, Y, Z, k);
+  }
 #endif
   for (; q < k; ++q) {
     const int ix = static_cast<int>(X[q]), iy = static_cast<int>(Y[q]), iz = static_cast<int>(Z[q]);
@@ -1262,7 +1764,11 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
   s.n_vox = k;
   for (; k % kBlk != 0; ++k) X[k] = Y[k] = Z[k] = std::numeric_limits<double>::quiet_NaN();  // never inside
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
-  for (std::size_t blk = 0; blk < n_blocks; ++blk) {
+  std::size_t blk = 0;
+#if defined(TONGS_ENC_X86)
+  if (UseAvx2Kernels() && !UseAvx512()) blk = BlockBounds256(X, Y, Z, s.n_vox / kBlk, s.block_c, s.block_e);
+#endif
+  for (; blk < n_blocks; ++blk) {
     const std::size_t b0 = blk * kBlk, e = std::min(s.n_vox, b0 + kBlk);
     const double* P[3] = {X, Y, Z};
     for (int a = 0; a < 3; ++a) {
@@ -1275,10 +1781,10 @@ void JitterRegion(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const
       s.block_e[a][blk] = 0.5 * (hi - lo);
     }
   }
-  for (std::size_t blk = n_blocks; blk % 8 != 0; ++blk)  // whole vectors of blocks; never hit
+  for (std::size_t pad = n_blocks; pad % 8 != 0; ++pad)  // whole vectors of blocks; never hit
     for (int a = 0; a < 3; ++a) {
-      s.block_c[a][blk] = std::numeric_limits<double>::quiet_NaN();
-      s.block_e[a][blk] = 0.0;
+      s.block_c[a][pad] = std::numeric_limits<double>::quiet_NaN();
+      s.block_e[a][pad] = 0.0;
     }
 }
 
@@ -1334,8 +1840,16 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
 }  // namespace
 
 void ForceFloatFinalise(bool on) { g_force_float_finalise = on; }
-void ForceNoAvx512(bool on) { g_force_no_avx512 = on; }
+void ForceNoAvx512(bool on) { g_level_cap = on ? 1 : 2; }
 bool UsesAvx512() { return UseAvx512(); }
+void CapKernelLevel(int level) { g_level_cap = std::clamp(level, 0, 2); }
+int KernelLevel() {
+#if defined(TONGS_ENC_X86)
+  return KernelLevelNow();
+#else
+  return 0;
+#endif
+}
 
 int HandRegionAxis(const ImageGeometry& g, const ShadowConfig& s) {
   const double reach = s.jitter_clamp * s.jitter_sigma_m * 1.7320508075688772 * (1 + 1e-6) + 1e-9;
@@ -1443,7 +1957,8 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.inv_count.resize(kInvCount);
     s.inv_count[0] = 0.0;
     for (int k = 1; k < kInvCount; ++k) s.inv_count[k] = 1.0 / static_cast<double>(k);  // exact 1.0 / count
-    s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words, 0);
+    // + kBitmapSpare: one spare word per lane for the AVX2 kernel's out-of-region draws.
+    s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
