@@ -254,7 +254,12 @@ struct Avx512Kernels {
   static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx512;
   static constexpr auto SortIndices = detail::SortIndicesAvx512;
   static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx512;
-  static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx512;
+  // No palm probe in the 16-lane passes (collision_internal.h EvaluateHandNormalsAvx2).
+  static HandResult EvaluateHandNormals(const HandSearchParams& p, const HandAxes& R, const detail::BallView& pts,
+                                        const float* slab_z, const HandPlane& plane, const HandScratch& sc,
+                                        std::size_t* /*palm_hint*/) {
+    return detail::EvaluateHandNormalsAvx512(p, R, pts, slab_z, plane, sc);
+  }
 };
 struct Avx2Kernels {
   static constexpr auto GatherBallRun = detail::GatherBallRunAvx2;
@@ -352,6 +357,10 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
   float slab_axis[3] = {0, 0, 0};
   std::size_t slab_n = 0, fused_n = 0;
   bool slab_valid = false, counted = have_ball;
+  // Palm probes (EvaluateHandNormals): where the last orientation on the slab / the ball found
+  // its palm collision. Only speed depends on them.
+  constexpr std::size_t kNoHint = ~std::size_t{0};
+  std::size_t slab_hint = kNoHint, ball_hint = kNoHint;
   for (int ky = 0; ky < cfg.grid.num_y_rotations; ++ky) {
     for (int iz = 0; iz < cfg.grid.num_orientations; ++iz) {
       const int cell = ky * cfg.grid.num_orientations + iz;
@@ -367,7 +376,8 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
       HandResult r;
       if (projected) {  // an axis of its own: cropped inside the evaluation's first pass
         if (!have_ball) gather_ball(-1.0f);
-        r = K::EvaluateHandNormals(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc);
+        r = K::EvaluateHandNormals(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc,
+                                   &ball_hint);
       } else {
         // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
         // differs in any bit, so the result never depends on the sharing.
@@ -386,10 +396,11 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
           }
           slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
           slab_valid = true;
+          slab_hint = kNoHint;
         }
         detail::BallView sl = slab;
         sl.n = slab_n;
-        r = K::EvaluateHandNormals(hp, ax, sl, w.slab_z.data(), pl, sc);
+        r = K::EvaluateHandNormals(hp, ax, sl, w.slab_z.data(), pl, sc, &slab_hint);
       }
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);

@@ -227,12 +227,17 @@ TONGS_AVX2 inline __m256 Lookup16(__m256 lo, __m256 hi, __m256i j) {
   return _mm256_blendv_ps(a, b, _mm256_castsi256_ps(_mm256_slli_epi32(j, 28)));  // bit 3 -> sign
 }
 
-// collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
-// lies strictly inside placement j's left or right finger interval (HandSearchParams::bins_ok).
-TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
-  const __m256 vt0 = _mm256_set1_ps(p.top[0]), inv = _mm256_set1_ps(p.bin_inv_w);
-  const __m256 base_l = _mm256_set1_ps(p.bin_base[0]), base_r = _mm256_set1_ps(p.bin_base[1]);
-  alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi, zero-filled past num_fingers
+// The finger bins of collision_avx512.cc FingerHitsAtBite (HandSearchParams::bins_ok), tested
+// inside EvaluateHandNormalsImpl's pass 1 on the points it has just computed: bit j set iff some
+// point with x < top[0] lies strictly inside placement j's left or right finger interval. The
+// interval tables have 16 entries (zero past num_fingers) for Lookup16.
+struct FingerBins {
+  __m256 llo0, llo1, lhi0, lhi1, rlo0, rlo1, rhi0, rhi1;
+  __m256 base_l, base_r, inv;
+  __m256i last;
+};
+TONGS_AVX2 inline FingerBins MakeFingerBins(const HandSearchParams& p) {
+  alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi
   for (int j = 0; j < 16; ++j) {
     const bool in = j < p.num_fingers;
     tab[0][j] = in ? p.left_lo[j] : 0.0f;
@@ -240,33 +245,75 @@ TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, 
     tab[2][j] = in ? p.right_lo[j] : 0.0f;
     tab[3][j] = in ? p.right_hi[j] : 0.0f;
   }
-  const __m256 llo0 = _mm256_load_ps(tab[0]), llo1 = _mm256_load_ps(tab[0] + 8);
-  const __m256 lhi0 = _mm256_load_ps(tab[1]), lhi1 = _mm256_load_ps(tab[1] + 8);
-  const __m256 rlo0 = _mm256_load_ps(tab[2]), rlo1 = _mm256_load_ps(tab[2] + 8);
-  const __m256 rhi0 = _mm256_load_ps(tab[3]), rhi1 = _mm256_load_ps(tab[3] + 8);
-  const __m256i zero = _mm256_setzero_si256(), last = _mm256_set1_epi32(p.num_fingers - 1);
+  FingerBins t;
+  t.llo0 = _mm256_load_ps(tab[0]);
+  t.llo1 = _mm256_load_ps(tab[0] + 8);
+  t.lhi0 = _mm256_load_ps(tab[1]);
+  t.lhi1 = _mm256_load_ps(tab[1] + 8);
+  t.rlo0 = _mm256_load_ps(tab[2]);
+  t.rlo1 = _mm256_load_ps(tab[2] + 8);
+  t.rhi0 = _mm256_load_ps(tab[3]);
+  t.rhi1 = _mm256_load_ps(tab[3] + 8);
+  t.base_l = _mm256_set1_ps(p.bin_base[0]);
+  t.base_r = _mm256_set1_ps(p.bin_base[1]);
+  t.inv = _mm256_set1_ps(p.bin_inv_w);
+  t.last = _mm256_set1_epi32(p.num_fingers - 1);
+  return t;
+}
+// bits with the placements hit by the lanes `low` of vy ORed in, per lane (FoldBits folds them).
+TONGS_AVX2 inline __m256i FingerBinHits(const FingerBins& t, __m256 low, __m256 vy, __m256i bits) {
+  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
+  const __m256 ul = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_l), t.inv));
+  const __m256 ur = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv));
+  const __m256i jl = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ul), zero), t.last);
+  const __m256i jr = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ur), zero), t.last);
+  const __m256 kl = Inside(low, vy, Lookup16(t.llo0, t.llo1, jl), Lookup16(t.lhi0, t.lhi1, jl));
+  const __m256 kr = Inside(low, vy, Lookup16(t.rlo0, t.rlo1, jr), Lookup16(t.rhi0, t.rhi1, jr));
+  bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kl), _mm256_sllv_epi32(one, jl)));
+  return _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kr), _mm256_sllv_epi32(one, jr)));
+}
+// Per lane of `low`, the bits of the bins y falls in on either side, out-of-range bins left out
+// (a negative bin shifts 1 out; bins >= num_fingers are masked by the caller): a superset of what
+// FingerBinHits can set for the lane, since a point outside every bin lies in no interval
+// (HandSearchParams::bins_ok: each interval lies in its bin).
+TONGS_AVX2 inline __m256i FingerBinCandidates(const FingerBins& t, __m256 low, __m256 vy) {
   const __m256i one = _mm256_set1_epi32(1);
-  __m256i bits = zero;
-  for (std::size_t q = 0; q < m; q += 8) {
-    const Block live = Live(q, m);
-    const __m256 vx = Load(x + q, live);
-    const __m256 low = And(live.live, Lt(vx, vt0));
-    if (!Bits(low)) continue;
-    const __m256 vy = Load(y + q, live);
-    const __m256 ul = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_l), inv));
-    const __m256 ur = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_r), inv));
-    const __m256i jl = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ul), zero), last);
-    const __m256i jr = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ur), zero), last);
-    const __m256 kl = Inside(low, vy, Lookup16(llo0, llo1, jl), Lookup16(lhi0, lhi1, jl));
-    const __m256 kr = Inside(low, vy, Lookup16(rlo0, rlo1, jr), Lookup16(rhi0, rhi1, jr));
-    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kl), _mm256_sllv_epi32(one, jl)));
-    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kr), _mm256_sllv_epi32(one, jr)));
-  }
+  const __m256i jl = _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_l), t.inv)));
+  const __m256i jr = _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv)));
+  return _mm256_and_si256(_mm256_castps_si256(low), _mm256_or_si256(_mm256_sllv_epi32(one, jl), _mm256_sllv_epi32(one, jr)));
+}
+// The OR of the 8 lanes of bits, in every lane.
+TONGS_AVX2 inline __m256i OrLanes(__m256i bits) {
+  __m256i t = _mm256_or_si256(bits, _mm256_permute2x128_si256(bits, bits, 1));
+  t = _mm256_or_si256(t, _mm256_shuffle_epi32(t, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm256_or_si256(t, _mm256_shuffle_epi32(t, _MM_SHUFFLE(2, 3, 0, 1)));
+}
+TONGS_AVX2 inline uint32_t FoldBits(__m256i bits) {
   alignas(32) uint32_t t[8];
   _mm256_store_si256(reinterpret_cast<__m256i*>(t), bits);
   uint32_t r = 0;
   for (int i = 0; i < 8; ++i) r |= t[i];
   return r;
+}
+
+// collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
+// lies strictly inside placement j's left or right finger interval. A block whose points' bins
+// are all hit already cannot add a bit and skips the exact interval test (FingerBinCandidates).
+TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
+  const FingerBins bins = MakeFingerBins(p);
+  const __m256 vt0 = _mm256_set1_ps(p.top[0]);
+  __m256i hits = _mm256_setzero_si256();
+  __m256i unseen = _mm256_set1_epi32(static_cast<int>((1u << p.num_fingers) - 1u));  // in every lane
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 low = And(live.live, Lt(Load(x + q, live), vt0));
+    if (!Bits(low)) continue;
+    const __m256 vy = Load(y + q, live);
+    if (_mm256_testz_si256(FingerBinCandidates(bins, low, vy), unseen)) continue;
+    hits = FingerBinHits(bins, low, vy, hits);
+    unseen = _mm256_andnot_si256(OrLanes(hits), unseen);
+  }
+  return FoldBits(hits);
 }
 
 // In-place compaction of the points of (x, y, z, n_y)[0, m) with ylo < y < yhi and xlo < x < xhi
@@ -609,10 +656,32 @@ namespace {
 // pass 1 crops it to R's slab itself; otherwise `pts` is a slab with its z column.
 template <bool kCrop>
 TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
-                                              const float* slab_z, const HandPlane& plane, const HandScratch& sc) {
+                                              const float* slab_z, const HandPlane& plane, const HandScratch& sc,
+                                              std::size_t* palm_hint) {
   HandResult res;
   const std::size_t n = pts.n;
   if (n == 0) return res;
+  // Palm probe: the block where the previous orientation of these points found its palm
+  // collision is tested first. Neighbouring orientations mostly collide with the same points,
+  // and a collision anywhere gives the same result (kCollides, nothing else set), so the probe
+  // only saves pass 1's work before the colliding block (on the demo scene, ~40 % of the slab).
+  if (palm_hint && *palm_hint < n) {
+    const std::size_t i = *palm_hint;
+    const Block live = Live(i, n);
+    const __m256 vx = Load(pts.dx + i, live);
+    const __m256 vy = Load(pts.dy + i, live);
+    const __m256 vz = Load(pts.dz + i, live);
+    __m256 in = live.live;
+    if constexpr (kCrop) {
+      const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+      in = Inside(in, Dot8(c0, c1, c2, vx, vy, vz), _mm256_set1_ps(-p.half_height_m), _mm256_set1_ps(p.half_height_m));
+    }
+    const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
+    if (Bits(And(in, Lt(Dot8(a0, a1, a2, vx, vy, vz), _mm256_set1_ps(p.bottom[0]))))) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+  }
   constexpr float kInf = std::numeric_limits<float>::infinity();
   float* __restrict x = sc.x;
   float* __restrict y = sc.y;
@@ -645,6 +714,7 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
       }
       const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
       if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
+        if (palm_hint) *palm_hint = i;
         res.flags = cand::kCollides;
         return res;
       }
@@ -730,9 +800,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
 
 TONGS_AVX2 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
                                               const float* slab_z, const HandPlane& plane,
-                                              const HandScratch& scratch) {
-  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch)
-                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch);
+                                              const HandScratch& scratch, std::size_t* palm_hint) {
+  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch, palm_hint)
+                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch, palm_hint);
 }
 
 }  // namespace tongs::detail

@@ -126,7 +126,11 @@ std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts
 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out);
 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
                                   const SlabColumns& out);
+/// palm_hint (nullptr: none): a block start in `pts` tested first for the palm collision (any
+/// value gives the same result); set to the block where this orientation found one. Reset it
+/// when the points change.
 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
-                                   const float* slab_z, const HandPlane& plane, const HandScratch& scratch);
+                                   const float* slab_z, const HandPlane& plane, const HandScratch& scratch,
+                                   std::size_t* palm_hint);
 
 }  // namespace tongs::detail

@@ -14,6 +14,7 @@
 #include "candidate_fixtures.h"
 #include "geometry/spatial_index.h"
 #include "kernels/candidates.h"
+#include "kernels/collision_internal.h"
 
 namespace tongs {
 namespace {
@@ -269,6 +270,85 @@ TEST(Collision, PublicHandApiLevelsMatchReference) {
               levels.size());
   EXPECT_GT(valid, 100u);
 }
+
+#if defined(__x86_64__)
+// The AVX2 pass 1 tests a hinted block for the palm collision first (EvaluateHandNormalsAvx2's
+// palm_hint): any hint, stale or not, must give the result of no hint, for slabs and for the
+// self-cropping (projected) form over the whole ball; and the pipeline's way of chaining the
+// hint from one orientation to the next must too. Both forms are checked against the reference.
+TEST(Collision, Avx2PalmProbeAnyHintSameResult) {
+  if (CpuCollisionIsa() < CollisionIsa::kAvx2) GTEST_SKIP() << "CPU without AVX2";
+  std::size_t orientations = 0, probed = 0;
+  for (const Case& c : Cases()) {
+    HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
+    hp.isa = CollisionIsa::kAvx2;
+    const CloudView cloud = c.cloud->view();
+    const std::size_t cap = PadToBlock(cloud.n) + kSimdPad;
+    std::vector<float> b[6], s[7], x(cap), y(cap), cx(cap), label[6];
+    std::vector<uint32_t> bidx(cap), cidx(cap), ball;
+    for (auto& v : b) v.resize(cap);
+    for (auto& v : s) v.resize(cap);
+    for (auto& v : label) v.resize(cap);
+    const HandScratch sc{x.data(), y.data(), cx.data(), cidx.data(),
+                         {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(),
+                          label[5].data()}};
+    const float nn_r = static_cast<float>(c.cfg.frames.nn_radius_m);
+    for (std::size_t si = 0; si < cloud.n; si += cloud.n / 12 + 1) {
+      const Vec3f sp(cloud.x[si], cloud.y[si], cloud.z[si]);
+      ball.clear();
+      RadiusSearchBruteForce(cloud, sp, hp.reach_m, ball);
+      const std::size_t n = ball.size();
+      for (std::size_t k = 0; k < n; ++k) {
+        const uint32_t i = ball[k];
+        b[0][k] = cloud.x[i] - sp.x(); b[1][k] = cloud.y[i] - sp.y(); b[2][k] = cloud.z[i] - sp.z();
+        b[3][k] = cloud.nx[i]; b[4][k] = cloud.ny[i]; b[5][k] = cloud.nz[i];
+      }
+      std::vector<uint32_t> lrf;
+      RadiusSearchBruteForce(cloud, sp, nn_r, lrf);
+      Mat3 F;
+      if (!EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf.data(), lrf.size(), F)) continue;
+      const detail::BallView bv{b[0].data(), b[1].data(), b[2].data(), b[3].data(), b[4].data(), b[5].data(), n};
+      std::size_t chained_slab = ~std::size_t{0}, chained_ball = ~std::size_t{0};
+      for (int ky = 0; ky < c.cfg.grid.num_y_rotations; ++ky) {
+        chained_slab = ~std::size_t{0};  // a new slab per tilt
+        for (int iz = 0; iz < c.cfg.grid.num_orientations; ++iz) {
+          const HandAxes ax = ToHandAxes(HandRotation(F, GridTheta(c.cfg.grid, iz), GridPhi(c.cfg.grid, ky)));
+          const HandPlane pl = MakeHandPlane(hp, c.plane, ax, sp);
+          const detail::SlabColumns so{s[0].data(), s[1].data(), s[2].data(), s[3].data(),
+                                       s[4].data(), s[5].data(), s[6].data()};
+          const std::size_t m = detail::CropToSlabNormalsAvx2(hp, ax.c, bv, so);
+          const detail::BallView sv{s[0].data(), s[1].data(), s[2].data(), s[4].data(), s[5].data(), s[6].data(), m};
+          const HandResult ref = EvaluateHandReference(hp, ax, sp, cloud, pl);
+          auto same = [&](const HandResult& a, const char* what, std::size_t hint) {
+            ASSERT_EQ(a.flags, ref.flags) << c.name << " sample " << si << " cell " << ky << "," << iz << " " << what
+                                          << " hint " << hint;
+            ASSERT_EQ(a.finger, ref.finger);
+            ASSERT_EQ(a.step, ref.step);
+            ASSERT_EQ(a.closing_count, ref.closing_count);
+            ASSERT_EQ(0, std::memcmp(&a.width_m, &ref.width_m, sizeof(float)));
+          };
+          const std::size_t hints[] = {0, 1, 7, 8, m / 2, m > 0 ? m - 1 : 0, n / 2, n > 0 ? n - 1 : 0, n + 5,
+                                       ~std::size_t{0}};
+          same(detail::EvaluateHandNormalsAvx2(hp, ax, sv, s[3].data(), pl, sc, nullptr), "slab", 0);
+          same(detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, nullptr), "ball", 0);
+          for (std::size_t h : hints) {
+            std::size_t hs = h, hb = h;
+            same(detail::EvaluateHandNormalsAvx2(hp, ax, sv, s[3].data(), pl, sc, &hs), "slab", h);
+            same(detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, &hb), "ball", h);
+            probed += (hs != h) + (hb != h);
+          }
+          same(detail::EvaluateHandNormalsAvx2(hp, ax, sv, s[3].data(), pl, sc, &chained_slab), "chained slab", 0);
+          same(detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, &chained_ball), "chained ball", 0);
+          ++orientations;
+        }
+      }
+    }
+  }
+  std::printf("[collision] palm probe: %zu orientations x 22 hints == reference (%zu hints moved)\n", orientations,
+              probed);
+  EXPECT_GT(probed, 0u);  // some orientations did collide with their palm, so the probe was exercised
+}
+#endif
 
 }  // namespace
 }  // namespace tongs
