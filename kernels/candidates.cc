@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -60,6 +61,7 @@ struct Worker {
   AlignedVec<float> z, x, y, cx, label[6];
   AlignedVec<float> ncol[3];   // normals of the neighbourhood (vector pipeline)
   AlignedVec<float> slab_z, slab_n[3];  // z = c.d and normals of the slab (vector pipeline)
+  std::vector<uint64_t> lrf_bits;       // one bit per cloud point, all zero between uses (SortLrf)
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
     // kSimdPad of room past the last point: vector compaction stores whole blocks (collision.h).
@@ -71,6 +73,7 @@ struct Worker {
       col[k].resize(n); slab[k].resize(n); pslab[k].resize(n); ncol[k].resize(n); slab_n[k].resize(n);
     }
     slab_z.resize(n);
+    lrf_bits.resize(n / 64 + 1);
     for (int k = 0; k < 6; ++k) label[k].resize(n);
     z.resize(n); x.resize(n); y.resize(n); cx.resize(n);
   }
@@ -245,6 +248,38 @@ bool OneHandAxis(const CandidateConfig& cfg, const SupportPlane& plane) {
          !(cfg.projection.enabled && plane.valid);
 }
 
+// The n distinct point indices v[0, n) in ascending order, into out (room for n). Where their
+// range spans few 64-bit words (the local-frame ball of a compact cloud: ~35 points, a few
+// dozen words), as the set bits of `bits` (all zero before and after); otherwise the vector
+// rank sort (sort), or std::sort in place for many points. Measured on Zen 3 (krylon gpd): the
+// rank sort was ~3 % of a sample.
+template <class RankSort>
+const uint32_t* SortLrf(uint32_t* v, std::size_t n, uint32_t* out, uint64_t* bits, RankSort sort) {
+  if (n == 0) return v;
+  uint32_t lo = v[0], hi = v[0];
+  for (std::size_t q = 1; q < n; ++q) {
+    lo = std::min(lo, v[q]);
+    hi = std::max(hi, v[q]);
+  }
+  const std::size_t w0 = lo / 64, w1 = hi / 64;
+  if (w1 - w0 <= 4 * n + 16) {
+    for (std::size_t q = 0; q < n; ++q) bits[v[q] / 64] |= uint64_t{1} << (v[q] % 64);
+    std::size_t k = 0;
+    for (std::size_t w = w0; w <= w1; ++w) {
+      for (uint64_t b = bits[w]; b != 0; b &= b - 1)
+        out[k++] = static_cast<uint32_t>(w * 64 + static_cast<std::size_t>(std::countr_zero(b)));
+      bits[w] = 0;
+    }
+    return out;
+  }
+  if (n <= 128) {
+    sort(v, n, out);
+    return out;
+  }
+  std::sort(v, v + n);
+  return v;
+}
+
 #if defined(__x86_64__)
 // The kernel sets of the vector pipeline (collision_internal.h): one per ISA level, each the same
 // contracts and results, so ProcessSampleSimd is written once.
@@ -329,15 +364,9 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
     gather_ball(nn_r2);
   }
   // LRF (GPD SPEC (b)); ascending indices so that the sum does not depend on the backend. The
-  // indices are distinct (one per point): rank sort for the usual few dozen (std::sort's
-  // branches were ~8 % of a GPD-mode sample).
-  const uint32_t* lrf_sorted = lrf;
-  if (nl <= 128) {
-    K::SortIndices(lrf, nl, w.cidx.data());
-    lrf_sorted = w.cidx.data();
-  } else {
-    std::sort(lrf, lrf + nl);
-  }
+  // indices are distinct (one per point): a bitmap or a rank sort for the usual few dozen
+  // (SortLrf; std::sort's branches were ~8 % of a GPD-mode sample).
+  const uint32_t* lrf_sorted = SortLrf(lrf, nl, w.cidx.data(), w.lrf_bits.data(), K::SortIndices);
   Mat3 F;
   const bool ok = EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf_sorted, nl, F);
   ws.sample_ok[si] = ok ? 1 : 0;
