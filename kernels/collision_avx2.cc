@@ -140,10 +140,26 @@ TONGS_AVX2 float FingerMin(const float* x, const float* y, std::size_t m, float 
   return ReduceMin(acc);
 }
 
+// Points of (x, z)[0, m) with bx <= x <= tx and bz <= z <= tz.
+TONGS_AVX2 std::size_t CountInBox(const float* x, const float* z, std::size_t m, __m256 bx, __m256 tx, __m256 bz,
+                                  __m256 tz) {
+  std::size_t k = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live), vz = Load(z + q, live);
+    k += Count(Bits(And(And(And(And(live.live, Ge(vx, bx)), Le(vx, tx)), Ge(vz, bz)), Le(vz, tz))));
+  }
+  return k;
+}
+
 // GPD's antipodal label of c closing-region points: collision_avx512.cc Label (the exact float
-// forms of AntipodalGrasp's double thresholds), 8 lanes.
+// forms of AntipodalGrasp's double thresholds), 8 lanes. The first pass also appends the (x, z)
+// of the viable points of each side to (lx, lz) and (rx, rz) (scratch with room for c points
+// each), so the overlap count reads those few points instead of the region again (on krylon
+// gpd ~1,130 region points, a few dozen viable; the second pass was ~40 % of the label).
 TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const float* y, const float* z,
-                                const float* nyh, std::size_t c, float ymin, float ymax) {
+                                const float* nyh, std::size_t c, float ymin, float ymax, float* lx, float* lz,
+                                float* rx, float* rz) {
   const double ext = p.antipodal.extremal_m;
   const __m256 vl = _mm256_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
   const __m256 vr = _mm256_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
@@ -161,19 +177,25 @@ TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const
     const __m256 kl = And(And(live.live, Lt(vy, vl)), Lt(vny, vnl));
     const __m256 kr = And(And(live.live, Gt(vy, vr)), Gt(vny, vnr));
     const unsigned bl = Bits(kl), br = Bits(kr);
-    nl += Count(bl);
-    nr += Count(br);
     if (bl) {
       lx0 = MinIn(lx0, kl, vx);
       lx1 = MaxIn(lx1, kl, vx);
       lz0 = MinIn(lz0, kl, vz);
       lz1 = MaxIn(lz1, kl, vz);
+      const __m256i perm = CompressIndices8(bl);
+      Append(lx, nl, perm, vx);
+      Append(lz, nl, perm, vz);
+      nl += Count(bl);
     }
     if (br) {
       rx0 = MinIn(rx0, kr, vx);
       rx1 = MaxIn(rx1, kr, vx);
       rz0 = MinIn(rz0, kr, vz);
       rz1 = MaxIn(rz1, kr, vz);
+      const __m256i perm = CompressIndices8(br);
+      Append(rx, nr, perm, vx);
+      Append(rz, nr, perm, vz);
+      nr += Count(br);
     }
   }
   if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
@@ -183,17 +205,7 @@ TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const
   const __m256 tx = _mm256_set1_ps(std::min(ReduceMax(lx1), ReduceMax(rx1)));
   const __m256 bz = _mm256_set1_ps(std::max(ReduceMin(lz0), ReduceMin(rz0)));
   const __m256 tz = _mm256_set1_ps(std::min(ReduceMax(lz1), ReduceMax(rz1)));
-  std::size_t cl = 0, cr = 0;
-  for (std::size_t q = 0; q < c; q += 8) {
-    const Block live = Live(q, c);
-    const __m256 vx = Load(x + q, live);
-    const __m256 vy = Load(y + q, live);
-    const __m256 vz = Load(z + q, live);
-    const __m256 vny = Load(nyh + q, live);
-    const __m256 in = And(And(And(And(live.live, Ge(vx, bx)), Le(vx, tx)), Ge(vz, bz)), Le(vz, tz));
-    cl += Count(Bits(And(And(in, Lt(vy, vl)), Lt(vny, vnl))));
-    cr += Count(Bits(And(And(in, Gt(vy, vr)), Gt(vny, vnr))));
-  }
+  const std::size_t cl = CountInBox(lx, lz, nl, bx, tx, bz, tz), cr = CountInBox(rx, rz, nr, bx, tx, bz, tz);
   const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
   return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
 }
@@ -544,7 +556,8 @@ TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes
 
   // Antipodal label over the closing region (x, y compacted above; z and n_y gathered).
   GatherLabelColumns(R, slab, cnx, cny, cnz, ci, c, sc.label[2], sc.label[4]);
-  res.flags |= AntipodalFlags(Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax));
+  res.flags |= AntipodalFlags(
+      Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax, sc.label[0], sc.label[1], sc.label[3], sc.label[5]));
   return res;
 }
 
@@ -792,7 +805,8 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   res.closing_count = static_cast<uint32_t>(c);
   if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
   res.width_m = ymax - ymin;
-  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax));
+  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax, sc.label[0], sc.label[1],
+                                                    sc.label[3], sc.label[5]));
   return res;
 }
 
