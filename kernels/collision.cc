@@ -157,6 +157,16 @@ HandSearchParams MakeHandSearchParams(const GripperConfig& gripper, const GridSe
         for (float v : {lo[j], hi[j]}) ok = ok && std::floor((v - p.bin_base[side]) * p.bin_inv_w) == static_cast<float>(j);
     }
     p.bins_ok = ok;
+    // Right intervals in left bins: the placements are spaced `spacing` apart and the right
+    // finger sits placement_span = outer - fw to the right of the left one, i.e. a whole number
+    // of spacings for GPD's grid (nf - 1).
+    const double shift = std::round((static_cast<double>(p.bin_base[1]) - p.bin_base[0]) * p.bin_inv_w);
+    bool sok = ok && std::abs(shift) < 64;
+    for (int j = 0; j < p.num_fingers && sok; ++j)
+      for (float v : {p.right_lo[j], p.right_hi[j]})
+        sok = sok && std::floor((v - p.bin_base[0]) * p.bin_inv_w) == static_cast<float>(j + static_cast<int>(shift));
+    p.bins_shift_ok = sok;
+    p.bin_shift = sok ? static_cast<int>(shift) : 0;
   }
   // Same expression as AntipodalGrasp's cos_f.
   const double cos_f = std::cos(antipodal.friction_angle_deg * 3.14159265358979323846 / 180.0);

@@ -123,6 +123,11 @@ struct HandSearchParams {
   /// interval does not fit its bin (overlapping placements) or num_fingers > 16.
   bool bins_ok = false;
   float bin_base[2] = {0, 0}, bin_inv_w = 0;
+  /// With bins_ok: true when every right interval j also lies in left bin j + bin_shift (the
+  /// left bin expression, checked at both interval ends like the bins), so one bin index gives a
+  /// point's candidate placements on both sides (collision_avx2.cc FingerBinCandidates).
+  bool bins_shift_ok = false;
+  int bin_shift = 0;
 };
 
 /// Validates nothing (configs are validated by CandidateConfig::Validate).

@@ -246,7 +246,8 @@ TONGS_AVX2 inline __m256 Lookup16(__m256 lo, __m256 hi, __m256i j) {
 struct FingerBins {
   __m256 llo0, llo1, lhi0, lhi1, rlo0, rlo1, rhi0, rhi1;
   __m256 base_l, base_r, inv;
-  __m256i last;
+  __m256i last, shift;
+  bool shift_ok;
 };
 TONGS_AVX2 inline FingerBins MakeFingerBins(const HandSearchParams& p) {
   alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi
@@ -270,6 +271,8 @@ TONGS_AVX2 inline FingerBins MakeFingerBins(const HandSearchParams& p) {
   t.base_r = _mm256_set1_ps(p.bin_base[1]);
   t.inv = _mm256_set1_ps(p.bin_inv_w);
   t.last = _mm256_set1_epi32(p.num_fingers - 1);
+  t.shift = _mm256_set1_epi32(p.bin_shift);
+  t.shift_ok = p.bins_shift_ok;
   return t;
 }
 // bits with the placements hit by the lanes `low` of vy ORed in, per lane (FoldBits folds them).
@@ -287,11 +290,15 @@ TONGS_AVX2 inline __m256i FingerBinHits(const FingerBins& t, __m256 low, __m256 
 // Per lane of `low`, the bits of the bins y falls in on either side, out-of-range bins left out
 // (a negative bin shifts 1 out; bins >= num_fingers are masked by the caller): a superset of what
 // FingerBinHits can set for the lane, since a point outside every bin lies in no interval
-// (HandSearchParams::bins_ok: each interval lies in its bin).
+// (HandSearchParams::bins_ok: each interval lies in its bin). The right bin is the left one
+// less bin_shift where the params verified that (bins_shift_ok; the bin index is monotonic in
+// y, so a whole interval falls in the bin of its ends).
 TONGS_AVX2 inline __m256i FingerBinCandidates(const FingerBins& t, __m256 low, __m256 vy) {
   const __m256i one = _mm256_set1_epi32(1);
   const __m256i jl = _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_l), t.inv)));
-  const __m256i jr = _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv)));
+  const __m256i jr =
+      t.shift_ok ? _mm256_sub_epi32(jl, t.shift)
+                 : _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv)));
   return _mm256_and_si256(_mm256_castps_si256(low), _mm256_or_si256(_mm256_sllv_epi32(one, jl), _mm256_sllv_epi32(one, jr)));
 }
 // The OR of the 8 lanes of bits, in every lane.
@@ -324,6 +331,7 @@ TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, 
     if (_mm256_testz_si256(FingerBinCandidates(bins, low, vy), unseen)) continue;
     hits = FingerBinHits(bins, low, vy, hits);
     unseen = _mm256_andnot_si256(OrLanes(hits), unseen);
+    if (_mm256_testz_si256(unseen, unseen)) break;  // every placement hit: nothing left to find
   }
   return FoldBits(hits);
 }

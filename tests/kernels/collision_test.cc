@@ -155,7 +155,8 @@ TEST(Collision, IsaLevelsAndPortablePathsBitIdentical) {
   if (levels.size() == 1) GTEST_SKIP() << "CPU without AVX2: the portable path only";
   for (const Case& c : Cases()) {
     const HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
-    std::printf("[collision] %-32s finger bins %s\n", c.name, hp.bins_ok ? "yes" : "no (per-placement pass)");
+    std::printf("[collision] %-32s finger bins %s%s\n", c.name, hp.bins_ok ? "yes" : "no (per-placement pass)",
+                hp.bins_shift_ok ? ", right bins = left bins shifted" : "");
     for (NeighbourBackend backend : {NeighbourBackend::kGrid, NeighbourBackend::kBruteForce}) {
       CandidateBatch portable;
       {
