@@ -607,9 +607,13 @@ TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::si
   return m;
 }
 
-TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts, std::size_t b,
+TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts_in, std::size_t b,
                                          std::size_t e, const float s[3], float r2, const float c[3],
-                                         const SlabColumns& out, std::size_t m, std::size_t* ball_n) {
+                                         const SlabColumns& out_in, std::size_t m, std::size_t* ball_n) {
+  // Local copies of the column pointers: the vector stores may alias anything, so GCC would
+  // reload the fields of the referenced structs after each one.
+  const PointColumns pts = pts_in;
+  const SlabColumns out = out_in;
   const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
   const __m256 vr2 = _mm256_set1_ps(r2);
   const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
@@ -650,8 +654,10 @@ TONGS_AVX2 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out)
   }
 }
 
-TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
-                                             const SlabColumns& out) {
+TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball_in,
+                                             const SlabColumns& out_in) {
+  const BallView ball = ball_in;  // local copies: see GatherSlabRunAvx2
+  const SlabColumns out = out_in;
   const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
   const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
   std::size_t m = 0;
@@ -676,9 +682,10 @@ namespace {
 // collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
 // pass 1 crops it to R's slab itself; otherwise `pts` is a slab with its z column.
 template <bool kCrop>
-TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
+TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts_in,
                                               const float* slab_z, const HandPlane& plane, const HandScratch& sc,
                                               std::size_t* palm_hint) {
+  const BallView pts = pts_in;  // local copy: see GatherSlabRunAvx2
   HandResult res;
   const std::size_t n = pts.n;
   if (n == 0) return res;
