@@ -21,18 +21,22 @@ bool EstimateLocalFrame(const float* nx, const float* ny, const float* nz, const
   using Dyn3 = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3>;
   // Accumulated in scalars: the same additions in the same order as Eigen's M += n n^T on the
   // dynamic matrix (M(r, c) += n_c n_r per element; products commute exactly), without its
-  // dynamic-size loops (~40 % of this function).
+  // dynamic-size loops (~40 % of this function). M(r, c) and M(c, r) receive the same products
+  // in the same order, so the upper triangle is accumulated and mirrored.
   double m[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
   double s0 = 0, s1 = 0, s2 = 0;
   for (std::size_t q = 0; q < k; ++q) {
     const uint32_t i = idx[q];
     const double n[3] = {nx[i], ny[i], nz[i]};
     for (int c = 0; c < 3; ++c)
-      for (int r = 0; r < 3; ++r) m[r][c] += n[c] * n[r];
+      for (int r = 0; r <= c; ++r) m[r][c] += n[c] * n[r];
     s0 += n[0];
     s1 += n[1];
     s2 += n[2];
   }
+  m[1][0] = m[0][1];
+  m[2][0] = m[0][2];
+  m[2][1] = m[1][2];
   Dyn3 M(3, 3);
   for (int c = 0; c < 3; ++c)
     for (int r = 0; r < 3; ++r) M(r, c) = m[r][c];
