@@ -618,14 +618,15 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
   const __m256 vr2 = _mm256_set1_ps(r2);
   const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
   const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
-  std::size_t nb = *ball_n;
+  // The ball's size (a statistic) per lane: an all-ones lane is -1, so subtracting the mask counts.
+  __m256i nb_lanes = _mm256_setzero_si256();
   for (std::size_t j = b; j < e; j += 8) {
     const Block live = Live(j, e);
     const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), sx);
     const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), sy);
     const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), sz);
     const __m256 in = And(live.live, Le(Dist2(ex, ey, ez), vr2));
-    nb += Count(Bits(in));
+    nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(in));
     const __m256 z = Dot8(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
     const unsigned bits = Bits(Inside(in, z, vnh, vh));
     if (!bits) continue;
@@ -634,6 +635,10 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
                Load(pts.nz + j, live));
     m += Count(bits);
   }
+  alignas(32) uint32_t t[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(t), nb_lanes);
+  std::size_t nb = *ball_n;
+  for (int i = 0; i < 8; ++i) nb += t[i];
   *ball_n = nb;
   return m;
 }

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <map>
 #include <numeric>
+#include <string>
 
 #include "candidate_compare.h"
 #include "candidate_fixtures.h"
@@ -78,13 +79,23 @@ struct IsaCap {
   IsaCap& operator=(const IsaCap&) = delete;
 };
 
-void RunCase(const Case& c, NeighbourBackend backend, const Executor& exec, CandidateBatch& out, uint64_t seed = 5) {
+void RunCase(const Case& c, NeighbourBackend backend, const Executor& exec, CandidateBatch& out, uint64_t seed = 5,
+             CandidateStats* stats = nullptr) {
   CandidateConfig cfg = c.cfg;
   cfg.collision.backend = backend;
   out.Reserve(cfg.max_candidates());
   CandidateWorkspace ws;
   ws.Reserve(cfg, c.cloud->size(), exec.threads());
-  GenerateCandidates(cfg, c.cloud->view(), c.plane, seed, exec, ws, out);
+  GenerateCandidates(cfg, c.cloud->view(), c.plane, seed, exec, ws, out, stats);
+}
+
+void ExpectSameStats(const CandidateStats& a, const CandidateStats& b, const std::string& what) {
+  EXPECT_EQ(a.samples, b.samples) << what;
+  EXPECT_EQ(a.frames, b.frames) << what;
+  EXPECT_EQ(a.evaluated, b.evaluated) << what;
+  EXPECT_EQ(a.valid, b.valid) << what;
+  EXPECT_EQ(a.projected, b.projected) << what;
+  EXPECT_EQ(a.neighbours, b.neighbours) << what;  // the vector pipeline counts the ball its own way
 }
 
 TEST(Collision, FastPathMatchesBruteForceReference) {
@@ -159,18 +170,22 @@ TEST(Collision, IsaLevelsAndPortablePathsBitIdentical) {
                 hp.bins_shift_ok ? ", right bins = left bins shifted" : "");
     for (NeighbourBackend backend : {NeighbourBackend::kGrid, NeighbourBackend::kBruteForce}) {
       CandidateBatch portable;
+      CandidateStats portable_stats;
       {
         const IsaCap cap(CollisionIsa::kPortable);
-        RunCase(c, backend, SerialExecutor(), portable);
+        RunCase(c, backend, SerialExecutor(), portable, 5, &portable_stats);
       }
       EXPECT_GT(portable.size, 0u);
       for (std::size_t li = 1; li < levels.size(); ++li) {
         const IsaCap cap(levels[li]);
         ASSERT_EQ(MakeHandSearchParams({}, {}, {}, {}).isa, levels[li]);
         CandidateBatch fast;
-        RunCase(c, backend, SerialExecutor(), fast);
-        EXPECT_EQ(test::DiffBatches(fast, portable), "")
-            << c.name << " backend " << static_cast<int>(backend) << " " << LevelName(levels[li]);
+        CandidateStats fast_stats;
+        RunCase(c, backend, SerialExecutor(), fast, 5, &fast_stats);
+        const std::string what = std::string(c.name) + " backend " + std::to_string(static_cast<int>(backend)) + " " +
+                                 LevelName(levels[li]);
+        EXPECT_EQ(test::DiffBatches(fast, portable), "") << what;
+        ExpectSameStats(fast_stats, portable_stats, what);
       }
     }
   }
