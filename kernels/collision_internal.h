@@ -126,6 +126,7 @@ std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts
 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out);
 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
                                   const SlabColumns& out);
+/// Scratch: x, y, label[0] to label[5] (the label's viable points in label[0, 1, 3, 5]).
 /// palm_hint (nullptr: none): a block start in `pts` tested first for the palm collision (any
 /// value gives the same result); set to the block where this orientation found one. Reset it
 /// when the points change.

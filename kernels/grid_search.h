@@ -11,8 +11,8 @@
 // contains every GPD orientation. +-45 deg covers approach directions between the surface normal
 // and the curvature axis; beyond that the fingers close across the curvature axis at grazing
 // angles, where the single-view cloud rarely supports a grasp. 5 x 8 = 40 orientations per
-// sample: 1,000 samples take ~20 ms on 2 cores today, twice issue 3's 10 ms budget
-// (bench/RESULTS_kernels_candidates.md).
+// sample: 1,000 samples take ~20 ms on 2 cores of the AVX-512 host, ~40 ms on the AVX2 Zen 3,
+// 2-4x issue 3's 10 ms budget (bench/RESULTS_kernels_candidates.md).
 #pragma once
 
 #include <cstddef>
