@@ -140,10 +140,26 @@ TONGS_AVX2 float FingerMin(const float* x, const float* y, std::size_t m, float 
   return ReduceMin(acc);
 }
 
+// Points of (x, z)[0, m) with bx <= x <= tx and bz <= z <= tz.
+TONGS_AVX2 std::size_t CountInBox(const float* x, const float* z, std::size_t m, __m256 bx, __m256 tx, __m256 bz,
+                                  __m256 tz) {
+  std::size_t k = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live), vz = Load(z + q, live);
+    k += Count(Bits(And(And(And(And(live.live, Ge(vx, bx)), Le(vx, tx)), Ge(vz, bz)), Le(vz, tz))));
+  }
+  return k;
+}
+
 // GPD's antipodal label of c closing-region points: collision_avx512.cc Label (the exact float
-// forms of AntipodalGrasp's double thresholds), 8 lanes.
+// forms of AntipodalGrasp's double thresholds), 8 lanes. The first pass also appends the (x, z)
+// of the viable points of each side to (lx, lz) and (rx, rz) (scratch with room for c points
+// each), so the overlap count reads those few points instead of the region again (on krylon
+// gpd ~1,130 region points, a few dozen viable; the second pass was ~40 % of the label).
 TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const float* y, const float* z,
-                                const float* nyh, std::size_t c, float ymin, float ymax) {
+                                const float* nyh, std::size_t c, float ymin, float ymax, float* lx, float* lz,
+                                float* rx, float* rz) {
   const double ext = p.antipodal.extremal_m;
   const __m256 vl = _mm256_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
   const __m256 vr = _mm256_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
@@ -161,19 +177,25 @@ TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const
     const __m256 kl = And(And(live.live, Lt(vy, vl)), Lt(vny, vnl));
     const __m256 kr = And(And(live.live, Gt(vy, vr)), Gt(vny, vnr));
     const unsigned bl = Bits(kl), br = Bits(kr);
-    nl += Count(bl);
-    nr += Count(br);
     if (bl) {
       lx0 = MinIn(lx0, kl, vx);
       lx1 = MaxIn(lx1, kl, vx);
       lz0 = MinIn(lz0, kl, vz);
       lz1 = MaxIn(lz1, kl, vz);
+      const __m256i perm = CompressIndices8(bl);
+      Append(lx, nl, perm, vx);
+      Append(lz, nl, perm, vz);
+      nl += Count(bl);
     }
     if (br) {
       rx0 = MinIn(rx0, kr, vx);
       rx1 = MaxIn(rx1, kr, vx);
       rz0 = MinIn(rz0, kr, vz);
       rz1 = MaxIn(rz1, kr, vz);
+      const __m256i perm = CompressIndices8(br);
+      Append(rx, nr, perm, vx);
+      Append(rz, nr, perm, vz);
+      nr += Count(br);
     }
   }
   if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
@@ -183,17 +205,7 @@ TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const
   const __m256 tx = _mm256_set1_ps(std::min(ReduceMax(lx1), ReduceMax(rx1)));
   const __m256 bz = _mm256_set1_ps(std::max(ReduceMin(lz0), ReduceMin(rz0)));
   const __m256 tz = _mm256_set1_ps(std::min(ReduceMax(lz1), ReduceMax(rz1)));
-  std::size_t cl = 0, cr = 0;
-  for (std::size_t q = 0; q < c; q += 8) {
-    const Block live = Live(q, c);
-    const __m256 vx = Load(x + q, live);
-    const __m256 vy = Load(y + q, live);
-    const __m256 vz = Load(z + q, live);
-    const __m256 vny = Load(nyh + q, live);
-    const __m256 in = And(And(And(And(live.live, Ge(vx, bx)), Le(vx, tx)), Ge(vz, bz)), Le(vz, tz));
-    cl += Count(Bits(And(And(in, Lt(vy, vl)), Lt(vny, vnl))));
-    cr += Count(Bits(And(And(in, Gt(vy, vr)), Gt(vny, vnr))));
-  }
+  const std::size_t cl = CountInBox(lx, lz, nl, bx, tx, bz, tz), cr = CountInBox(rx, rz, nr, bx, tx, bz, tz);
   const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
   return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
 }
@@ -227,12 +239,18 @@ TONGS_AVX2 inline __m256 Lookup16(__m256 lo, __m256 hi, __m256i j) {
   return _mm256_blendv_ps(a, b, _mm256_castsi256_ps(_mm256_slli_epi32(j, 28)));  // bit 3 -> sign
 }
 
-// collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
-// lies strictly inside placement j's left or right finger interval (HandSearchParams::bins_ok).
-TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
-  const __m256 vt0 = _mm256_set1_ps(p.top[0]), inv = _mm256_set1_ps(p.bin_inv_w);
-  const __m256 base_l = _mm256_set1_ps(p.bin_base[0]), base_r = _mm256_set1_ps(p.bin_base[1]);
-  alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi, zero-filled past num_fingers
+// The finger bins of collision_avx512.cc FingerHitsAtBite (HandSearchParams::bins_ok), tested
+// inside EvaluateHandNormalsImpl's pass 1 on the points it has just computed: bit j set iff some
+// point with x < top[0] lies strictly inside placement j's left or right finger interval. The
+// interval tables have 16 entries (zero past num_fingers) for Lookup16.
+struct FingerBins {
+  __m256 llo0, llo1, lhi0, lhi1, rlo0, rlo1, rhi0, rhi1;
+  __m256 base_l, base_r, inv;
+  __m256i last, shift;
+  bool shift_ok;
+};
+TONGS_AVX2 inline FingerBins MakeFingerBins(const HandSearchParams& p) {
+  alignas(32) float tab[4][16];  // left_lo, left_hi, right_lo, right_hi
   for (int j = 0; j < 16; ++j) {
     const bool in = j < p.num_fingers;
     tab[0][j] = in ? p.left_lo[j] : 0.0f;
@@ -240,33 +258,82 @@ TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, 
     tab[2][j] = in ? p.right_lo[j] : 0.0f;
     tab[3][j] = in ? p.right_hi[j] : 0.0f;
   }
-  const __m256 llo0 = _mm256_load_ps(tab[0]), llo1 = _mm256_load_ps(tab[0] + 8);
-  const __m256 lhi0 = _mm256_load_ps(tab[1]), lhi1 = _mm256_load_ps(tab[1] + 8);
-  const __m256 rlo0 = _mm256_load_ps(tab[2]), rlo1 = _mm256_load_ps(tab[2] + 8);
-  const __m256 rhi0 = _mm256_load_ps(tab[3]), rhi1 = _mm256_load_ps(tab[3] + 8);
-  const __m256i zero = _mm256_setzero_si256(), last = _mm256_set1_epi32(p.num_fingers - 1);
+  FingerBins t;
+  t.llo0 = _mm256_load_ps(tab[0]);
+  t.llo1 = _mm256_load_ps(tab[0] + 8);
+  t.lhi0 = _mm256_load_ps(tab[1]);
+  t.lhi1 = _mm256_load_ps(tab[1] + 8);
+  t.rlo0 = _mm256_load_ps(tab[2]);
+  t.rlo1 = _mm256_load_ps(tab[2] + 8);
+  t.rhi0 = _mm256_load_ps(tab[3]);
+  t.rhi1 = _mm256_load_ps(tab[3] + 8);
+  t.base_l = _mm256_set1_ps(p.bin_base[0]);
+  t.base_r = _mm256_set1_ps(p.bin_base[1]);
+  t.inv = _mm256_set1_ps(p.bin_inv_w);
+  t.last = _mm256_set1_epi32(p.num_fingers - 1);
+  t.shift = _mm256_set1_epi32(p.bin_shift);
+  t.shift_ok = p.bins_shift_ok;
+  return t;
+}
+// bits with the placements hit by the lanes `low` of vy ORed in, per lane (FoldBits folds them).
+TONGS_AVX2 inline __m256i FingerBinHits(const FingerBins& t, __m256 low, __m256 vy, __m256i bits) {
+  const __m256i zero = _mm256_setzero_si256(), one = _mm256_set1_epi32(1);
+  const __m256 ul = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_l), t.inv));
+  const __m256 ur = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv));
+  const __m256i jl = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ul), zero), t.last);
+  const __m256i jr = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ur), zero), t.last);
+  const __m256 kl = Inside(low, vy, Lookup16(t.llo0, t.llo1, jl), Lookup16(t.lhi0, t.lhi1, jl));
+  const __m256 kr = Inside(low, vy, Lookup16(t.rlo0, t.rlo1, jr), Lookup16(t.rhi0, t.rhi1, jr));
+  bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kl), _mm256_sllv_epi32(one, jl)));
+  return _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kr), _mm256_sllv_epi32(one, jr)));
+}
+// Per lane of `low`, the bits of the bins y falls in on either side, out-of-range bins left out
+// (a negative bin shifts 1 out; bins >= num_fingers are masked by the caller): a superset of what
+// FingerBinHits can set for the lane, since a point outside every bin lies in no interval
+// (HandSearchParams::bins_ok: each interval lies in its bin). The right bin is the left one
+// less bin_shift where the params verified that (bins_shift_ok; the bin index is monotonic in
+// y, so a whole interval falls in the bin of its ends).
+TONGS_AVX2 inline __m256i FingerBinCandidates(const FingerBins& t, __m256 low, __m256 vy) {
   const __m256i one = _mm256_set1_epi32(1);
-  __m256i bits = zero;
-  for (std::size_t q = 0; q < m; q += 8) {
-    const Block live = Live(q, m);
-    const __m256 vx = Load(x + q, live);
-    const __m256 low = And(live.live, Lt(vx, vt0));
-    if (!Bits(low)) continue;
-    const __m256 vy = Load(y + q, live);
-    const __m256 ul = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_l), inv));
-    const __m256 ur = _mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, base_r), inv));
-    const __m256i jl = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ul), zero), last);
-    const __m256i jr = _mm256_min_epi32(_mm256_max_epi32(_mm256_cvttps_epi32(ur), zero), last);
-    const __m256 kl = Inside(low, vy, Lookup16(llo0, llo1, jl), Lookup16(lhi0, lhi1, jl));
-    const __m256 kr = Inside(low, vy, Lookup16(rlo0, rlo1, jr), Lookup16(rhi0, rhi1, jr));
-    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kl), _mm256_sllv_epi32(one, jl)));
-    bits = _mm256_or_si256(bits, _mm256_and_si256(_mm256_castps_si256(kr), _mm256_sllv_epi32(one, jr)));
-  }
+  const __m256i jl = _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_l), t.inv)));
+  const __m256i jr =
+      t.shift_ok ? _mm256_sub_epi32(jl, t.shift)
+                 : _mm256_cvttps_epi32(_mm256_floor_ps(_mm256_mul_ps(_mm256_sub_ps(vy, t.base_r), t.inv)));
+  return _mm256_and_si256(_mm256_castps_si256(low), _mm256_or_si256(_mm256_sllv_epi32(one, jl), _mm256_sllv_epi32(one, jr)));
+}
+// The OR of the 8 lanes of bits, in every lane.
+TONGS_AVX2 inline __m256i OrLanes(__m256i bits) {
+  __m256i t = _mm256_or_si256(bits, _mm256_permute2x128_si256(bits, bits, 1));
+  t = _mm256_or_si256(t, _mm256_shuffle_epi32(t, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm256_or_si256(t, _mm256_shuffle_epi32(t, _MM_SHUFFLE(2, 3, 0, 1)));
+}
+TONGS_AVX2 inline uint32_t FoldBits(__m256i bits) {
   alignas(32) uint32_t t[8];
   _mm256_store_si256(reinterpret_cast<__m256i*>(t), bits);
   uint32_t r = 0;
   for (int i = 0; i < 8; ++i) r |= t[i];
   return r;
+}
+
+// collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
+// lies strictly inside placement j's left or right finger interval. A block whose points' bins
+// are all hit already cannot add a bit and skips the exact interval test (FingerBinCandidates).
+TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
+  const FingerBins bins = MakeFingerBins(p);
+  const __m256 vt0 = _mm256_set1_ps(p.top[0]);
+  __m256i hits = _mm256_setzero_si256();
+  __m256i unseen = _mm256_set1_epi32(static_cast<int>((1u << p.num_fingers) - 1u));  // in every lane
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 low = And(live.live, Lt(Load(x + q, live), vt0));
+    if (!Bits(low)) continue;
+    const __m256 vy = Load(y + q, live);
+    if (_mm256_testz_si256(FingerBinCandidates(bins, low, vy), unseen)) continue;
+    hits = FingerBinHits(bins, low, vy, hits);
+    unseen = _mm256_andnot_si256(OrLanes(hits), unseen);
+    if (_mm256_testz_si256(unseen, unseen)) break;  // every placement hit: nothing left to find
+  }
+  return FoldBits(hits);
 }
 
 // In-place compaction of the points of (x, y, z, n_y)[0, m) with ylo < y < yhi and xlo < x < xhi
@@ -497,7 +564,8 @@ TONGS_AVX2 HandResult EvaluateHandAvx2(const HandSearchParams& p, const HandAxes
 
   // Antipodal label over the closing region (x, y compacted above; z and n_y gathered).
   GatherLabelColumns(R, slab, cnx, cny, cnz, ci, c, sc.label[2], sc.label[4]);
-  res.flags |= AntipodalFlags(Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax));
+  res.flags |= AntipodalFlags(
+      Label(p, x, y, sc.label[2], sc.label[4], c, ymin, ymax, sc.label[0], sc.label[1], sc.label[3], sc.label[5]));
   return res;
 }
 
@@ -539,21 +607,26 @@ TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::si
   return m;
 }
 
-TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts, std::size_t b,
+TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts_in, std::size_t b,
                                          std::size_t e, const float s[3], float r2, const float c[3],
-                                         const SlabColumns& out, std::size_t m, std::size_t* ball_n) {
+                                         const SlabColumns& out_in, std::size_t m, std::size_t* ball_n) {
+  // Local copies of the column pointers: the vector stores may alias anything, so GCC would
+  // reload the fields of the referenced structs after each one.
+  const PointColumns pts = pts_in;
+  const SlabColumns out = out_in;
   const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
   const __m256 vr2 = _mm256_set1_ps(r2);
   const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
   const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
-  std::size_t nb = *ball_n;
+  // The ball's size (a statistic) per lane: an all-ones lane is -1, so subtracting the mask counts.
+  __m256i nb_lanes = _mm256_setzero_si256();
   for (std::size_t j = b; j < e; j += 8) {
     const Block live = Live(j, e);
     const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), sx);
     const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), sy);
     const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), sz);
     const __m256 in = And(live.live, Le(Dist2(ex, ey, ez), vr2));
-    nb += Count(Bits(in));
+    nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(in));
     const __m256 z = Dot8(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
     const unsigned bits = Bits(Inside(in, z, vnh, vh));
     if (!bits) continue;
@@ -562,6 +635,10 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
                Load(pts.nz + j, live));
     m += Count(bits);
   }
+  alignas(32) uint32_t t[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(t), nb_lanes);
+  std::size_t nb = *ball_n;
+  for (int i = 0; i < 8; ++i) nb += t[i];
   *ball_n = nb;
   return m;
 }
@@ -582,8 +659,10 @@ TONGS_AVX2 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out)
   }
 }
 
-TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
-                                             const SlabColumns& out) {
+TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball_in,
+                                             const SlabColumns& out_in) {
+  const BallView ball = ball_in;  // local copies: see GatherSlabRunAvx2
+  const SlabColumns out = out_in;
   const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
   const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
   std::size_t m = 0;
@@ -608,11 +687,34 @@ namespace {
 // collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
 // pass 1 crops it to R's slab itself; otherwise `pts` is a slab with its z column.
 template <bool kCrop>
-TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
-                                              const float* slab_z, const HandPlane& plane, const HandScratch& sc) {
+TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts_in,
+                                              const float* slab_z, const HandPlane& plane, const HandScratch& sc,
+                                              std::size_t* palm_hint) {
+  const BallView pts = pts_in;  // local copy: see GatherSlabRunAvx2
   HandResult res;
   const std::size_t n = pts.n;
   if (n == 0) return res;
+  // Palm probe: the block where the previous orientation of these points found its palm
+  // collision is tested first. Neighbouring orientations mostly collide with the same points,
+  // and a collision anywhere gives the same result (kCollides, nothing else set), so the probe
+  // only saves pass 1's work before the colliding block (on the demo scene, ~40 % of the slab).
+  if (palm_hint && *palm_hint < n) {
+    const std::size_t i = *palm_hint;
+    const Block live = Live(i, n);
+    const __m256 vx = Load(pts.dx + i, live);
+    const __m256 vy = Load(pts.dy + i, live);
+    const __m256 vz = Load(pts.dz + i, live);
+    __m256 in = live.live;
+    if constexpr (kCrop) {
+      const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+      in = Inside(in, Dot8(c0, c1, c2, vx, vy, vz), _mm256_set1_ps(-p.half_height_m), _mm256_set1_ps(p.half_height_m));
+    }
+    const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
+    if (Bits(And(in, Lt(Dot8(a0, a1, a2, vx, vy, vz), _mm256_set1_ps(p.bottom[0]))))) {
+      res.flags = cand::kCollides;
+      return res;
+    }
+  }
   constexpr float kInf = std::numeric_limits<float>::infinity();
   float* __restrict x = sc.x;
   float* __restrict y = sc.y;
@@ -645,6 +747,7 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
       }
       const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
       if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
+        if (palm_hint) *palm_hint = i;
         res.flags = cand::kCollides;
         return res;
       }
@@ -722,7 +825,8 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   res.closing_count = static_cast<uint32_t>(c);
   if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
   res.width_m = ymax - ymin;
-  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax));
+  res.flags = cand::kValid | AntipodalFlags(Label(p, x, y, z, nyh, c, ymin, ymax, sc.label[0], sc.label[1],
+                                                    sc.label[3], sc.label[5]));
   return res;
 }
 
@@ -730,9 +834,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
 
 TONGS_AVX2 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
                                               const float* slab_z, const HandPlane& plane,
-                                              const HandScratch& scratch) {
-  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch)
-                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch);
+                                              const HandScratch& scratch, std::size_t* palm_hint) {
+  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch, palm_hint)
+                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch, palm_hint);
 }
 
 }  // namespace tongs::detail
