@@ -35,6 +35,19 @@ PreprocessConfig TestConfig() {
   return c;
 }
 
+// A real cloud as GPD mode's kernels see it: cropped to the test workspace (krylon.pcd lies
+// around z = -0.05 m, so its floor is lowered), voxelized at 3 mm.
+Cloud VoxelizedInWorkspace(const char* name) {
+  Cloud c = ReadCloud(Cloud_(name));
+  PreprocessConfig pc = TestConfig();
+  if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
+  std::vector<uint8_t> keep;
+  CropToWorkspace(c, pc.workspace, SerialExecutor(), keep);
+  VoxelWorkspace vw;
+  VoxelDownsample(c, 0.003f, SerialExecutor(), vw);
+  return c;
+}
+
 void ExpectSameColumns(const Cloud& a, const Cloud& b, bool normals) {
   ASSERT_EQ(a.size(), b.size());
   const std::size_t n = a.size() * sizeof(float);
@@ -175,13 +188,7 @@ TEST(Outliers, GroupedKernelMatchesPerPointOnRealClouds) {
   const Executor tbb(Backend::kTbb, 2);
   for (const char* name : kAllClouds) {
     SCOPED_TRACE(name);
-    Cloud c = ReadCloud(Cloud_(name));
-    PreprocessConfig pc = TestConfig();
-    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
-    std::vector<uint8_t> keep;
-    CropToWorkspace(c, pc.workspace, serial, keep);
-    VoxelWorkspace vw;
-    VoxelDownsample(c, 0.003f, serial, vw);
+    Cloud c = VoxelizedInWorkspace(name);
     for (int k : {50, 8, 200}) {
       SCOPED_TRACE(k);
       OutlierConfig cfg;
@@ -371,13 +378,7 @@ TEST(Normals, GroupedKernelMatchesPerPointOnRealClouds) {
   const Executor tbb(Backend::kTbb, 2);
   for (const char* name : kAllClouds) {
     SCOPED_TRACE(name);
-    Cloud c = ReadCloud(Cloud_(name));
-    PreprocessConfig pc = TestConfig();
-    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
-    std::vector<uint8_t> keep;
-    CropToWorkspace(c, pc.workspace, serial, keep);
-    VoxelWorkspace vw;
-    VoxelDownsample(c, 0.003f, serial, vw);
+    Cloud c = VoxelizedInWorkspace(name);
     NormalsConfig cfg;
     SpatialIndex index;
     index.Build(c.view(), cfg.IndexCell());
@@ -439,13 +440,7 @@ TEST(Normals, GroupedKernelDenseAndSparse) {
 TEST(Normals, DirectSolverAgreesWithIterative) {
   for (const char* name : kAllClouds) {
     SCOPED_TRACE(name);
-    Cloud c = ReadCloud(Cloud_(name));
-    PreprocessConfig pc = TestConfig();
-    if (std::string(name) == "krylon.pcd") pc.workspace.min_z = -1.0f;
-    std::vector<uint8_t> keep;
-    CropToWorkspace(c, pc.workspace, SerialExecutor(), keep);
-    VoxelWorkspace vw;
-    VoxelDownsample(c, 0.003f, SerialExecutor(), vw);
+    Cloud c = VoxelizedInWorkspace(name);
     NormalsConfig cfg;
     SpatialIndex index;
     index.Build(c.view(), cfg.IndexCell());
