@@ -91,6 +91,7 @@ constexpr float kGroupExtentXCells = 2.0f;
 constexpr std::size_t kMaxCand = 3072;
 constexpr std::size_t kLanes = 8;
 constexpr std::size_t kListCap = 768;
+constexpr std::size_t kListStride = kListCap + 16;  // one lane's list and its store slack
 
 struct alignas(64) NormalCandidates {
   float x[kMaxCand + 16];
@@ -100,9 +101,9 @@ struct alignas(64) NormalCandidates {
 };
 
 struct alignas(64) NeighbourLists {
-  float x[kLanes * (kListCap + 16)];
-  float y[kLanes * (kListCap + 16)];
-  float z[kLanes * (kListCap + 16)];
+  float x[kLanes * kListStride];
+  float y[kLanes * kListStride];
+  float z[kLanes * kListStride];
   int32_t k[kLanes];       // neighbours per lane (0 for unused or overflowed lanes)
   double sums[9][kLanes];  // s[0..2], ss[0..5] per lane
 };
@@ -134,9 +135,9 @@ TONGS_AVX512 std::size_t FilterAvx512(const NormalCandidates& c, const Vec3f& q,
                                       std::size_t lane) {
   const __m512 qx = _mm512_set1_ps(q.x()), qy = _mm512_set1_ps(q.y()), qz = _mm512_set1_ps(q.z());
   const __m512 rv = _mm512_set1_ps(r2);
-  float* lx = lists.x + lane * (kListCap + 16);
-  float* ly = lists.y + lane * (kListCap + 16);
-  float* lz = lists.z + lane * (kListCap + 16);
+  float* lx = lists.x + lane * kListStride;
+  float* ly = lists.y + lane * kListStride;
+  float* lz = lists.z + lane * kListStride;
   std::size_t cnt = 0;
   for (std::size_t j = 0; j < c.n; j += 16) {
     const __mmask16 tail = j + 16 <= c.n ? __mmask16(0xFFFF) : static_cast<__mmask16>((1u << (c.n - j)) - 1u);
@@ -175,6 +176,19 @@ TONGS_AVX2 inline void Transpose8(const __m256 in[8], __m256 out[8]) {
   out[7] = _mm256_permute2f128_ps(u3, u7, 0x31);
 }
 
+// Neighbours o..o+7 of every lane, one vector per step: c[t] holds neighbour o + t of each lane
+// (the lanes' rows of x, y and z loaded and transposed). Shared by both SumLanes kernels.
+TONGS_AVX2 inline void LoadNeighbourSteps(const NeighbourLists& lists, std::size_t o, __m256 cx[8], __m256 cy[8],
+                                          __m256 cz[8]) {
+  __m256 rows[8];
+  for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kListStride + o);
+  Transpose8(rows, cx);
+  for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kListStride + o);
+  Transpose8(rows, cy);
+  for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kListStride + o);
+  Transpose8(rows, cz);
+}
+
 // Lock-step shifted sums of the lanes' lists (EstimateNormalAt's loop, one query per lane).
 // Neighbours j..j+7 of every lane are loaded as rows and transposed, so that step j + t has
 // neighbour j + t of each lane in one vector; lanes whose list ended are masked out.
@@ -185,17 +199,10 @@ TONGS_AVX512 void SumLanesAvx512(NeighbourLists& lists, const float* px, const f
   const __m512d qx = _mm512_cvtps_pd(_mm256_loadu_ps(px));
   const __m512d qy = _mm512_cvtps_pd(_mm256_loadu_ps(py));
   const __m512d qz = _mm512_cvtps_pd(_mm256_loadu_ps(pz));
-  constexpr std::size_t kStride = kListCap + 16;
   __m512d s0 = _mm512_setzero_pd(), s1 = s0, s2 = s0, q0 = s0, q1 = s0, q2 = s0, q3 = s0, q4 = s0, q5 = s0;
   for (int32_t j = 0; j < kmax; j += 8) {
-    __m256 rows[8], cx[8], cy[8], cz[8];
-    const std::size_t o = static_cast<std::size_t>(j);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kStride + o);
-    Transpose8(rows, cx);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kStride + o);
-    Transpose8(rows, cy);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
-    Transpose8(rows, cz);
+    __m256 cx[8], cy[8], cz[8];
+    LoadNeighbourSteps(lists, static_cast<std::size_t>(j), cx, cy, cz);
     for (int t = 0; t < 8; ++t) {
       const __mmask8 act = _mm256_cmpgt_epi32_mask(k, _mm256_set1_epi32(j + t));
       const __m512d dx = _mm512_sub_pd(_mm512_cvtps_pd(cx[t]), qx);
@@ -230,9 +237,9 @@ TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, flo
                                   std::size_t lane) {
   const __m256 qx = _mm256_set1_ps(q.x()), qy = _mm256_set1_ps(q.y()), qz = _mm256_set1_ps(q.z());
   const __m256 rv = _mm256_set1_ps(r2);
-  float* lx = lists.x + lane * (kListCap + 16);
-  float* ly = lists.y + lane * (kListCap + 16);
-  float* lz = lists.z + lane * (kListCap + 16);
+  float* lx = lists.x + lane * kListStride;
+  float* ly = lists.y + lane * kListStride;
+  float* lz = lists.z + lane * kListStride;
   std::size_t cnt = 0;
   for (std::size_t j = 0; j < c.n; j += 8) {
     const __m256 x = _mm256_loadu_ps(c.x + j), y = _mm256_loadu_ps(c.y + j), z = _mm256_loadu_ps(c.z + j);
@@ -261,15 +268,14 @@ TONGS_AVX2 std::size_t FilterAvx2(const NormalCandidates& c, const Vec3f& q, flo
 TONGS_AVX2 void SumLanesAvx2(NeighbourLists& lists, const float* px, const float* py, const float* pz) {
   int32_t kmax = 0;
   for (std::size_t l = 0; l < kLanes; ++l) kmax = std::max(kmax, lists.k[l]);
-  constexpr std::size_t kStride = kListCap + 16;
   const std::size_t kend = (static_cast<std::size_t>(kmax) + 7) & ~std::size_t{7};  // <= kListCap + 7
   for (std::size_t l = 0; l < kLanes; ++l) {
     const __m256 vx = _mm256_set1_ps(px[l]), vy = _mm256_set1_ps(py[l]), vz = _mm256_set1_ps(pz[l]);
     // From the lane's end to kend in whole vectors (the lists have 16 floats of slack).
     for (std::size_t o = static_cast<std::size_t>(lists.k[l]); o < kend; o += 8) {
-      _mm256_storeu_ps(lists.x + l * kStride + o, vx);
-      _mm256_storeu_ps(lists.y + l * kStride + o, vy);
-      _mm256_storeu_ps(lists.z + l * kStride + o, vz);
+      _mm256_storeu_ps(lists.x + l * kListStride + o, vx);
+      _mm256_storeu_ps(lists.y + l * kListStride + o, vy);
+      _mm256_storeu_ps(lists.z + l * kListStride + o, vz);
     }
   }
   __m256d q[2][3];
@@ -282,14 +288,8 @@ TONGS_AVX2 void SumLanesAvx2(NeighbourLists& lists, const float* px, const float
   for (auto& half : s)
     for (__m256d& v : half) v = _mm256_setzero_pd();
   for (int32_t j = 0; j < kmax; j += 8) {
-    __m256 rows[8], cx[8], cy[8], cz[8];
-    const std::size_t o = static_cast<std::size_t>(j);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.x + l * kStride + o);
-    Transpose8(rows, cx);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.y + l * kStride + o);
-    Transpose8(rows, cy);
-    for (std::size_t l = 0; l < kLanes; ++l) rows[l] = _mm256_loadu_ps(lists.z + l * kStride + o);
-    Transpose8(rows, cz);
+    __m256 cx[8], cy[8], cz[8];
+    LoadNeighbourSteps(lists, static_cast<std::size_t>(j), cx, cy, cz);
     for (int t = 0; t < 8; ++t) {
       for (int h = 0; h < 2; ++h) {
         const __m256d dx = _mm256_sub_pd(_mm256_cvtps_pd(h ? _mm256_extractf128_ps(cx[t], 1) : _mm256_castps256_ps128(cx[t])), q[h][0]);
