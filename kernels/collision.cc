@@ -198,6 +198,7 @@ HandPlane MakeHandPlane(const HandSearchParams& p, const SupportPlane& plane, co
 }
 
 using detail::AntipodalFlags;
+using detail::ApproachDepth;
 using detail::Dot;
 using detail::MiddleOf;
 using detail::PlaneHitsHand;
@@ -391,24 +392,7 @@ HandResult EvaluateHand(const HandSearchParams& p, const HandAxes& R, const Neig
 
   // Approach depth: GPD deepens while the chosen placement stays free; HCR'18 §3.2.4 also stops
   // when a step brings no new point into the closing region.
-  int k = 0;
-  uint32_t cnt = p.depth_mode == DepthMode::kConservative ? closing_count(0) : 0;
-  for (int kk = 1; kk < p.num_steps; ++kk) {
-    const float t = p.top[kk];
-    if (min_x < p.bottom[kk] || fmin[jm] < t || PlaneHitsHand(p, plane, jm, kk)) break;
-    if (p.depth_mode == DepthMode::kConservative) {
-      const uint32_t c = closing_count(kk);
-      if (cnt > 0 && c <= cnt) break;
-      cnt = c;
-    }
-    k = kk;
-  }
-
-  res.finger = static_cast<int8_t>(jm);
-  res.step = static_cast<int8_t>(k);
-  res.top_m = p.top[k];
-  res.bottom_m = p.bottom[k];
-  res.center_m = p.center[jm];
+  const int k = ApproachDepth(p, plane, jm, min_x, fmin[jm], closing_count, res);
 
   // Closing region at the final depth: count, width and (hand-frame) points for the label.
   const float b = p.bottom[k], t = p.top[k];

@@ -408,23 +408,8 @@ TONGS_AVX512 HandResult EvaluateHandAvx512(const HandSearchParams& p, const Hand
 
   // Pass 4: approach depth (as the portable path: GPD deepens while the placement stays free;
   // HCR'18 §3.2.4 also stops when a step brings no new point into the closing region).
-  int k = 0;
-  const bool conservative = p.depth_mode == DepthMode::kConservative;
-  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
-  for (int kk = 1; kk < p.num_steps; ++kk) {
-    if (min_x < p.bottom[kk] || fmin[jm] < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
-    if (conservative) {
-      const std::size_t c = CountInside(x, m2, p.bottom[kk], p.top[kk]);
-      if (cnt > 0 && c <= cnt) break;
-      cnt = c;
-    }
-    k = kk;
-  }
-  res.finger = static_cast<int8_t>(jm);
-  res.step = static_cast<int8_t>(k);
-  res.top_m = p.top[k];
-  res.bottom_m = p.bottom[k];
-  res.center_m = p.center[jm];
+  const int k = ApproachDepth(p, plane, jm, min_x, fmin[jm],
+                              [&](int kk) { return CountInside(x, m2, p.bottom[kk], p.top[kk]); }, res);
 
   // Pass 5: the closing region at the final depth, compacted in place; its width along y.
   std::size_t c = 0;
@@ -676,25 +661,11 @@ TONGS_AVX512 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const
   // HCR'18's conservative depth counts the closing interval at every step: compact the interval
   // first (pass 3), count (pass 4), then keep the final step's points (pass 5).
   const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
-  int k = 0;
   const bool conservative = p.depth_mode == DepthMode::kConservative;
   std::size_t m2 = m1;
   if (conservative) m2 = CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, -kInf, kInf, nullptr, nullptr);
-  std::size_t cnt = conservative ? CountInside(x, m2, p.bottom[0], p.top[0]) : 0;
-  for (int kk = 1; kk < p.num_steps; ++kk) {
-    if (min_x < p.bottom[kk] || fmin_jm < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
-    if (conservative) {
-      const std::size_t cc = CountInside(x, m2, p.bottom[kk], p.top[kk]);
-      if (cnt > 0 && cc <= cnt) break;
-      cnt = cc;
-    }
-    k = kk;
-  }
-  res.finger = static_cast<int8_t>(jm);
-  res.step = static_cast<int8_t>(k);
-  res.top_m = p.top[k];
-  res.bottom_m = p.bottom[k];
-  res.center_m = p.center[jm];
+  const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm,
+                              [&](int kk) { return CountInside(x, m2, p.bottom[kk], p.top[kk]); }, res);
   float ymin, ymax;
   const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
                                      : CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);

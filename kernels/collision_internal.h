@@ -37,6 +37,35 @@ inline bool PlaneHitsHand(const HandSearchParams& p, const HandPlane& hp, int j,
          PlaneHitsBox(hp, c, palm_lo, b, p.left_lo[j], p.right_hi[j], -h, h);
 }
 
+// Approach depth of the chosen placement jm, shared by every path: GPD deepens while the
+// placement stays free (palm short of the nearest point min_x, fingertips short of the
+// placement's nearest finger point finger_min, boxes clear of the plane); HCR'18 §3.2.4 also
+// stops when a step brings no new point into the closing region. closing_count(k): the closing
+// region's points at step k (called in the conservative mode only). Fills res's finger, step,
+// top, bottom and centre and returns the step.
+template <class ClosingCount>
+inline int ApproachDepth(const HandSearchParams& p, const HandPlane& plane, int jm, float min_x, float finger_min,
+                         ClosingCount&& closing_count, HandResult& res) {
+  int k = 0;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  std::size_t cnt = conservative ? closing_count(0) : 0;
+  for (int kk = 1; kk < p.num_steps; ++kk) {
+    if (min_x < p.bottom[kk] || finger_min < p.top[kk] || PlaneHitsHand(p, plane, jm, kk)) break;
+    if (conservative) {
+      const std::size_t c = closing_count(kk);
+      if (cnt > 0 && c <= cnt) break;
+      cnt = c;
+    }
+    k = kk;
+  }
+  res.finger = static_cast<int8_t>(jm);
+  res.step = static_cast<int8_t>(k);
+  res.top_m = p.top[k];
+  res.bottom_m = p.bottom[k];
+  res.center_m = p.center[jm];
+  return k;
+}
+
 inline int MiddleOf(const int* list, int count) { return list[(count + 1) / 2 - 1]; }  // ceil(c/2.0) - 1
 
 // Antipodal flags from an AntipodalLabel.
