@@ -8,6 +8,8 @@
 // out of the stage. Time unit ms, wall clock (UseRealTime: TBB threads).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <bit>
 #include <map>
 #include <memory>
 #include <string>
@@ -142,6 +144,38 @@ void RunIndex(benchmark::State& state, std::string name, float radius_m) {
   }
 }
 
+// The planner's image neighbourhoods (10 cm, nearest first) at every 16th point of the voxelized
+// cloud (the table kept, as in gpd mode): SortedRadiusKeys (bucketed by d2) against the same keys
+// through std::sort (what SortedRadiusKeys did before), in one binary.
+void RunSortedKeys(benchmark::State& state, std::string name, bool std_sort) {
+  const StageInputs& in = Inputs(name);
+  const Cloud& c = in.voxelized;
+  constexpr float kRadius = 0.10f;
+  SpatialIndex index;
+  index.Build(c.view(), 0.01f);
+  std::vector<uint64_t> keys;
+  std::size_t queries = 0, found = 0;
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < c.size(); i += 16) {
+      if (std_sort) {
+        keys.clear();
+        index.ForEachInRadius(c.point(i), kRadius, [&](uint32_t j, float d2) {
+          keys.push_back((static_cast<uint64_t>(std::bit_cast<uint32_t>(d2)) << 32) | j);
+        });
+        std::sort(keys.begin(), keys.end());
+      } else {
+        index.SortedRadiusKeys(c.point(i), kRadius, keys);
+      }
+      found += keys.size();
+      ++queries;
+    }
+    benchmark::DoNotOptimize(keys.data());
+  }
+  state.counters["us_per_query"] =
+      benchmark::Counter(static_cast<double>(queries), benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  state.counters["nb_per_query"] = static_cast<double>(found) / static_cast<double>(std::max<std::size_t>(queries, 1));
+}
+
 // Same-binary before/after of EstimateNormals (index build excluded): "per_point" is the
 // formulation before the grouped kernel, "grouped" the default (AVX-512 where available).
 // Input: the improved pipeline's (table removed) or the voxelized cloud with the table (what GPD
@@ -186,6 +220,12 @@ struct Registrar {
                 ->UseRealTime()
                 ->MinTime(0.2);
           }
+      for (bool std_sort : {true, false}) {
+        const std::string bname = std::string("SortedKeys/") + cloud + (std_sort ? "/std_sort" : "/buckets");
+        benchmark::RegisterBenchmark(bname.c_str(), RunSortedKeys, std::string(cloud), std_sort)
+            ->Unit(benchmark::kMillisecond)
+            ->MinTime(0.2);
+      }
       for (float r : {0.0f, 0.01f, 0.03f, 0.11f}) {
         const std::string bname = std::string("SpatialIndex/") + cloud +
                                   (r == 0 ? std::string("/build") : "/radius_mm:" + std::to_string(static_cast<int>(r * 1000 + 0.5f)));

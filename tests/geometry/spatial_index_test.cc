@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <string>
 #include <limits>
@@ -240,6 +241,64 @@ TEST(SpatialIndex, RealCloudsMatchBruteForce) {
           ASSERT_EQ(got, ref) << "k " << k;
         }
       }
+    }
+  }
+}
+
+// SortedRadiusKeys sorts by buckets of d2 (spatial_index.cc): it must give exactly std::sort's
+// order of the same keys, also where buckets crowd (a shell of equidistant points), where d2 ties
+// (duplicated points: the index decides), for few keys and for r = 0.
+std::vector<uint64_t> ReferenceSortedKeys(const SpatialIndex& index, const Vec3f& q, float r) {
+  std::vector<uint64_t> keys;
+  index.ForEachInRadius(q, r, [&](uint32_t i, float d2) {
+    keys.push_back((static_cast<uint64_t>(std::bit_cast<uint32_t>(d2)) << 32) | i);
+  });
+  std::sort(keys.begin(), keys.end());
+  return keys;
+}
+
+TEST(SpatialIndex, SortedRadiusKeysIsStdSortOrder) {
+  Cloud c(6000);
+  const Vec3f centre(0.01f, -0.02f, 0.03f);
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const float u = RandomUniform(5, i, 0), v = RandomUniform(5, i, 1);
+    const float th = 6.2831853f * u, ph = std::acos(2.0f * v - 1.0f);
+    const Vec3f dir(std::sin(ph) * std::cos(th), std::sin(ph) * std::sin(th), std::cos(ph));
+    Vec3f p;
+    if (i < 2000) {
+      p = centre + 0.05f * dir;  // a shell: d2 from `centre` within float rounding of 0.0025
+    } else if (i < 2400) {
+      p = c.point(i - 400);  // duplicates of the shell's last 400 points: equal d2, index decides
+    } else {
+      p = centre + Vec3f(u - 0.5f, v - 0.5f, 0.3f * (u - 0.5f)) * 0.3f;  // a tilted plane
+    }
+    c.set_point(i, p);
+  }
+  SpatialIndex index;
+  index.Build(c.view(), 0.01f);
+  std::vector<uint64_t> got;
+  std::size_t queries = 0, crowded = 0;
+  for (const Vec3f& q : {centre, Vec3f(centre + Vec3f(0.004f, 0.0f, -0.003f)), c.point(2500), c.point(17)}) {
+    for (float r : {0.0f, 0.002f, 0.02f, 0.051f, 0.1f, 0.3f}) {
+      const std::vector<uint64_t> ref = ReferenceSortedKeys(index, q, r);
+      got.assign(3, 12345u);  // stale content: SortedRadiusKeys clears
+      index.SortedRadiusKeys(q, r, got);
+      ASSERT_EQ(got, ref) << "r " << r << " query " << q.transpose();
+      ++queries;
+      crowded += (q == centre && r >= 0.051f) ? 1 : 0;
+    }
+  }
+  EXPECT_EQ(queries, 24u);
+  EXPECT_EQ(crowded, 3u);
+  for (const char* name : {"krylon.pcd", "table_mug.pcd"}) {
+    SCOPED_TRACE(name);
+    const Cloud real = ReadCloud(std::string(TONGS_SHARED_DIR) + "/data/clouds/" + name);
+    index.Build(real.view(), 0.01f);
+    for (int s = 0; s < 16; ++s) {
+      const Vec3f q = real.point(RandomBelow(static_cast<uint32_t>(real.size()), 23, static_cast<uint64_t>(s)));
+      const std::vector<uint64_t> ref = ReferenceSortedKeys(index, q, 0.10f);
+      index.SortedRadiusKeys(q, 0.10f, got);
+      ASSERT_EQ(got, ref);
     }
   }
 }
