@@ -370,6 +370,45 @@ TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, s
   return c;
 }
 
+// CompactRegion for a slab whose pass 1 stored x and y of every point in place (slab index =
+// position, EvaluateHandNormalsImpl<false>): z is read from the slab's column and n_y = b.n
+// computed from its normals for the kept points only (pass 1 did that for every point below
+// x_cut, also for the orientations that collide at the fingers), both written compacted to
+// (z, nyh); x and y are compacted in place.
+TONGS_AVX2 std::size_t CompactRegionFromSlab(float* x, float* y, const float* sz, const float* snx, const float* sny,
+                                             const float* snz, const float b[3], std::size_t m, float ylo, float yhi,
+                                             float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax) {
+  const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
+  const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
+  const __m256 b0 = _mm256_set1_ps(b[0]), b1 = _mm256_set1_ps(b[1]), b2 = _mm256_set1_ps(b[2]);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
+    const unsigned bits = Bits(k);
+    if (!bits) continue;
+    const __m256 vz = Load(sz + q, live);
+    const __m256 vn = Dot8(b0, b1, b2, Load(snx + q, live), Load(sny + q, live), Load(snz + q, live));
+    ymn = MinIn(ymn, k, vy);
+    ymx = MaxIn(ymx, k, vy);
+    const __m256i perm = CompressIndices8(bits);
+    Append(x, c, perm, vx);
+    Append(y, c, perm, vy);
+    Append(z, c, perm, vz);
+    Append(nyh, c, perm, vn);
+    c += Count(bits);
+  }
+  if (ymin) {
+    *ymin = ReduceMin(ymn);
+    *ymax = ReduceMax(ymx);
+  }
+  return c;
+}
+
 // Squared distance of d = p - s with SquaredDistance()'s rounding.
 TONGS_AVX2 inline __m256 Dist2(__m256 ex, __m256 ey, __m256 ez) {
   return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(ex, ex), _mm256_mul_ps(ey, ey)), _mm256_mul_ps(ez, ez));
@@ -707,29 +746,53 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   float* __restrict nyh = sc.label[4];
   const float t0 = p.top[0], x_cut = p.top[p.num_steps - 1];
 
-  // Pass 1: (slab crop,) x, palm test, lowest x; y, z, n_y of the points below x_cut.
+  // Pass 1 on a slab: x, palm test, lowest x, and y of every point, stored in place (no
+  // compaction: ~92 % of a krylon slab is below x_cut, and the compaction's table lookup and
+  // permutes were pass 1's hottest instructions). The later passes see the points at or beyond
+  // x_cut too, which changes none of their decisions: FingerHitsAtBite and the region tests
+  // bound x by top[0] or top[k] <= x_cut; FingerMin's result is only compared with top[k] <=
+  // x_cut, and such a point cannot bring the minimum below that. z and n_y come from the slab's
+  // columns in the first region compaction (CompactRegionFromSlab).
+  // Pass 1 on a ball (kCrop): slab crop, x, palm test, lowest x; y, z, n_y of the points below
+  // x_cut, compacted.
   std::size_t m1 = 0;
   float min_x;
-  {
+  if constexpr (!kCrop) {
+    const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
+    const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
+    const __m256 vbot = _mm256_set1_ps(p.bottom[0]);
+    __m256 mn = _mm256_set1_ps(kInf);
+    for (std::size_t i = 0; i < n; i += 8) {
+      const Block live = Live(i, n);
+      const __m256 vx = Load(pts.dx + i, live);
+      const __m256 vy = Load(pts.dy + i, live);
+      const __m256 vz = Load(pts.dz + i, live);
+      const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
+      if (Bits(And(live.live, Lt(xi, vbot)))) {  // palm collides at the initial bite
+        if (palm_hint) *palm_hint = i;
+        res.flags = cand::kCollides;
+        return res;
+      }
+      mn = MinIn(mn, live.live, xi);
+      _mm256_storeu_ps(x + i, xi);  // the dead lanes of a tail block land in the padding
+      _mm256_storeu_ps(y + i, Dot8(b0, b1, b2, vx, vy, vz));
+    }
+    m1 = n;
+    min_x = ReduceMin(mn);
+  } else {
     const __m256 a0 = _mm256_set1_ps(R.a[0]), a1 = _mm256_set1_ps(R.a[1]), a2 = _mm256_set1_ps(R.a[2]);
     const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
     const __m256 vbot = _mm256_set1_ps(p.bottom[0]), vcut = _mm256_set1_ps(x_cut);
     __m256 mn = _mm256_set1_ps(kInf);
     for (std::size_t i = 0; i < n; i += 8) {
-      Block live = Live(i, n);
+      const Block live = Live(i, n);
       const __m256 vx = Load(pts.dx + i, live);
       const __m256 vy = Load(pts.dy + i, live);
       const __m256 vz = Load(pts.dz + i, live);
-      __m256 zi;
-      __m256 in = live.live;
-      if constexpr (kCrop) {
-        const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
-        const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
-        zi = Dot8(c0, c1, c2, vx, vy, vz);
-        in = Inside(in, zi, vnh, vh);
-      } else {
-        zi = Load(slab_z + i, live);
-      }
+      const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+      const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+      const __m256 zi = Dot8(c0, c1, c2, vx, vy, vz);
+      const __m256 in = Inside(live.live, zi, vnh, vh);
       const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
       if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
         if (palm_hint) *palm_hint = i;
@@ -786,13 +849,21 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   // interval compacted first for HCR'18's conservative count).
   const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
   const bool conservative = p.depth_mode == DepthMode::kConservative;
+  // On a slab, the first compaction also drops the points at or beyond x_cut that pass 1 kept
+  // (the conservative interval bounds x by x_cut, as pass 1 on a ball did).
+  auto compact_first = [&](float xlo, float xhi, float* ymin, float* ymax) {
+    if constexpr (kCrop) return CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, xlo, xhi, ymin, ymax);
+    else
+      return CompactRegionFromSlab(x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo, cl_hi, xlo, xhi, z, nyh,
+                                   ymin, ymax);
+  };
   std::size_t m2 = m1;
-  if (conservative) m2 = CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, -kInf, kInf, nullptr, nullptr);
+  if (conservative) m2 = compact_first(-kInf, x_cut, nullptr, nullptr);
   const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm,
                               [&](int kk) { return CountInside(x, m2, p.bottom[kk], p.top[kk]); }, res);
   float ymin, ymax;
   const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
-                                     : CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+                                     : compact_first(p.bottom[k], p.top[k], &ymin, &ymax);
   res.closing_count = static_cast<uint32_t>(c);
   if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
   res.width_m = ymax - ymin;
