@@ -316,20 +316,29 @@ TONGS_AVX2 inline uint32_t FoldBits(__m256i bits) {
 }
 
 // collision_avx512.cc FingerHitsAtBite: bit j set iff some point of (x, y)[0, m) with x < top[0]
-// lies strictly inside placement j's left or right finger interval. A block whose points' bins
-// are all hit already cannot add a bit and skips the exact interval test (FingerBinCandidates).
+// lies strictly inside placement j's left or right finger interval. A pair of blocks whose
+// points' bins are all hit already cannot add a bit and skips the exact interval test
+// (FingerBinCandidates; the bits are an OR, so the grouping does not matter). One branch per 16
+// points: the skip branch was the pass's hottest spot (mispredicted), and a separate one on
+// "any point below top[0]" (the candidates are masked by it anyway) doubled that.
 TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, const float* y, std::size_t m) {
   const FingerBins bins = MakeFingerBins(p);
   const __m256 vt0 = _mm256_set1_ps(p.top[0]);
   __m256i hits = _mm256_setzero_si256();
   __m256i unseen = _mm256_set1_epi32(static_cast<int>((1u << p.num_fingers) - 1u));  // in every lane
-  for (std::size_t q = 0; q < m; q += 8) {
-    const Block live = Live(q, m);
-    const __m256 low = And(live.live, Lt(Load(x + q, live), vt0));
-    if (!Bits(low)) continue;
-    const __m256 vy = Load(y + q, live);
-    if (_mm256_testz_si256(FingerBinCandidates(bins, low, vy), unseen)) continue;
-    hits = FingerBinHits(bins, low, vy, hits);
+  for (std::size_t q = 0; q < m; q += 16) {
+    const Block l0 = Live(q, m);
+    const __m256 low0 = And(l0.live, Lt(Load(x + q, l0), vt0));
+    const __m256 vy0 = Load(y + q, l0);
+    __m256 low1 = _mm256_setzero_ps(), vy1 = _mm256_setzero_ps();  // no second block: no lane
+    if (q + 8 < m) {
+      const Block l1 = Live(q + 8, m);
+      low1 = And(l1.live, Lt(Load(x + q + 8, l1), vt0));
+      vy1 = Load(y + q + 8, l1);
+    }
+    const __m256i cand = _mm256_or_si256(FingerBinCandidates(bins, low0, vy0), FingerBinCandidates(bins, low1, vy1));
+    if (_mm256_testz_si256(cand, unseen)) continue;
+    hits = FingerBinHits(bins, low1, vy1, FingerBinHits(bins, low0, vy0, hits));
     unseen = _mm256_andnot_si256(OrLanes(hits), unseen);
     if (_mm256_testz_si256(unseen, unseen)) break;  // every placement hit: nothing left to find
   }
