@@ -364,6 +364,94 @@ TEST(Collision, Avx2PalmProbeAnyHintSameResult) {
               probed);
   EXPECT_GT(probed, 0u);  // some orientations did collide with their palm, so the probe was exercised
 }
+
+// The AVX2 pass 1 on a slab keeps every point in place, those at or beyond the deepest fingertip
+// x_cut included (EvaluateHandNormalsImpl<false>), where the other paths drop them: synthetic
+// hands crowded there (inside the finger intervals, the closing interval, exactly at x_cut) and
+// at the initial bite, with slab sizes that leave partial tail blocks, in GPD's deepening and
+// HCR'18's conservative mode, slab and self-cropping forms, each against EvaluateHandReference.
+TEST(Collision, Avx2SlabPointsBeyondFingertipsSameResult) {
+  if (CpuCollisionIsa() < CollisionIsa::kAvx2) GTEST_SKIP() << "CPU without AVX2";
+  std::size_t hands = 0, valid = 0, beyond = 0;
+  for (CandidateMode mode : {CandidateMode::kGpd, CandidateMode::kImproved}) {
+    const CandidateConfig cfg = Config(mode, 1);
+    HandSearchParams hp = MakeHandSearchParams(cfg.gripper, cfg.grid, cfg.collision, cfg.antipodal);
+    hp.isa = CollisionIsa::kAvx2;
+    ASSERT_TRUE(hp.bins_ok);
+    const int nf = hp.num_fingers;
+    const float x_cut = hp.top[hp.num_steps - 1], x_lo = hp.bottom[0], h = hp.half_height_m;
+    const float y_lo = hp.left_lo[0] - 0.01f, y_hi = hp.right_hi[nf - 1] + 0.01f;
+    constexpr std::size_t kMaxPts = 75;
+    const std::size_t cap = PadToBlock(kMaxPts) + kSimdPad;
+    std::vector<float> b[6], sl[7], x(cap), y(cap), cx(cap), label[6];
+    std::vector<uint32_t> cidx(cap);
+    for (auto& v : b) v.resize(cap);
+    for (auto& v : sl) v.resize(cap);
+    for (auto& v : label) v.resize(cap);
+    const HandScratch sc{x.data(), y.data(), cx.data(), cidx.data(),
+                         {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(),
+                          label[5].data()}};
+    for (uint64_t t = 0; t < 3000; ++t) {
+      const uint64_t seed = 77 + static_cast<uint64_t>(mode);
+      auto u = [&](uint64_t draw) { return RandomUniform(seed, t, draw); };
+      const Eigen::Quaterniond q(RandomNormal(seed, t, 0), RandomNormal(seed, t, 1), RandomNormal(seed, t, 2),
+                                 RandomNormal(seed, t, 3));
+      const Mat3 R = q.normalized().toRotationMatrix();
+      const HandAxes ax = ToHandAxes(R);
+      const Vec3f sp(0.3f * u(4) - 0.15f, 0.3f * u(5) - 0.15f, 0.5f + 0.3f * u(6));
+      const std::size_t draws = 1 + RandomBelow(kMaxPts, seed, t, 7);
+      std::vector<Vec3f> pts, nrms;
+      for (std::size_t k = 0; k < draws; ++k) {
+        const uint64_t d = 16 + 8 * k;
+        // x: a third at or just beyond x_cut, a third below the initial bite, the rest between.
+        const uint32_t band = RandomBelow(3, seed, t, d);
+        float hx = band == 0 ? (u(d + 1) < 0.2f ? x_cut : x_cut + 0.01f * u(d + 1))
+                   : band == 1 ? x_lo + (hp.top[0] - x_lo) * u(d + 1)
+                               : x_lo + (x_cut - x_lo) * u(d + 1);
+        if (t % 7 == 0 && k == 0) hx = x_lo - 0.002f;  // some hands collide with the palm
+        const float hy = y_lo + (y_hi - y_lo) * u(d + 2);
+        const float hz = (u(d + 3) < 0.9f ? 1.8f : 2.4f) * h * (u(d + 4) - 0.5f);  // some outside the slab
+        const Vec3f p = (sp.cast<double>() + R * Vec3(hx, hy, hz)).cast<float>();
+        if (SquaredDistance(p.x(), p.y(), p.z(), sp.x(), sp.y(), sp.z()) > hp.reach_m * hp.reach_m) continue;  // the ball
+        pts.push_back(p);
+        // Normals mostly along -+b so that the label has viable points on both sides.
+        const Vec3 nrm = R * Vec3(0.3 * (u(d + 5) - 0.5), u(d + 6) < 0.5 ? -1.0 : 1.0, 0.3 * (u(d + 7) - 0.5));
+        nrms.push_back(nrm.normalized().cast<float>());
+        beyond += hx >= x_cut;
+      }
+      const std::size_t m = pts.size();
+      Cloud cloud(m);
+      for (std::size_t k = 0; k < m; ++k) {
+        cloud.set_point(k, pts[k]);
+        cloud.set_normal(k, nrms[k]);
+        b[0][k] = pts[k].x() - sp.x(); b[1][k] = pts[k].y() - sp.y(); b[2][k] = pts[k].z() - sp.z();
+        b[3][k] = nrms[k].x(); b[4][k] = nrms[k].y(); b[5][k] = nrms[k].z();
+      }
+      const CloudView cv = cloud.view();
+      const detail::BallView bv{b[0].data(), b[1].data(), b[2].data(), b[3].data(), b[4].data(), b[5].data(), m};
+      const detail::SlabColumns so{sl[0].data(), sl[1].data(), sl[2].data(), sl[3].data(),
+                                   sl[4].data(), sl[5].data(), sl[6].data()};
+      const std::size_t ms = detail::CropToSlabNormalsAvx2(hp, ax.c, bv, so);
+      const detail::BallView sv{sl[0].data(), sl[1].data(), sl[2].data(), sl[4].data(), sl[5].data(), sl[6].data(), ms};
+      const HandPlane pl;
+      const HandResult ref = EvaluateHandReference(hp, ax, sp, cv, pl);
+      const HandResult rs = detail::EvaluateHandNormalsAvx2(hp, ax, sv, sl[3].data(), pl, sc, nullptr);
+      const HandResult rb = detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, nullptr);
+      for (const HandResult* a : {&rs, &rb}) {
+        ASSERT_EQ(a->flags, ref.flags) << "mode " << static_cast<int>(mode) << " hand " << t << (a == &rs ? " slab" : " ball");
+        ASSERT_EQ(a->finger, ref.finger);
+        ASSERT_EQ(a->step, ref.step);
+        ASSERT_EQ(a->closing_count, ref.closing_count);
+        ASSERT_EQ(0, std::memcmp(&a->width_m, &ref.width_m, sizeof(float)));
+      }
+      ++hands;
+      valid += (ref.flags & cand::kValid) ? 1 : 0;
+    }
+  }
+  std::printf("[collision] points beyond the fingertips: %zu hands (%zu valid, %zu points at or beyond x_cut) == "
+              "reference\n", hands, valid, beyond);
+  EXPECT_GT(valid, 500u);
+}
 #endif
 
 }  // namespace
