@@ -152,6 +152,27 @@ TONGS_AVX2 std::size_t CountInBox(const float* x, const float* z, std::size_t m,
   return k;
 }
 
+// Per-lane extremes of x and z of the viable points of each side (Label).
+struct ViableSets {
+  __m256 lx0, lx1, lz0, lz1, rx0, rx1, rz0, rz1;
+};
+// The label from the viable sets: none, half (one side), or full when both sides have
+// min_viable points in the overlap box of the two sets in (approach, axis), inclusive; (lx, lz)
+// and (rx, rz) hold the nl and nr viable points.
+TONGS_AVX2 inline AntipodalLabel OverlapLabel(const HandSearchParams& p, const ViableSets& v, const float* lx,
+                                              const float* lz, std::size_t nl, const float* rx, const float* rz,
+                                              std::size_t nr) {
+  if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
+  if (nl == 0 || nr == 0) return AntipodalLabel::kHalf;
+  const __m256 bx = _mm256_set1_ps(std::max(ReduceMin(v.lx0), ReduceMin(v.rx0)));
+  const __m256 tx = _mm256_set1_ps(std::min(ReduceMax(v.lx1), ReduceMax(v.rx1)));
+  const __m256 bz = _mm256_set1_ps(std::max(ReduceMin(v.lz0), ReduceMin(v.rz0)));
+  const __m256 tz = _mm256_set1_ps(std::min(ReduceMax(v.lz1), ReduceMax(v.rz1)));
+  const std::size_t cl = CountInBox(lx, lz, nl, bx, tx, bz, tz), cr = CountInBox(rx, rz, nr, bx, tx, bz, tz);
+  const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
+  return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
+}
+
 // GPD's antipodal label of c closing-region points: collision_avx512.cc Label (the exact float
 // forms of AntipodalGrasp's double thresholds), 8 lanes. The first pass also appends the (x, z)
 // of the viable points of each side to (lx, lz) and (rx, rz) (scratch with room for c points
@@ -198,16 +219,87 @@ TONGS_AVX2 AntipodalLabel Label(const HandSearchParams& p, const float* x, const
       nr += Count(br);
     }
   }
-  if (nl == 0 && nr == 0) return AntipodalLabel::kNone;
-  if (nl == 0 || nr == 0) return AntipodalLabel::kHalf;
-  // Overlap box of the two viable sets in (approach, axis); both sides' counts inside (inclusive).
-  const __m256 bx = _mm256_set1_ps(std::max(ReduceMin(lx0), ReduceMin(rx0)));
-  const __m256 tx = _mm256_set1_ps(std::min(ReduceMax(lx1), ReduceMax(rx1)));
-  const __m256 bz = _mm256_set1_ps(std::max(ReduceMin(lz0), ReduceMin(rz0)));
-  const __m256 tz = _mm256_set1_ps(std::min(ReduceMax(lz1), ReduceMax(rz1)));
-  const std::size_t cl = CountInBox(lx, lz, nl, bx, tx, bz, tz), cr = CountInBox(rx, rz, nr, bx, tx, bz, tz);
-  const std::size_t mv = static_cast<std::size_t>(p.antipodal.min_viable);
-  return (cl >= mv && cr >= mv) ? AntipodalLabel::kFull : AntipodalLabel::kHalf;
+  return OverlapLabel(p, ViableSets{lx0, lx1, lz0, lz1, rx0, rx1, rz0, rz1}, lx, lz, nl, rx, rz, nr);
+}
+
+// Label of a slab's closing region measured in place (EvaluateHandNormalsImpl<false>, GPD's
+// deepening): the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi, whose extremes
+// of y are ymin and ymax (RegionExtent), with z read from the slab's column and n_y = b.n
+// computed from its normals. The same viable sets as Label on the compacted region, so the same
+// label (the order of the points does not enter it), without the region's compaction (four
+// permuted stores per block; on krylon the region is ~90 % of the points below x_cut). No
+// branch on "a point of either edge band in the block": ~60 % of the blocks hold one, and the
+// branch measured slower than the loads and the product it would skip.
+TONGS_AVX2 AntipodalLabel LabelInPlace(const HandSearchParams& p, const float* x, const float* y, const float* sz,
+                                       const float* snx, const float* sny, const float* snz, const float b[3],
+                                       std::size_t m, float ylo, float yhi, float xlo, float xhi, float ymin,
+                                       float ymax, float* lx, float* lz, float* rx, float* rz) {
+  const double ext = p.antipodal.extremal_m;
+  const __m256 vl = _mm256_set1_ps(FloatAbove(static_cast<double>(ymin) + ext));
+  const __m256 vr = _mm256_set1_ps(FloatBelow(static_cast<double>(ymax) - ext));
+  const __m256 vnl = _mm256_set1_ps(p.label_ny_left), vnr = _mm256_set1_ps(p.label_ny_right);
+  const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
+  const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
+  const __m256 b0 = _mm256_set1_ps(b[0]), b1 = _mm256_set1_ps(b[1]), b2 = _mm256_set1_ps(b[2]);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  ViableSets v{_mm256_set1_ps(kInf), _mm256_set1_ps(-kInf), _mm256_set1_ps(kInf), _mm256_set1_ps(-kInf),
+               _mm256_set1_ps(kInf), _mm256_set1_ps(-kInf), _mm256_set1_ps(kInf), _mm256_set1_ps(-kInf)};
+  std::size_t nl = 0, nr = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 in = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
+    const __m256 bl0 = And(in, Lt(vy, vl)), br0 = And(in, Gt(vy, vr));
+    const __m256 vz = Load(sz + q, live);
+    const __m256 vny = Dot8(b0, b1, b2, Load(snx + q, live), Load(sny + q, live), Load(snz + q, live));
+    const __m256 kl = And(bl0, Lt(vny, vnl)), kr = And(br0, Gt(vny, vnr));
+    const unsigned bl = Bits(kl), br = Bits(kr);
+    if (bl) {
+      v.lx0 = MinIn(v.lx0, kl, vx);
+      v.lx1 = MaxIn(v.lx1, kl, vx);
+      v.lz0 = MinIn(v.lz0, kl, vz);
+      v.lz1 = MaxIn(v.lz1, kl, vz);
+      const __m256i perm = CompressIndices8(bl);
+      Append(lx, nl, perm, vx);
+      Append(lz, nl, perm, vz);
+      nl += Count(bl);
+    }
+    if (br) {
+      v.rx0 = MinIn(v.rx0, kr, vx);
+      v.rx1 = MaxIn(v.rx1, kr, vx);
+      v.rz0 = MinIn(v.rz0, kr, vz);
+      v.rz1 = MaxIn(v.rz1, kr, vz);
+      const __m256i perm = CompressIndices8(br);
+      Append(rx, nr, perm, vx);
+      Append(rz, nr, perm, vz);
+      nr += Count(br);
+    }
+  }
+  return OverlapLabel(p, v, lx, lz, nl, rx, rz, nr);
+}
+
+// Count and extremes of y of the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi
+// (LabelInPlace's region), without moving them.
+TONGS_AVX2 std::size_t RegionExtent(const float* x, const float* y, std::size_t m, float ylo, float yhi, float xlo,
+                                    float xhi, float* ymin, float* ymax) {
+  const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
+  const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
+  std::size_t c = 0;
+  for (std::size_t q = 0; q < m; q += 8) {
+    const Block live = Live(q, m);
+    const __m256 vx = Load(x + q, live);
+    const __m256 vy = Load(y + q, live);
+    const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
+    ymn = MinIn(ymn, k, vy);
+    ymx = MaxIn(ymx, k, vy);
+    c += Count(Bits(k));
+  }
+  *ymin = ReduceMin(ymn);
+  *ymax = ReduceMax(ymx);
+  return c;
 }
 
 // z = c.d and n_y = b.n of the closing-region points with slab indices ci, gathered from the slab
@@ -855,7 +947,8 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   }
 
   // Passes 3-5: the closing region (collision_avx512.cc: depth first for GPD's deepening; the
-  // interval compacted first for HCR'18's conservative count).
+  // interval compacted first for HCR'18's conservative count). GPD's deepening on a slab
+  // measures and labels the region in place (RegionExtent, LabelInPlace) instead.
   const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
   const bool conservative = p.depth_mode == DepthMode::kConservative;
   // On a slab, the first compaction also drops the points at or beyond x_cut that pass 1 kept
@@ -871,6 +964,18 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm,
                               [&](int kk) { return CountInside(x, m2, p.bottom[kk], p.top[kk]); }, res);
   float ymin, ymax;
+  if constexpr (!kCrop) {
+    if (!conservative) {  // the region measured and labelled in place (LabelInPlace)
+      const std::size_t c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+      res.closing_count = static_cast<uint32_t>(c);
+      if (c == 0) return res;
+      res.width_m = ymax - ymin;
+      res.flags = cand::kValid | AntipodalFlags(LabelInPlace(p, x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo,
+                                                             cl_hi, p.bottom[k], p.top[k], ymin, ymax, sc.label[0],
+                                                             sc.label[1], sc.label[3], sc.label[5]));
+      return res;
+    }
+  }
   const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
                                      : compact_first(p.bottom[k], p.top[k], &ymin, &ymax);
   res.closing_count = static_cast<uint32_t>(c);
