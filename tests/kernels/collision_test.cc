@@ -372,7 +372,7 @@ TEST(Collision, Avx2PalmProbeAnyHintSameResult) {
 // HCR'18's conservative mode, slab and self-cropping forms, each against EvaluateHandReference.
 TEST(Collision, Avx2SlabPointsBeyondFingertipsSameResult) {
   if (CpuCollisionIsa() < CollisionIsa::kAvx2) GTEST_SKIP() << "CPU without AVX2";
-  std::size_t hands = 0, valid = 0, beyond = 0;
+  std::size_t hands = 0, valid = 0, beyond = 0, full = 0, half = 0;
   for (CandidateMode mode : {CandidateMode::kGpd, CandidateMode::kImproved}) {
     const CandidateConfig cfg = Config(mode, 1);
     HandSearchParams hp = MakeHandSearchParams(cfg.gripper, cfg.grid, cfg.collision, cfg.antipodal);
@@ -409,13 +409,22 @@ TEST(Collision, Avx2SlabPointsBeyondFingertipsSameResult) {
                    : band == 1 ? x_lo + (hp.top[0] - x_lo) * u(d + 1)
                                : x_lo + (x_cut - x_lo) * u(d + 1);
         if (t % 7 == 0 && k == 0) hx = x_lo - 0.002f;  // some hands collide with the palm
-        const float hy = y_lo + (y_hi - y_lo) * u(d + 2);
-        const float hz = (u(d + 3) < 0.9f ? 1.8f : 2.4f) * h * (u(d + 4) - 0.5f);  // some outside the slab
+        float hy = y_lo + (y_hi - y_lo) * u(d + 2);
+        float hz = (u(d + 3) < 0.9f ? 1.8f : 2.4f) * h * (u(d + 4) - 0.5f);  // some outside the slab
+        double ny = u(d + 6) < 0.5 ? -1.0 : 1.0;  // normals mostly along -+b
+        if (t % 2 == 1 && u(d + 8) < 0.6f) {
+          // Two facing walls 4 cm apart below the initial bite, normals out of the grasp: viable
+          // points on both sides for the label's overlap test (FULL needs 6 per side).
+          const bool right = u(d + 9) < 0.5f;
+          hy = right ? 0.018f + 0.002f * u(d + 2) : -0.02f + 0.002f * u(d + 2);
+          hx = x_lo + 0.002f + (hp.top[0] - x_lo - 0.002f) * u(d + 1);
+          hz = 0.6f * h * (u(d + 4) - 0.5f);
+          ny = right ? 1.0 : -1.0;
+        }
         const Vec3f p = (sp.cast<double>() + R * Vec3(hx, hy, hz)).cast<float>();
         if (SquaredDistance(p.x(), p.y(), p.z(), sp.x(), sp.y(), sp.z()) > hp.reach_m * hp.reach_m) continue;  // the ball
         pts.push_back(p);
-        // Normals mostly along -+b so that the label has viable points on both sides.
-        const Vec3 nrm = R * Vec3(0.3 * (u(d + 5) - 0.5), u(d + 6) < 0.5 ? -1.0 : 1.0, 0.3 * (u(d + 7) - 0.5));
+        const Vec3 nrm = R * Vec3(0.3 * (u(d + 5) - 0.5), ny, 0.3 * (u(d + 7) - 0.5));
         nrms.push_back(nrm.normalized().cast<float>());
         beyond += hx >= x_cut;
       }
@@ -446,11 +455,15 @@ TEST(Collision, Avx2SlabPointsBeyondFingertipsSameResult) {
       }
       ++hands;
       valid += (ref.flags & cand::kValid) ? 1 : 0;
+      full += (ref.flags & cand::kAntipodal) ? 1 : 0;
+      half += (ref.flags & cand::kHalfAntipodal) && !(ref.flags & cand::kAntipodal) ? 1 : 0;
     }
   }
-  std::printf("[collision] points beyond the fingertips: %zu hands (%zu valid, %zu points at or beyond x_cut) == "
-              "reference\n", hands, valid, beyond);
+  std::printf("[collision] points beyond the fingertips: %zu hands (%zu valid, %zu full / %zu half antipodal, %zu "
+              "points at or beyond x_cut) == reference\n", hands, valid, full, half, beyond);
   EXPECT_GT(valid, 500u);
+  EXPECT_GT(full, 100u);  // the label's overlap test ran on both sides
+  EXPECT_GT(half, 100u);
 }
 #endif
 
