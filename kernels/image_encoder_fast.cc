@@ -815,10 +815,65 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
   FlushShadowList(s, n_list);
 }
 
-// ShadowFromRegion512 in AVX2 (four doubles per vector): the block test, transform, strict box
-// test, divisions and cells of ShadowFromRegion, then the pixels in lanes and the in-box lanes
-// appended to the lists by permutation (kCompress) and whole-vector stores instead of one
-// scalar append per point; the lists have kVoxelBlock slots of slack for the tail.
+// Stage 2 of ShadowFromRegion256, in place over the n buffered in-box points: list_z[1], [2],
+// [0] hold their hand-frame x, y, z on entry and the depths of views 1, 2, 0 (the unit
+// coordinates u0, u1, u2: ShadowFromRegion's exact divisions) on return; list_pix gets the three
+// views' pixels (Cell's rule: floor of u * 60 unless within 1e-9 of an integer, then the exact
+// division decides). Whole vectors: the lanes past n compute from stale entries inside the
+// lists' slack and are never read.
+void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n) {
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), ylo = _mm256_set1_pd(h.box.ylo), hgt = _mm256_set1_pd(h.box.height);
+  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
+  const __m256d dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
+  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
+  for (std::size_t k = 0; k < n; k += 4) {
+    const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(_mm256_load_pd(lz[1] + k), bot), dep),
+                          _mm256_div_pd(_mm256_sub_pd(_mm256_load_pd(lz[2] + k), ylo), out),
+                          _mm256_div_pd(_mm256_add_pd(_mm256_load_pd(lz[0] + k), hgt), dh)};
+    const int live = n - k >= 4 ? 0xF : (1 << (n - k)) - 1;
+    __m128i c[3];
+    int near_edge = 0;
+    for (int q = 0; q < 3; ++q) {
+      const __m256d t = _mm256_mul_pd(u[q], k60);
+      const __m256d f = _mm256_floor_pd(t);
+      const __m256d fr = _mm256_sub_pd(t, f);
+      near_edge |= ~_mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)));
+      c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+    }
+    near_edge &= live;
+    if (near_edge) {  // rare: the exact division decides (Cell)
+      alignas(32) double ua[4];
+      alignas(16) int32_t ca[4];
+      for (int q = 0; q < 3; ++q) {
+        _mm256_store_pd(ua, u[q]);
+        _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+        c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+      }
+    }
+    const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
+    const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[0] + k), _mm_add_epi32(r0, c[1]));
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[1] + k), _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1));
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[2] + k), _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2));
+    _mm256_store_pd(lz[0] + k, u[2]);
+    _mm256_store_pd(lz[1] + k, u[0]);
+    _mm256_store_pd(lz[2] + k, u[1]);
+  }
+}
+
+// ShadowFromRegion512 in AVX2 (four doubles per vector), in two stages. Stage 1, per block: the
+// block test, the transform and the strict box test of ShadowFromRegion, and the in-box lanes'
+// hand-frame coordinates appended to the lists by permutation (kCompress) and whole-vector
+// stores, without a branch per group of four (the lists have kVoxelBlock slots of slack for the
+// tail). Stage 2 (ShadowListCells256), per list: the divisions and cells on whole vectors of
+// in-box points: done per group of four, half the lanes of the divisions were out of the box
+// and the "any lane in" branch mispredicted.
 void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
   const double* X = s.vx.data();
@@ -826,7 +881,6 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   const double* Z = s.vz.data();
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
   std::size_t n_list = 0;
-  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
   double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
   const __m256d s0 = _mm256_set1_pd(h.pose->sample[0]), s1 = _mm256_set1_pd(h.pose->sample[1]),
                 s2 = _mm256_set1_pd(h.pose->sample[2]);
@@ -839,17 +893,11 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
   const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
   const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
-  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
-  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
   const __m256d margin = _mm256_set1_pd(1e-9);
   const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
                           _mm256_set1_pd(h.box.zlo - 1e-9)};
   const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
                           _mm256_set1_pd(h.box.zhi + 1e-9)};
-  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
-                one_eps = _mm256_set1_pd(1.0 - 1e-9);
-  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
-  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
   for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
     // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
     const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
@@ -879,51 +927,20 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
         in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
         in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
         const int m = _mm256_movemask_pd(in);
-        if (!m) continue;
-        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
-                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
-                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
-        __m128i c[3];
-        int near_edge = 0;
-        for (int q = 0; q < 3; ++q) {
-          const __m256d t = _mm256_mul_pd(u[q], k60);
-          const __m256d f = _mm256_floor_pd(t);
-          const __m256d fr = _mm256_sub_pd(t, f);
-          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
-              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
-          c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
-        }
-        if (near_edge) {  // rare: the exact division decides (Cell)
-          alignas(32) double ua[4];
-          alignas(16) int32_t ca[4];
-          for (int q = 0; q < 3; ++q) {
-            _mm256_store_pd(ua, u[q]);
-            _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
-            for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
-            c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
-          }
-        }
-        const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
-        const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
-        const __m128i p0 = _mm_add_epi32(r0, c[1]);
-        const __m128i p1 = _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1);
-        const __m128i p2 = _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2);
-        const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
         const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[0] + n_list), Compress32(p0, sel32));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[1] + n_list), Compress32(p1, sel32));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[2] + n_list), Compress32(p2, sel32));
-        _mm256_storeu_pd(lz[0] + n_list, Compress64(u[2], sel64));
-        _mm256_storeu_pd(lz[1] + n_list, Compress64(u[0], sel64));
-        _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
+        _mm256_storeu_pd(lz[1] + n_list, Compress64(hp[0], sel64));
+        _mm256_storeu_pd(lz[2] + n_list, Compress64(hp[1], sel64));
+        _mm256_storeu_pd(lz[0] + n_list, Compress64(hp[2], sel64));
         n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
-        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
-          FlushShadowList(s, n_list);
-          n_list = 0;
-        }
+      }
+      if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+        ShadowListCells256(s, h, n_list);
+        FlushShadowList(s, n_list);
+        n_list = 0;
       }
     }
   }
+  ShadowListCells256(s, h, n_list);
   FlushShadowList(s, n_list);
 }
 #endif
