@@ -1206,12 +1206,17 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     // GPD updates a cell's state point by point, in neighbour order; consecutive points often
     // share a cell, which chains ~50 cycles of latency per point. Visiting the points by rank
     // within their cell (all first points, then all second points, ...) keeps every cell's
-    // order and makes consecutive updates independent.
+    // order and makes consecutive updates independent. Within a rank the points are in distinct
+    // cells, so their order is free: the counting sort keeps kWays interleaved counters and
+    // cursors per rank (point i in way i % kWays), so that the increments of consecutive points
+    // (mostly rank 0) do not chain through one memory counter. The counters stay zero between
+    // views (cleared as the cursors are rebuilt).
+    constexpr uint32_t kWays = 4;
     uint16_t* pixv = s.pix.data();
     uint32_t* rank = s.rank.data();
     uint32_t* order = s.order.data();
     uint16_t* ccount = s.cell_count.data();
-    uint32_t* rstart = s.rank_start.data();
+    uint32_t* hist = s.rank_start.data();  // [rank * kWays + way]
     uint32_t max_rank = 0;
     for (std::size_t i = 0; i < n_in; ++i) {
       const int pix = (kSize - 1 - cr[i]) * kSize + cc[i];
@@ -1219,16 +1224,33 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       s.occ[kSize - 1 - cr[i]] |= uint64_t{1} << cc[i];
       const uint32_t r = ccount[pix]++;
       rank[i] = r;
+      ++hist[r * kWays + (i & (kWays - 1))];
       max_rank = std::max(max_rank, r);
     }
-    std::fill(rstart, rstart + max_rank + 2, 0u);
-    for (std::size_t i = 0; i < n_in; ++i) ++rstart[rank[i] + 1];
-    for (uint32_t r = 1; r <= max_rank + 1; ++r) rstart[r] += rstart[r - 1];
+    const uint32_t n_hist = (n_in > 0 ? max_rank + 1 : 0) * kWays;
+    for (uint32_t k = 0, sum = 0; k < n_hist; ++k) {  // counts to cursors
+      const uint32_t c = hist[k];
+      hist[k] = sum;
+      sum += c;
+    }
+    const uint32_t n_first = max_rank > 0 ? hist[kWays] : static_cast<uint32_t>(n_in);  // rank-0 points
     for (std::size_t i = 0; i < n_in; ++i) {
-      order[rstart[rank[i]]++] = static_cast<uint32_t>(i);
+      order[hist[rank[i] * kWays + (i & (kWays - 1))]++] = static_cast<uint32_t>(i);
       ccount[pixv[i]] = 0;
     }
-    for (std::size_t k = 0; k < n_in; ++k) {
+    std::fill(hist, hist + n_hist, 0u);
+    // Rank 0: the first point of its cell finds the state zero (v = n, count 1, mean
+    // fma(z - 0, 1, 0)), so the general update's loads, tests and count conversion are skipped.
+    for (uint32_t k = 0; k < n_first; ++k) {
+      const uint32_t i = order[k];
+      const int pix = pixv[i];
+      N0[pix] = s.an[0][i];
+      N1[pix] = s.an[1][i];
+      N2[pix] = s.an[2][i];
+      dcnt[pix] = 1.0f;
+      davg[pix] = static_cast<float>(Fma(zz[i] - 0.0, inv_count[1], 0.0));
+    }
+    for (std::size_t k = n_first; k < n_in; ++k) {
       const uint32_t i = order[k];
       const int pix = pixv[i];
       const float n0 = s.an[0][i], n1 = s.an[1][i], n2 = s.an[2][i];
@@ -1974,7 +1996,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.pix.assign(nn, 0);
     s.rank.assign(nn, 0);
     s.order.assign(nn, 0);
-    s.rank_start.assign(nn + 2, 0);
+    s.rank_start.assign(4 * (nn + 2), 0);  // kWays counters per rank (EncodeHand), zero between views
     s.cell_count.assign(kPlane, 0);
     s.occ.assign(4 * 60, 0);
     s.bytes.assign(64 + kPlane + 128 + kPlane + 64, 0);
