@@ -1939,26 +1939,11 @@ void EncodeFast(const EncoderInputs& in, std::span<const HandPose> poses,
   for (std::size_t i = 0; i < poses.size(); ++i)
     if (poses[i].valid) ws.members[cnt[poses[i].sample_index]++] = static_cast<uint32_t>(i);
 
-  // Longest group first: a group is one task, and the groups differ several-fold in cost (hands
-  // per sample, neighbours), so in candidate order a large group taken last leaves the other
-  // thread idle at the end. Estimated cost (neighbours x (hands + 2): every hand crops the
-  // neighbours, and the shadow's draws cost about two hands per sample), ties by group index;
-  // only the visiting order changes (every group writes its own images from zeroed slot state).
-  uint64_t* order = ws.group_order.data();
-  for (std::size_t g = 0; g < groups; ++g) {
-    const uint32_t j = ws.group_sample[g];
-    const uint64_t n_nn = in.neighbours.offsets[j + 1] - in.neighbours.offsets[j];
-    const uint64_t cost = std::min<uint64_t>(n_nn * (ws.group_offsets[g + 1] - ws.group_offsets[g] + 2), 0xFFFFFFFFull);
-    order[g] = (0xFFFFFFFFull - cost) << 32 | g;
-  }
-  std::sort(order, order + groups);
   auto body = [&](std::size_t b, std::size_t e) {
     const int slot = ws.Acquire();
-    for (std::size_t k = b; k < e; ++k) {
-      const std::size_t g = order[k] & 0xFFFFFFFFull;
+    for (std::size_t g = b; g < e; ++g)
       EncodeGroup(in, poses, ws.members.data() + ws.group_offsets[g],
                   ws.group_offsets[g + 1] - ws.group_offsets[g], cfg, ws, ws.slots[slot], out);
-    }
     ws.Release(slot);
   };
   exec.ForEach(groups, 1, body);
@@ -2029,7 +2014,6 @@ void EncoderWorkspace::Impl::ReserveCandidates(std::size_t candidates, std::size
   if (sample_count.size() < samples) sample_count.resize(samples);
   if (group_offsets.size() < samples + 1) group_offsets.resize(samples + 1);
   if (group_sample.size() < samples) group_sample.resize(samples);
-  if (group_order.size() < samples) group_order.resize(samples);
 }
 
 bool EncoderWorkspace::Impl::Fits(const ImageEncoderConfig& config) const {

@@ -59,8 +59,6 @@ struct EncoderWorkspace::Impl {
   // Grouping by sample (counting sort, ordered): members of group g are
   // members[group_offsets[g] .. group_offsets[g+1]), candidate order kept.
   AlignedVec<uint32_t> group_offsets, group_sample, members, sample_count;
-  // Visiting order of the groups, longest first (EncodeFast): (~cost << 32 | group), sorted.
-  AlignedVec<uint64_t> group_order;
   std::vector<HandPose> poses;  // widened CandidateBatch poses
 
   // Sizes the slots were built for.
