@@ -867,11 +867,12 @@ void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::
   }
 }
 
-// ShadowFromRegion512 in AVX2 (four doubles per vector), in two stages. Stage 1, per block: the
-// block test, the transform and the strict box test of ShadowFromRegion, and the in-box lanes'
-// hand-frame coordinates appended to the lists by permutation (kCompress) and whole-vector
-// stores, without a branch per group of four (the lists have kVoxelBlock slots of slack for the
-// tail). Stage 2 (ShadowListCells256), per list: the divisions and cells on whole vectors of
+// ShadowFromRegion512 in AVX2 (four doubles per vector), in two stages. Stage 1: the block test
+// of ShadowFromRegion over all blocks, the hit blocks' indices appended to a list by
+// permutation (kCompress; the loop over each group's set bits mispredicted once per group),
+// then per hit block the transform and the strict box test, and the in-box lanes' hand-frame
+// coordinates appended to the lists by permutation and whole-vector stores, without a branch
+// per group of four (the lists have kVoxelBlock slots of slack for the tail). Stage 2 (ShadowListCells256), per list: the divisions and cells on whole vectors of
 // in-box points: done per group of four, half the lanes of the divisions were out of the box
 // and the "any lane in" branch mispredicted.
 void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
@@ -898,7 +899,12 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
                           _mm256_set1_pd(h.box.zlo - 1e-9)};
   const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
                           _mm256_set1_pd(h.box.zhi + 1e-9)};
-  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+  // Pass 1: the indices of the blocks whose AABB meets the box, appended by permutation.
+  uint32_t* hits = s.block_hits.data();
+  std::size_t n_hits = 0;
+  const __m128i four = _mm_set1_epi32(4);
+  __m128i idx = _mm_setr_epi32(0, 1, 2, 3);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4, idx = _mm_add_epi32(idx, four)) {
     // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
     const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
     const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
@@ -914,30 +920,35 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
       hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
                                              _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
     }
-    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
-      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
-      for (std::size_t i = 0; i < kBlk; i += 4) {
-        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
-        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
-        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
-        __m256d hp[3];
-        for (int q = 0; q < 3; ++q)
-          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
-        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
-        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
-        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
-        const int m = _mm256_movemask_pd(in);
-        const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
-        _mm256_storeu_pd(lz[1] + n_list, Compress64(hp[0], sel64));
-        _mm256_storeu_pd(lz[2] + n_list, Compress64(hp[1], sel64));
-        _mm256_storeu_pd(lz[0] + n_list, Compress64(hp[2], sel64));
-        n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
-      }
-      if (n_list >= EncoderWorkspace::Impl::kShadowList) {
-        ShadowListCells256(s, h, n_list);
-        FlushShadowList(s, n_list);
-        n_list = 0;
-      }
+    const int bm = _mm256_movemask_pd(hit);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(hits + n_hits),
+                     Compress32(idx, _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[bm]))));
+    n_hits += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(bm)));
+  }
+  // Pass 2: the points of the hit blocks.
+  for (std::size_t k = 0; k < n_hits; ++k) {
+    const std::size_t b0 = static_cast<std::size_t>(hits[k]) * kBlk;
+    for (std::size_t i = 0; i < kBlk; i += 4) {
+      const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+      const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+      const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+      __m256d hp[3];
+      for (int q = 0; q < 3; ++q)
+        hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+      __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+      const int m = _mm256_movemask_pd(in);
+      const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+      _mm256_storeu_pd(lz[1] + n_list, Compress64(hp[0], sel64));
+      _mm256_storeu_pd(lz[2] + n_list, Compress64(hp[1], sel64));
+      _mm256_storeu_pd(lz[0] + n_list, Compress64(hp[2], sel64));
+      n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+    }
+    if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+      ShadowListCells256(s, h, n_list);
+      FlushShadowList(s, n_list);
+      n_list = 0;
     }
   }
   ShadowListCells256(s, h, n_list);
@@ -2002,6 +2013,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
+      s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
       s.list_pix[a].assign(kShadowList + kVoxelBlock, 0);
       s.list_z[a].assign(kShadowList + kVoxelBlock, 0.0);
     }
