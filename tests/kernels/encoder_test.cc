@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <iterator>
+#include <vector>
 
 #include "encoder_npy.h"
 #include "encoder_synthetic.h"
@@ -134,6 +136,34 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
     }
   }
   RecordProperty("kernel_levels_checked", top + 1);  // 2 on a CPU without AVX-512
+}
+
+// Sparse neighbourhoods, every kernel level against the reference: the synthetic scene with each
+// sample's neighbour list thinned to every k-th point (k from 997 to 2), so that views hold no
+// point, only one point per cell (no second rank) or a few per cell, and the in-box shadow lists
+// are empty or end inside a vector (the AVX2 filter's list tails, the rank sort's edge cases).
+TEST(Encoder, EveryKernelLevelEqualsReferenceOnSparseNeighbourhoods) {
+  const auto& s = Scene();
+  std::vector<uint32_t> offsets{0}, indices;
+  static constexpr uint32_t kStride[] = {997, 211, 53, 13, 4, 2};
+  for (std::size_t j = 0; j + 1 < s.nn_offsets.size(); ++j) {
+    const uint32_t k = kStride[j % std::size(kStride)];
+    for (uint32_t q = s.nn_offsets[j]; q < s.nn_offsets[j + 1]; q += k) indices.push_back(s.nn_indices[q]);
+    offsets.push_back(static_cast<uint32_t>(indices.size()));
+  }
+  EncoderInputs in = s.inputs();
+  in.neighbours = {offsets, indices};
+  ImageEncoderConfig cfg;
+  const ImageBatch ref = RunRef(in, s.poses, cfg);
+  const LevelCapReset reset;
+  encoder_detail::CapKernelLevel(2);
+  const int top = encoder_detail::KernelLevel();
+  for (int level = 0; level <= top; ++level) {
+    encoder_detail::CapKernelLevel(level);
+    for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}})
+      EXPECT_EQ(DifferingBytes(ref, RunFast(in, s.poses, cfg, backend, threads), s.poses.size()), 0u)
+          << "level " << level << " threads " << threads;
+  }
 }
 
 // The levels agree on larger batches than the reference can afford in a unit test: all 64 GPD
