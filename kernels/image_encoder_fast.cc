@@ -8,9 +8,10 @@
 // The hottest kernels exist at three levels, chosen once per CPU (STYLE.md §6) and capped by a
 // test hook (CapKernelLevel): AVX-512 (target attributes, UseAvx512), the AVX2 kernels (the
 // counter-based hash in four 64-bit lanes with the multiplies built from vpmuludq, lane
-// compaction by permutation tables, the neighbour transform and crop in one pass; suffix 256,
-// UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0, kept
-// so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
+// compaction by permutation tables, the neighbour transform and crop in one pass, the shadow
+// filter in two stages: in-box points listed, then divided and binned on whole vectors; suffix
+// 256, UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0,
+// kept so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
 // same bytes (tests: EveryKernelLevelEqualsReference, KernelLevelsAgreeOnLargerBatches).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
@@ -842,7 +843,8 @@ void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::
       const __m256d t = _mm256_mul_pd(u[q], k60);
       const __m256d f = _mm256_floor_pd(t);
       const __m256d fr = _mm256_sub_pd(t, f);
-      near_edge |= ~_mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)));
+      near_edge |= ~_mm256_movemask_pd(
+          _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)));
       c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
     }
     near_edge &= live;
@@ -872,9 +874,10 @@ void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::
 // permutation (kCompress; the loop over each group's set bits mispredicted once per group),
 // then per hit block the transform and the strict box test, and the in-box lanes' hand-frame
 // coordinates appended to the lists by permutation and whole-vector stores, without a branch
-// per group of four (the lists have kVoxelBlock slots of slack for the tail). Stage 2 (ShadowListCells256), per list: the divisions and cells on whole vectors of
-// in-box points: done per group of four, half the lanes of the divisions were out of the box
-// and the "any lane in" branch mispredicted.
+// per group of four (the lists have kVoxelBlock slots of slack for the tail). Stage 2
+// (ShadowListCells256), per list: the divisions and cells on whole vectors of in-box points:
+// done per group of four, half the lanes of the divisions were out of the box and the "any
+// lane in" branch mispredicted.
 void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
   const double* X = s.vx.data();
