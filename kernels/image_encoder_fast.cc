@@ -825,9 +825,9 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
 void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n) {
   int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
   double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
-  const __m256d bot = _mm256_set1_pd(h.box.bottom), ylo = _mm256_set1_pd(h.box.ylo), hgt = _mm256_set1_pd(h.box.height);
-  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
-  const __m256d dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), ylo = _mm256_set1_pd(h.box.ylo);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dep = _mm256_set1_pd(h.box.depth);
+  const __m256d out = _mm256_set1_pd(h.box.outer), dh = _mm256_set1_pd(h.box.double_height);
   const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
                 one_eps = _mm256_set1_pd(1.0 - 1e-9);
   const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
@@ -854,7 +854,8 @@ void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::
       for (int q = 0; q < 3; ++q) {
         _mm256_store_pd(ua, u[q]);
         _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
-        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1)
+          ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
         c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
       }
     }
@@ -1224,7 +1225,7 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     // cells, so their order is free: the counting sort keeps kWays interleaved counters and
     // cursors per rank (point i in way i % kWays), so that the increments of consecutive points
     // (mostly rank 0) do not chain through one memory counter. The counters stay zero between
-    // views (cleared as the cursors are rebuilt).
+    // views (cleared after the scatter), so the ranking pass counts into them directly.
     constexpr uint32_t kWays = 4;
     uint16_t* pixv = s.pix.data();
     uint32_t* rank = s.rank.data();
@@ -2013,10 +2014,10 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     // + kBitmapSpare: one spare word per lane for the AVX2 kernel's out-of-region draws.
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
+    s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
-      s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
       s.list_pix[a].assign(kShadowList + kVoxelBlock, 0);
       s.list_z[a].assign(kShadowList + kVoxelBlock, 0.0);
     }
