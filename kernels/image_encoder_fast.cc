@@ -1536,8 +1536,6 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   constexpr uint64_t kC = 0xD1B54A32D192ED03ull;  // DrawStream::Bits' counter constant
   const Mix64x4 mix;
   const __m256i base = _mm256_set1_epi64x(static_cast<long long>(draws.base));
-  const __m256i lane_c = _mm256_setr_epi64x(0, static_cast<long long>(kC), static_cast<long long>(2 * kC),
-                                            static_cast<long long>(3 * kC));
   const __m256i k15 = _mm256_set1_epi64x(0x7FFF), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
   const __m256d two52 = _mm256_set1_pd(0x1.0p52);
   const __m256d scale = _mm256_set1_pd(kRandScale), inv = _mm256_set1_pd(inv_voxel);
@@ -1554,24 +1552,41 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
   const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
   uint64_t* bitmap = s.bitmap.data();
+  // The neighbours whose segment can reach the region, then four of them per vector, one draw
+  // word per lane: a word index runs over the neighbour's wpp words only (a neighbour per
+  // vector hashed wpp rounded up to 4 words, e.g. 12 for GPD's 9), and the draw loop's bound is
+  // the same in every lane. The bitmap is an OR of the same bits in another order.
+  uint32_t* hit_nn = s.shadow_nn.data();
+  std::size_t n_hit = 0;
   for (std::size_t k = 0; k < n_nn; ++k) {
-    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
     bool hit = true;
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
     for (int w = 0; w < 3 && hit; ++w) {
       const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
       hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
     }
-    if (!hit) continue;
-    const __m256d pa[3] = {_mm256_set1_pd(p[0]), _mm256_set1_pd(p[1]), _mm256_set1_pd(p[2])};
-    for (int w0 = 0; w0 < wpp; w0 += 4) {
-      const uint64_t first = k * static_cast<uint64_t>(wpp) + static_cast<uint64_t>(w0);
-      const __m256i z = mix(_mm256_xor_si256(
-          base, _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(first * kC)), lane_c)));
-      for (int j = 0; j < 4; ++j) {
-        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
-        const int n_valid = std::min(4, (sc.steps - j + 3) / 4 - w0);
-        if (n_valid <= 0) continue;
-        __m128i ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_valid), lane_idx);
+    hit_nn[n_hit] = static_cast<uint32_t>(k);
+    n_hit += hit;
+  }
+  const double* P[3] = {s.px.data(), s.py.data(), s.pz.data()};
+  for (std::size_t g = 0; g < n_hit; g += 4) {
+    const int n_lanes = static_cast<int>(std::min<std::size_t>(4, n_hit - g));
+    uint32_t kl[4];
+    for (int l = 0; l < 4; ++l) kl[l] = hit_nn[g + static_cast<std::size_t>(std::min(l, n_lanes - 1))];
+    __m256d pa[3];
+    for (int a = 0; a < 3; ++a) pa[a] = _mm256_setr_pd(P[a][kl[0]], P[a][kl[1]], P[a][kl[2]], P[a][kl[3]]);
+    const __m128i lane_ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_lanes), lane_idx);
+    // Draw word k * wpp + w of lane neighbour k: its counter times kC, the w * kC added per word.
+    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(kl[0] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[1] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[2] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[3] * static_cast<uint64_t>(wpp) * kC));
+    const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
+    for (int w = 0; w < wpp; ++w, ctr = _mm256_add_epi64(ctr, step_c)) {
+      const __m256i z = mix(_mm256_xor_si256(base, ctr));
+      const int n_draws = std::min(4, sc.steps - 4 * w);  // draws 4w .. 4w + n_draws - 1 of the word
+      for (int j = 0; j < n_draws; ++j) {
+        __m128i ok = lane_ok;
         const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
         const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
         __m128i rel[3];
@@ -1580,8 +1595,8 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
           rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
           ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
         }
-        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, 72-80%
-        // of them in another word than the in-region draw before: a loop over the set lanes
+        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, most of
+        // them in another word than the lane's draw before: a loop over the set lanes
         // mispredicts its exit, so all four lanes OR into memory, the out-of-region lanes 0 into
         // a spare word of their own (one spare shared by all of them chained their
         // read-modify-writes; with it, the all-miss test measured no gain).
@@ -2015,6 +2030,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
+    s.shadow_nn.assign(nn, 0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
