@@ -8,9 +8,10 @@
 // The hottest kernels exist at three levels, chosen once per CPU (STYLE.md §6) and capped by a
 // test hook (CapKernelLevel): AVX-512 (target attributes, UseAvx512), the AVX2 kernels (the
 // counter-based hash in four 64-bit lanes with the multiplies built from vpmuludq, lane
-// compaction by permutation tables, the neighbour transform and crop in one pass; suffix 256,
-// UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0, kept
-// so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
+// compaction by permutation tables, the neighbour transform and crop in one pass, the shadow
+// filter in two stages: in-box points listed, then divided and binned on whole vectors; suffix
+// 256, UseAvx2Kernels) and the AVX2+FMA baseline they replace on CPUs without AVX-512 (level 0,
+// kept so that levels compare in one binary). All do the same IEEE operations lane by lane, so the
 // same bytes (tests: EveryKernelLevelEqualsReference, KernelLevelsAgreeOnLargerBatches).
 //
 // Where the time goes (GPD: 76% in the shadow's hash set). The shadow here:
@@ -815,10 +816,69 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Shad
   FlushShadowList(s, n_list);
 }
 
-// ShadowFromRegion512 in AVX2 (four doubles per vector): the block test, transform, strict box
-// test, divisions and cells of ShadowFromRegion, then the pixels in lanes and the in-box lanes
-// appended to the lists by permutation (kCompress) and whole-vector stores instead of one
-// scalar append per point; the lists have kVoxelBlock slots of slack for the tail.
+// Stage 2 of ShadowFromRegion256, in place over the n buffered in-box points: list_z[1], [2],
+// [0] hold their hand-frame x, y, z on entry and the depths of views 1, 2, 0 (the unit
+// coordinates u0, u1, u2: ShadowFromRegion's exact divisions) on return; list_pix gets the three
+// views' pixels (Cell's rule: floor of u * 60 unless within 1e-9 of an integer, then the exact
+// division decides). Whole vectors: the lanes past n compute from stale entries inside the
+// lists' slack and are never read.
+void ShadowListCells256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h, std::size_t n) {
+  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
+  double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
+  const __m256d bot = _mm256_set1_pd(h.box.bottom), ylo = _mm256_set1_pd(h.box.ylo);
+  const __m256d hgt = _mm256_set1_pd(h.box.height), dep = _mm256_set1_pd(h.box.depth);
+  const __m256d out = _mm256_set1_pd(h.box.outer), dh = _mm256_set1_pd(h.box.double_height);
+  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
+                one_eps = _mm256_set1_pd(1.0 - 1e-9);
+  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
+  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
+  for (std::size_t k = 0; k < n; k += 4) {
+    const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(_mm256_load_pd(lz[1] + k), bot), dep),
+                          _mm256_div_pd(_mm256_sub_pd(_mm256_load_pd(lz[2] + k), ylo), out),
+                          _mm256_div_pd(_mm256_add_pd(_mm256_load_pd(lz[0] + k), hgt), dh)};
+    const int live = n - k >= 4 ? 0xF : (1 << (n - k)) - 1;
+    __m128i c[3];
+    int near_edge = 0;
+    for (int q = 0; q < 3; ++q) {
+      const __m256d t = _mm256_mul_pd(u[q], k60);
+      const __m256d f = _mm256_floor_pd(t);
+      const __m256d fr = _mm256_sub_pd(t, f);
+      near_edge |= ~_mm256_movemask_pd(
+          _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)));
+      c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
+    }
+    near_edge &= live;
+    if (near_edge) {  // rare: the exact division decides (Cell)
+      alignas(32) double ua[4];
+      alignas(16) int32_t ca[4];
+      for (int q = 0; q < 3; ++q) {
+        _mm256_store_pd(ua, u[q]);
+        _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
+        for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1)
+          ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
+        c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
+      }
+    }
+    const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
+    const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[0] + k), _mm_add_epi32(r0, c[1]));
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[1] + k), _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1));
+    _mm_store_si128(reinterpret_cast<__m128i*>(lp[2] + k), _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2));
+    _mm256_store_pd(lz[0] + k, u[2]);
+    _mm256_store_pd(lz[1] + k, u[0]);
+    _mm256_store_pd(lz[2] + k, u[1]);
+  }
+}
+
+// ShadowFromRegion512 in AVX2 (four doubles per vector), in two stages. Stage 1: the block test
+// of ShadowFromRegion over all blocks, the hit blocks' indices appended to a list by
+// permutation (kCompress; the loop over each group's set bits mispredicted once per group),
+// then per hit block the transform and the strict box test, and the in-box lanes' hand-frame
+// coordinates appended to the lists by permutation and whole-vector stores, without a branch
+// per group of four (the lists have kVoxelBlock slots of slack for the tail). Stage 2
+// (ShadowListCells256), per list: the divisions and cells on whole vectors of in-box points:
+// done per group of four, half the lanes of the divisions were out of the box and the "any
+// lane in" branch mispredicted.
 void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   constexpr std::size_t kBlk = EncoderWorkspace::Impl::kVoxelBlock;
   const double* X = s.vx.data();
@@ -826,7 +886,6 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   const double* Z = s.vz.data();
   const std::size_t n_blocks = (s.n_vox + kBlk - 1) / kBlk;
   std::size_t n_list = 0;
-  int32_t* lp[3] = {s.list_pix[0].data(), s.list_pix[1].data(), s.list_pix[2].data()};
   double* lz[3] = {s.list_z[0].data(), s.list_z[1].data(), s.list_z[2].data()};
   const __m256d s0 = _mm256_set1_pd(h.pose->sample[0]), s1 = _mm256_set1_pd(h.pose->sample[1]),
                 s2 = _mm256_set1_pd(h.pose->sample[2]);
@@ -839,18 +898,17 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
   const __m256d bot = _mm256_set1_pd(h.box.bottom), top = _mm256_set1_pd(h.box.top);
   const __m256d ylo = _mm256_set1_pd(h.box.ylo), yhi = _mm256_set1_pd(h.box.yhi);
   const __m256d zlo = _mm256_set1_pd(h.box.zlo), zhi = _mm256_set1_pd(h.box.zhi);
-  const __m256d dep = _mm256_set1_pd(h.box.depth), out = _mm256_set1_pd(h.box.outer);
-  const __m256d hgt = _mm256_set1_pd(h.box.height), dh = _mm256_set1_pd(h.box.double_height);
   const __m256d margin = _mm256_set1_pd(1e-9);
   const __m256d lo3[3] = {_mm256_set1_pd(h.box.bottom - 1e-9), _mm256_set1_pd(h.box.ylo - 1e-9),
                           _mm256_set1_pd(h.box.zlo - 1e-9)};
   const __m256d hi3[3] = {_mm256_set1_pd(h.box.top + 1e-9), _mm256_set1_pd(h.box.yhi + 1e-9),
                           _mm256_set1_pd(h.box.zhi + 1e-9)};
-  const __m256d k60 = _mm256_set1_pd(static_cast<double>(kSize)), eps = _mm256_set1_pd(1e-9),
-                one_eps = _mm256_set1_pd(1.0 - 1e-9);
-  const __m128i k59 = _mm_set1_epi32(kSize - 1), k60i = _mm_set1_epi32(kSize);
-  const __m128i plane1 = _mm_set1_epi32(kPlane), plane2 = _mm_set1_epi32(2 * kPlane);
-  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4) {
+  // Pass 1: the indices of the blocks whose AABB meets the box, appended by permutation.
+  uint32_t* hits = s.block_hits.data();
+  std::size_t n_hits = 0;
+  const __m128i four = _mm_set1_epi32(4);
+  __m128i idx = _mm_setr_epi32(0, 1, 2, 3);
+  for (std::size_t b4 = 0; b4 < n_blocks; b4 += 4, idx = _mm_add_epi32(idx, four)) {
     // Four blocks' AABBs against the box (NaN-padded blocks compare false: culled).
     const __m256d c0 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[0].data() + b4), s0);
     const __m256d c1 = _mm256_sub_pd(_mm256_loadu_pd(s.block_c[1].data() + b4), s1);
@@ -866,64 +924,38 @@ void ShadowFromRegion256(EncoderWorkspace::Impl::Slot& s, const HandCtx& h) {
       hit = _mm256_and_pd(hit, _mm256_and_pd(_mm256_cmp_pd(_mm256_add_pd(hc, he), lo3[i], _CMP_GT_OQ),
                                              _mm256_cmp_pd(_mm256_sub_pd(hc, he), hi3[i], _CMP_LT_OQ)));
     }
-    for (int bm = _mm256_movemask_pd(hit); bm; bm &= bm - 1) {
-      const std::size_t b0 = (b4 + static_cast<std::size_t>(__builtin_ctz(static_cast<unsigned>(bm)))) * kBlk;
-      for (std::size_t i = 0; i < kBlk; i += 4) {
-        const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
-        const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
-        const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
-        __m256d hp[3];
-        for (int q = 0; q < 3; ++q)
-          hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
-        __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
-        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
-        in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
-        const int m = _mm256_movemask_pd(in);
-        if (!m) continue;
-        const __m256d u[3] = {_mm256_div_pd(_mm256_sub_pd(hp[0], bot), dep),
-                              _mm256_div_pd(_mm256_sub_pd(hp[1], ylo), out),
-                              _mm256_div_pd(_mm256_add_pd(hp[2], hgt), dh)};
-        __m128i c[3];
-        int near_edge = 0;
-        for (int q = 0; q < 3; ++q) {
-          const __m256d t = _mm256_mul_pd(u[q], k60);
-          const __m256d f = _mm256_floor_pd(t);
-          const __m256d fr = _mm256_sub_pd(t, f);
-          near_edge |= _mm256_movemask_pd(_mm256_andnot_pd(
-              _mm256_and_pd(_mm256_cmp_pd(fr, eps, _CMP_GT_OQ), _mm256_cmp_pd(fr, one_eps, _CMP_LT_OQ)), in));
-          c[q] = _mm_min_epi32(_mm256_cvttpd_epi32(f), k59);
-        }
-        if (near_edge) {  // rare: the exact division decides (Cell)
-          alignas(32) double ua[4];
-          alignas(16) int32_t ca[4];
-          for (int q = 0; q < 3; ++q) {
-            _mm256_store_pd(ua, u[q]);
-            _mm_store_si128(reinterpret_cast<__m128i*>(ca), c[q]);
-            for (unsigned e = static_cast<unsigned>(near_edge); e; e &= e - 1) ca[__builtin_ctz(e)] = Cell(ua[__builtin_ctz(e)]);
-            c[q] = _mm_load_si128(reinterpret_cast<const __m128i*>(ca));
-          }
-        }
-        const __m128i r0 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[0]), k60i);
-        const __m128i r2 = _mm_mullo_epi32(_mm_sub_epi32(k59, c[2]), k60i);
-        const __m128i p0 = _mm_add_epi32(r0, c[1]);
-        const __m128i p1 = _mm_add_epi32(_mm_add_epi32(r2, c[1]), plane1);
-        const __m128i p2 = _mm_add_epi32(_mm_add_epi32(r2, c[0]), plane2);
-        const __m128i sel32 = _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]));
-        const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[0] + n_list), Compress32(p0, sel32));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[1] + n_list), Compress32(p1, sel32));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(lp[2] + n_list), Compress32(p2, sel32));
-        _mm256_storeu_pd(lz[0] + n_list, Compress64(u[2], sel64));
-        _mm256_storeu_pd(lz[1] + n_list, Compress64(u[0], sel64));
-        _mm256_storeu_pd(lz[2] + n_list, Compress64(u[1], sel64));
-        n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
-        if (n_list >= EncoderWorkspace::Impl::kShadowList) {
-          FlushShadowList(s, n_list);
-          n_list = 0;
-        }
-      }
+    const int bm = _mm256_movemask_pd(hit);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(hits + n_hits),
+                     Compress32(idx, _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[bm]))));
+    n_hits += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(bm)));
+  }
+  // Pass 2: the points of the hit blocks.
+  for (std::size_t k = 0; k < n_hits; ++k) {
+    const std::size_t b0 = static_cast<std::size_t>(hits[k]) * kBlk;
+    for (std::size_t i = 0; i < kBlk; i += 4) {
+      const __m256d d0 = _mm256_sub_pd(_mm256_load_pd(X + b0 + i), s0);
+      const __m256d d1 = _mm256_sub_pd(_mm256_load_pd(Y + b0 + i), s1);
+      const __m256d d2 = _mm256_sub_pd(_mm256_load_pd(Z + b0 + i), s2);
+      __m256d hp[3];
+      for (int q = 0; q < 3; ++q)
+        hp[q] = _mm256_fmadd_pd(R[2][q], d2, _mm256_fmadd_pd(R[1][q], d1, _mm256_mul_pd(R[0][q], d0)));
+      __m256d in = _mm256_and_pd(_mm256_cmp_pd(hp[0], bot, _CMP_GT_OQ), _mm256_cmp_pd(hp[0], top, _CMP_LT_OQ));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[1], ylo, _CMP_GT_OQ), _mm256_cmp_pd(hp[1], yhi, _CMP_LT_OQ)));
+      in = _mm256_and_pd(in, _mm256_and_pd(_mm256_cmp_pd(hp[2], zlo, _CMP_GT_OQ), _mm256_cmp_pd(hp[2], zhi, _CMP_LT_OQ)));
+      const int m = _mm256_movemask_pd(in);
+      const __m256i sel64 = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+      _mm256_storeu_pd(lz[1] + n_list, Compress64(hp[0], sel64));
+      _mm256_storeu_pd(lz[2] + n_list, Compress64(hp[1], sel64));
+      _mm256_storeu_pd(lz[0] + n_list, Compress64(hp[2], sel64));
+      n_list += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+    }
+    if (n_list >= EncoderWorkspace::Impl::kShadowList) {
+      ShadowListCells256(s, h, n_list);
+      FlushShadowList(s, n_list);
+      n_list = 0;
     }
   }
+  ShadowListCells256(s, h, n_list);
   FlushShadowList(s, n_list);
 }
 #endif
@@ -1189,12 +1221,17 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     // GPD updates a cell's state point by point, in neighbour order; consecutive points often
     // share a cell, which chains ~50 cycles of latency per point. Visiting the points by rank
     // within their cell (all first points, then all second points, ...) keeps every cell's
-    // order and makes consecutive updates independent.
+    // order and makes consecutive updates independent. Within a rank the points are in distinct
+    // cells, so their order is free: the counting sort keeps kWays interleaved counters and
+    // cursors per rank (point i in way i % kWays), so that the increments of consecutive points
+    // (mostly rank 0) do not chain through one memory counter. The counters stay zero between
+    // views (cleared after the scatter), so the ranking pass counts into them directly.
+    constexpr uint32_t kWays = 4;
     uint16_t* pixv = s.pix.data();
     uint32_t* rank = s.rank.data();
     uint32_t* order = s.order.data();
     uint16_t* ccount = s.cell_count.data();
-    uint32_t* rstart = s.rank_start.data();
+    uint32_t* hist = s.rank_start.data();  // [rank * kWays + way]
     uint32_t max_rank = 0;
     for (std::size_t i = 0; i < n_in; ++i) {
       const int pix = (kSize - 1 - cr[i]) * kSize + cc[i];
@@ -1202,16 +1239,33 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
       s.occ[kSize - 1 - cr[i]] |= uint64_t{1} << cc[i];
       const uint32_t r = ccount[pix]++;
       rank[i] = r;
+      ++hist[r * kWays + (i & (kWays - 1))];
       max_rank = std::max(max_rank, r);
     }
-    std::fill(rstart, rstart + max_rank + 2, 0u);
-    for (std::size_t i = 0; i < n_in; ++i) ++rstart[rank[i] + 1];
-    for (uint32_t r = 1; r <= max_rank + 1; ++r) rstart[r] += rstart[r - 1];
+    const uint32_t n_hist = (n_in > 0 ? max_rank + 1 : 0) * kWays;
+    for (uint32_t k = 0, sum = 0; k < n_hist; ++k) {  // counts to cursors
+      const uint32_t c = hist[k];
+      hist[k] = sum;
+      sum += c;
+    }
+    const uint32_t n_first = max_rank > 0 ? hist[kWays] : static_cast<uint32_t>(n_in);  // rank-0 points
     for (std::size_t i = 0; i < n_in; ++i) {
-      order[rstart[rank[i]]++] = static_cast<uint32_t>(i);
+      order[hist[rank[i] * kWays + (i & (kWays - 1))]++] = static_cast<uint32_t>(i);
       ccount[pixv[i]] = 0;
     }
-    for (std::size_t k = 0; k < n_in; ++k) {
+    std::fill(hist, hist + n_hist, 0u);
+    // Rank 0: the first point of its cell finds the state zero (v = n, count 1, mean
+    // fma(z - 0, 1, 0)), so the general update's loads, tests and count conversion are skipped.
+    for (uint32_t k = 0; k < n_first; ++k) {
+      const uint32_t i = order[k];
+      const int pix = pixv[i];
+      N0[pix] = s.an[0][i];
+      N1[pix] = s.an[1][i];
+      N2[pix] = s.an[2][i];
+      dcnt[pix] = 1.0f;
+      davg[pix] = static_cast<float>(Fma(zz[i] - 0.0, inv_count[1], 0.0));
+    }
+    for (std::size_t k = n_first; k < n_in; ++k) {
       const uint32_t i = order[k];
       const int pix = pixv[i];
       const float n0 = s.an[0][i], n1 = s.an[1][i], n2 = s.an[2][i];
@@ -1482,8 +1536,6 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   constexpr uint64_t kC = 0xD1B54A32D192ED03ull;  // DrawStream::Bits' counter constant
   const Mix64x4 mix;
   const __m256i base = _mm256_set1_epi64x(static_cast<long long>(draws.base));
-  const __m256i lane_c = _mm256_setr_epi64x(0, static_cast<long long>(kC), static_cast<long long>(2 * kC),
-                                            static_cast<long long>(3 * kC));
   const __m256i k15 = _mm256_set1_epi64x(0x7FFF), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
   const __m256d two52 = _mm256_set1_pd(0x1.0p52);
   const __m256d scale = _mm256_set1_pd(kRandScale), inv = _mm256_set1_pd(inv_voxel);
@@ -1500,24 +1552,41 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
   const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
   uint64_t* bitmap = s.bitmap.data();
+  // The neighbours whose segment can reach the region, then four of them per vector, one draw
+  // word per lane: a word index runs over the neighbour's wpp words only (a neighbour per
+  // vector hashed wpp rounded up to 4 words, e.g. 12 for GPD's 9), and the draw loop's bound is
+  // the same in every lane. The bitmap is an OR of the same bits in another order.
+  uint32_t* hit_nn = s.shadow_nn.data();
+  std::size_t n_hit = 0;
   for (std::size_t k = 0; k < n_nn; ++k) {
-    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
     bool hit = true;
+    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
     for (int w = 0; w < 3 && hit; ++w) {
       const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
       hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
     }
-    if (!hit) continue;
-    const __m256d pa[3] = {_mm256_set1_pd(p[0]), _mm256_set1_pd(p[1]), _mm256_set1_pd(p[2])};
-    for (int w0 = 0; w0 < wpp; w0 += 4) {
-      const uint64_t first = k * static_cast<uint64_t>(wpp) + static_cast<uint64_t>(w0);
-      const __m256i z = mix(_mm256_xor_si256(
-          base, _mm256_add_epi64(_mm256_set1_epi64x(static_cast<long long>(first * kC)), lane_c)));
-      for (int j = 0; j < 4; ++j) {
-        // Draw t = 4 * (w0 + lane) + j exists when t < steps.
-        const int n_valid = std::min(4, (sc.steps - j + 3) / 4 - w0);
-        if (n_valid <= 0) continue;
-        __m128i ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_valid), lane_idx);
+    hit_nn[n_hit] = static_cast<uint32_t>(k);
+    n_hit += hit;
+  }
+  const double* P[3] = {s.px.data(), s.py.data(), s.pz.data()};
+  for (std::size_t g = 0; g < n_hit; g += 4) {
+    const int n_lanes = static_cast<int>(std::min<std::size_t>(4, n_hit - g));
+    uint32_t kl[4];
+    for (int l = 0; l < 4; ++l) kl[l] = hit_nn[g + static_cast<std::size_t>(std::min(l, n_lanes - 1))];
+    __m256d pa[3];
+    for (int a = 0; a < 3; ++a) pa[a] = _mm256_setr_pd(P[a][kl[0]], P[a][kl[1]], P[a][kl[2]], P[a][kl[3]]);
+    const __m128i lane_ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_lanes), lane_idx);
+    // Draw word k * wpp + w of lane neighbour k: its counter times kC, the w * kC added per word.
+    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(kl[0] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[1] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[2] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(kl[3] * static_cast<uint64_t>(wpp) * kC));
+    const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
+    for (int w = 0; w < wpp; ++w, ctr = _mm256_add_epi64(ctr, step_c)) {
+      const __m256i z = mix(_mm256_xor_si256(base, ctr));
+      const int n_draws = std::min(4, sc.steps - 4 * w);  // draws 4w .. 4w + n_draws - 1 of the word
+      for (int j = 0; j < n_draws; ++j) {
+        __m128i ok = lane_ok;
         const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
         const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
         __m128i rel[3];
@@ -1526,8 +1595,8 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
           rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
           ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
         }
-        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, 72-80%
-        // of them in another word than the in-region draw before: a loop over the set lanes
+        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, most of
+        // them in another word than the lane's draw before: a loop over the set lanes
         // mispredicts its exit, so all four lanes OR into memory, the out-of-region lanes 0 into
         // a spare word of their own (one spare shared by all of them chained their
         // read-modify-writes; with it, the all-miss test measured no gain).
@@ -1942,7 +2011,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.pix.assign(nn, 0);
     s.rank.assign(nn, 0);
     s.order.assign(nn, 0);
-    s.rank_start.assign(nn + 2, 0);
+    s.rank_start.assign(4 * (nn + 2), 0);  // kWays counters per rank (EncodeHand), zero between views
     s.cell_count.assign(kPlane, 0);
     s.occ.assign(4 * 60, 0);
     s.bytes.assign(64 + kPlane + 128 + kPlane + 64, 0);
@@ -1960,6 +2029,8 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     // + kBitmapSpare: one spare word per lane for the AVX2 kernel's out-of-region draws.
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
+    s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
+    s.shadow_nn.assign(nn, 0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
