@@ -183,14 +183,17 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       }
       Pool1(s.c1.data(), s.p1.data());
     }
+    float* HWY_RESTRICT feat = s.feat.data() + j * S::kFlat;
     if (int8) {
       Conv2Int8(P, s, int8_path);
-    } else if (wino) {
-      WinoConv2(P, s);
-    } else {
+      Pool2(s.c2.data(), feat);
+    } else if (!wino) {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
+      Pool2(s.c2.data(), feat);
+    } else if (!WinoConv2Pooled(P, s, feat, act != nullptr)) {
+      WinoConv2(P, s);
+      Pool2(s.c2.data(), feat);
     }
-    Pool2(s.c2.data(), s.feat.data() + j * S::kFlat);
     if (act) {
       act->conv1.resize(S::kC1 * S::kC1Size * S::kC1Size);
       for (int c = 0; c < S::kC1; ++c)
@@ -229,8 +232,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 }
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
-// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2, 3 = ip1
-// over kMaxGrain images.
+// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2
+// (fp32_winograd on AVX2: conv2 + Pool2, fused the same way), 3 = ip1 over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
   const bool int8 = IsInt8(precision);
   const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
@@ -253,7 +256,11 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int
       if (int8) {
         Conv2Int8(P, s, int8_path);
       } else if (wino) {
+#if HWY_TARGET == HWY_AVX2
+        WinoConv2Oc<false>(P, s, s.feat.data());  // conv2 + Pool2 (fused)
+#else
         WinoConv2(P, s);
+#endif
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }

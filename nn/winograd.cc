@@ -1,5 +1,7 @@
 // Winograd F(4x4, 5x5) weight packing: V = G g G^T of every (output, input channel) pair, in
 // double, rounded to float once (the kernels are nn/winograd-inl.h, the matrices nn/winograd.h).
+#include <algorithm>
+
 #include "nn/internal.h"
 
 namespace tongs::nn_internal {
@@ -7,13 +9,15 @@ namespace {
 
 // (G g G^T)[a][b] of g = w[oc][ic] (5x5) at position p = 8a + b of item ic * n_oc + oc,
 // layout [p / 16][item][16] (nn/winograd-inl.h); if `flat`, also in layout [p][item] (the
-// broadcast weights of the AVX2 conv1 kernel, whose lanes run over tiles).
+// broadcast weights of the AVX2 conv1 kernel, whose lanes run over tiles); if `by_oc`, also in
+// layout [p][ic][oc_pad] (the AVX2 conv2 kernel's, lanes over output channels; oc >= n_oc zero).
 void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<float>& out,
-                   AlignedVec<float>* flat) {
+                   AlignedVec<float>* flat, AlignedVec<float>* by_oc, int oc_pad) {
   constexpr int kA = WinogradF45::kAlpha, kR = WinogradF45::kR;
   const auto& G = kWinograd.g;
   out.assign(static_cast<std::size_t>(n_oc) * n_ic * kWinoPos, 0.0f);
   if (flat) flat->assign(out.size(), 0.0f);
+  if (by_oc) by_oc->assign(static_cast<std::size_t>(kWinoPos) * n_ic * oc_pad, 0.0f);
   for (int oc = 0; oc < n_oc; ++oc)
     for (int ic = 0; ic < n_ic; ++ic) {
       const float* g = w.data() + (static_cast<std::size_t>(oc) * n_ic + ic) * kTaps;
@@ -30,6 +34,7 @@ void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<f
           const std::size_t p = static_cast<std::size_t>(a * kA + b);
           out[(p / kWinoGroup) * items * kWinoGroup + item * kWinoGroup + p % kWinoGroup] = static_cast<float>(s);
           if (flat) (*flat)[p * items + item] = static_cast<float>(s);
+          if (by_oc) (*by_oc)[(p * n_ic + ic) * oc_pad + oc] = static_cast<float>(s);
         }
     }
 }
@@ -37,8 +42,10 @@ void PackWinoLayer(const std::vector<float>& w, int n_oc, int n_ic, AlignedVec<f
 }  // namespace
 
 void PackWinograd(LeNet::Packed& P) {
-  PackWinoLayer(P.w.conv1_w, S::kC1, S::kInChannels, P.wino1, &P.wino1t);
-  PackWinoLayer(P.w.conv2_w, S::kC2, S::kC1, P.wino2, nullptr);
+  PackWinoLayer(P.w.conv1_w, S::kC1, S::kInChannels, P.wino1, &P.wino1t, nullptr, 0);
+  PackWinoLayer(P.w.conv2_w, S::kC2, S::kC1, P.wino2, nullptr, &P.wino2c, kWinoOcPad2);
+  P.conv2_b_pad.assign(kWinoOcPad2, 0.0f);
+  std::copy(P.w.conv2_b.begin(), P.w.conv2_b.end(), P.conv2_b_pad.begin());
 }
 
 }  // namespace tongs::nn_internal

@@ -138,4 +138,13 @@ inline constexpr int kWinoRowSlots1 = 16;
 inline constexpr int kWinoBlockTiles1 = kWinoBlockRows1 * kWinoRowSlots1;
 static_assert(kWinoTiles1 % kWinoBlockRows1 == 0, "whole blocks");
 
+// conv2 with lanes over output channels (the AVX2 kernel of nn/winograd-inl.h): the 50 channels
+// in 7 vectors of 8 (channels 50-55 have zero weights and are never stored). Blocks of
+// kWinoRows2 tile rows (12 tiles); M of a block [tile][oc vector][p][8], the transformed
+// weights [p][ic][56] (P.wino2c), U as the other kernels' [p / 16][tile * 20 + ic][16].
+inline constexpr int kWinoOcPad2 = 56;
+inline constexpr int kWinoOcVecs2 = kWinoOcPad2 / 8;
+inline constexpr int kWinoBlockTiles2 = kWinoRows2 * kWinoTiles2;
+static_assert(kWinoTiles2 % kWinoRows2 == 0, "whole blocks");
+
 }  // namespace tongs::nn_internal

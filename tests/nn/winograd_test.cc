@@ -202,9 +202,42 @@ TEST(WinogradConformance, Pool1IsThePoolOfConv1) {
   hwy::SetSupportedTargetsForTest(0);
 }
 
+// pool2 of the Winograd path (on AVX2 pooled inside conv2's output transform, max before the bias,
+// stored per 8 channels straight into GPD's HWC flatten, the last 2 channels as a 2-lane store) is
+// exactly the 2x2 max pool of its conv2 in that order, for every target: no feature is dropped,
+// shifted, overwritten by a neighbour's padding lanes or taken from a padding channel.
+TEST(WinogradConformance, Pool2IsThePoolOfConv2) {
+  const Conformance& c = Conformance::Get();
+  using Sh = LeNetShape;
+  for (int64_t target : hwy::SupportedAndGeneratedTargets()) {
+    hwy::SetSupportedTargetsForTest(target);
+    SCOPED_TRACE(hwy::TargetName(target));
+    for (std::size_t i = 0; i < 4; ++i) {
+      LeNetActivations a;
+      ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
+      ASSERT_EQ(a.conv2.size(), std::size_t{Sh::kC2} * Sh::kC2Size * Sh::kC2Size);
+      ASSERT_EQ(a.pool2.size(), std::size_t{Sh::kFlat});
+      int mismatches = 0;
+      for (int ch = 0; ch < Sh::kC2; ++ch)
+        for (int y = 0; y < Sh::kP2Size; ++y)
+          for (int x = 0; x < Sh::kP2Size; ++x) {
+            auto at = [&](int yy, int xx) { return a.conv2[(ch * Sh::kC2Size + yy) * Sh::kC2Size + xx]; };
+            const float want = std::max(std::max(at(2 * y, 2 * x), at(2 * y, 2 * x + 1)),
+                                        std::max(at(2 * y + 1, 2 * x), at(2 * y + 1, 2 * x + 1)));
+            const float got = a.pool2[(y * Sh::kP2Size + x) * Sh::kC2 + ch];
+            if (got != want && ++mismatches <= 5)
+              ADD_FAILURE() << "image " << i << " channel " << ch << " (" << y << ", " << x << "): " << got
+                            << " != " << want;
+          }
+      EXPECT_EQ(mismatches, 0) << "image " << i;
+    }
+  }
+  hwy::SetSupportedTargetsForTest(0);
+}
+
 // A score does not depend on what the workspace held before: the AVX2 conv1 kernel's padding
-// lanes (tiles 14 and 15 of a tile row) read scratch that other precisions and images leave
-// behind, and must never reach a real output.
+// lanes (tiles 14 and 15 of a tile row) and conv2 kernel's padding channels (50-55) read scratch
+// that other precisions and images leave behind, and must never reach a real output.
 TEST(WinogradDeterminism, IndependentOfWorkspaceHistory) {
   const Conformance& c = Conformance::Get();
   constexpr std::size_t kN = 8;
