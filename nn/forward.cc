@@ -107,21 +107,34 @@ void Ip1Rest(const float* slab, std::size_t u, const float* feat, float* hid, in
 // k-blocked so the block's rows of weights stay in cache while every image of the chunk passes
 // over them; each (image, unit) still sums k in order, so the result does not depend on m, on
 // the image's position in the chunk or on the blocking.
+//
+// The weights come from L3 or memory once per chunk, and without help the first image group of
+// each k-block waited for them: it needs the block's 24 KiB (AVX2) within ~1/10 of the block's
+// time. So the next block, which is the next 24 KiB of P.ip1 whatever the slab ([8][7200][64]
+// is one contiguous stream), is prefetched spread over the current block's Ip1Block calls, a few
+// lines before each (ip1 alone, 32 images, Zen 3: 54-66 -> 72-80 GFLOP/s, nn/README.md).
 void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
   const D d;
   const std::size_t L = hn::Lanes(d);
+  const std::size_t calls = (kIp1Slab / (kIpUnits * L)) * ((m + kIpImages - 1) / kIpImages);  // per k-block
+  const std::size_t lines = (std::size_t{kIpKBlock} * kIp1Slab * sizeof(float) / 64 + calls - 1) / calls;
+  const char* const pf_end = reinterpret_cast<const char*>(P.ip1.data() + P.ip1.size());
   for (std::size_t s = 0; s < kHidPad / kIp1Slab; ++s) {
     const float* slab = P.ip1.data() + s * S::kFlat * kIp1Slab;
     float* hs = hid + s * kIp1Slab;
     for (int k0 = 0; k0 < S::kFlat; k0 += kIpKBlock) {
       const int k1 = std::min(S::kFlat, k0 + kIpKBlock);
-      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L) {
-        std::size_t i = 0;
-        for (; i + kIpImages <= m; i += kIpImages)
-          Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
-        if (i < m)
-          Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
-      }
+      const char* pf = reinterpret_cast<const char*>(slab + static_cast<std::size_t>(k1) * kIp1Slab);
+      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L)
+        for (std::size_t i = 0; i < m; i += kIpImages) {
+          // Locality 2 (prefetcht1): measured 0-5 % faster than prefetcht0 on Zen 3.
+          for (std::size_t l = 0; l < lines && pf < pf_end; ++l, pf += 64) __builtin_prefetch(pf, 0, 2);
+          if (i + kIpImages <= m) {
+            Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
+          } else {
+            Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
+          }
+        }
     }
   }
   for (std::size_t i = 0; i < m; ++i)
