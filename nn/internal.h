@@ -50,7 +50,7 @@ inline constexpr std::size_t kMaxGrain = 32;
 // the AVX2 conv1 kernel's block is one tile row of 16 tile slots.
 inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
     std::max({kWinoRows1 * kWinoTiles1 * S::kInChannels, kWinoRows2 * kWinoTiles2 * S::kC1,
-              kWinoBlockTiles1 * S::kInChannels});
+              kWinoBlockTiles1 * S::kInChannels, kWinoBlockTiles2 * S::kC1});
 inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
     std::max({kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2, kWinoBlockTiles1 * S::kC1,
               kWinoBlockTiles2 * kWinoOcPad2});

@@ -627,14 +627,14 @@ HWY_NOINLINE void WinoConv2Oc(const LeNet::Packed& P, Slot& s, float* HWY_RESTRI
   float* HWY_RESTRICT u = s.wu.data();
   float* HWY_RESTRICT m = s.wm.data();
   float* HWY_RESTRICT t = s.wt.data();
-  for (int ty0 = 0; ty0 < kWinoTiles2; ty0 += kWinoRows2) {
-    for (int ry = 0; ry < kWinoRows2; ++ry)
+  for (int ty0 = 0; ty0 < kWinoTiles2; ty0 += kWinoBlockRows2) {
+    for (int ry = 0; ry < kWinoBlockRows2; ++ry)
       for (int ic = 0; ic < S::kC1; ++ic)
         WinoInputRow(s.p1.data() + ic * kIn2Plane + static_cast<std::size_t>(4 * (ty0 + ry)) * S::kP1Size, S::kP1Size,
                      kWinoTiles2, S::kC1, ic, kWinoU2Items,
                      u + static_cast<std::size_t>(ry) * kWinoTiles2 * S::kC1 * kWinoGroup, t);
     WinoGemmOc2(u, P.wino2c.data(), m);
-    for (int ry = 0; ry < kWinoRows2; ++ry) {
+    for (int ry = 0; ry < kWinoBlockRows2; ++ry) {
       const int ty = ty0 + ry;
       for (int tx = 0; tx < kWinoTiles2; ++tx) {
         const float* mt = m + static_cast<std::size_t>(ry * kWinoTiles2 + tx) * kWinoM2Tile;
