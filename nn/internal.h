@@ -53,7 +53,7 @@ inline constexpr std::size_t kWinoU = std::size_t{kWinoPos} *
               kWinoBlockTiles1 * S::kInChannels, kWinoBlockTiles2 * S::kC1});
 inline constexpr std::size_t kWinoM = std::size_t{kWinoPos} *
     std::max({kWinoRows1 * kWinoTiles1 * S::kC1, kWinoRows2 * kWinoTiles2 * S::kC2, kWinoBlockTiles1 * S::kC1,
-              kWinoBlockTiles2 * kWinoOcPad2});
+              kWinoBlockTiles2 * (kWinoOcLanes2 + kWinoOcRest2)});
 // conv1's float input: 15 planes of 60 x 60, or (AVX2 Winograd) 15 x 60 de-interleaved rows.
 inline constexpr std::size_t kIn1Floats = std::max(S::kInChannels * kIn1Plane, S::kInChannels * kWinoX1Plane);
 
@@ -91,8 +91,7 @@ struct LeNet::Packed {
   AlignedVec<float> wino1;        // [64/16][15][20][16]: [p / 16][ic][oc][p % 16]
   AlignedVec<float> wino2;        // [64/16][20][50][16]
   AlignedVec<float> wino1t;       // [64][15][20]: the AVX2 conv1 kernel's (lanes over tiles) layout
-  AlignedVec<float> wino2c;       // [64][20][56]: the AVX2 conv2 kernel's (lanes over output channels), oc >= 50 zero
-  AlignedVec<float> conv2_b_pad;  // [56]: conv2's bias, zero-padded
+  AlignedVec<float> wino2c;       // [64][20][48]: the AVX2 conv2 kernel's (lanes over output channels 0-47)
 };
 }  // namespace tongs
 

@@ -513,20 +513,25 @@ HWY_NOINLINE void WinoConv1Tiles(const LeNet::Packed& P, Slot& s) {
 }
 
 // conv2 with lanes over OUTPUT CHANNELS (AVX2; the other targets run WinoConv2 and Pool2). conv2's
-// 6-tile rows would leave 2 of 8 lanes idle with lanes over tiles; its 50 channels fill 7 vectors
-// of 8 (12 % padding lanes, in the last vector only), and with channels in the lanes the output
-// transform runs over whole vectors (no in-half broadcasts) and Pool2's HWC flatten, feature
-// (r * 12 + q) * 50 + c, is a contiguous store of 8 channels:
+// 6-tile rows would leave 2 of 8 lanes idle with lanes over tiles; channels 0-47 fill 6 vectors
+// of 8, and with channels in the lanes the output transform runs over whole vectors (no in-half
+// broadcasts) and Pool2's HWC flatten, feature (r * 12 + q) * 50 + c, is a contiguous store of 8
+// channels. Channels 48 and 49 (a seventh vector would be 3/4 padding lanes, 12 % of the GEMM)
+// go through the lanes-over-positions GEMM and output transform, which read the same U:
 //   1. input transform as WinoConv (U [p / 16][tile * 20 + ic][16], 2 tile rows = 12 tiles a block);
-//   2. the 64 GEMMs of the block with U broadcast and V (P.wino2c, [p][ic][56]) loaded as channel
-//      vectors, register-blocked 3 tiles x 4 (then 3) channel vectors, ic in order;
+//   2. the 64 GEMMs of the block with U broadcast and V (P.wino2c, [p][ic][48]) loaded as channel
+//      vectors, register-blocked 3 tiles x 4 (then 2) channel vectors; channels 48-49 over
+//      position vectors, 4 tiles x 2 channels (P.wino2); ic in order in both;
 //   3. output transform A^T M A of one (tile, channel vector), the 2x2 max pool in registers and
 //      + bias after the max (as conv1: rounding is monotonic), stored straight into the features
-//      of ip1 (Pool2 fused; the last vector's 2 real channels as a 2-lane store).
-// M of a block: [tile][channel vector][p][8] (2 KiB per (tile, vector), contiguous for step 3).
+//      of ip1 (Pool2 fused); channels 48-49 into c2 with the bias, pooled at the end of the image.
+// M of a block: [tile][channel vector][p][8] (2 KiB per (tile, vector), contiguous for step 3),
+// then channels 48-49 [p / 16][tile * 2 + oc][16].
 constexpr std::size_t kWinoU2Items = std::size_t{kWinoBlockTiles2} * S::kC1;  // U items of a block (240)
 constexpr std::size_t kWinoM2Vec = std::size_t{kWinoPos} * 8;                 // M floats per (tile, vector)
 constexpr std::size_t kWinoM2Tile = kWinoM2Vec * kWinoOcVecs2;                // ... per tile
+constexpr std::size_t kWinoM2Rest = kWinoM2Tile * kWinoBlockTiles2;           // where channels 48-49 start
+constexpr std::size_t kWinoM2RestItems = std::size_t{kWinoBlockTiles2} * kWinoOcRest2;
 
 // kT tiles x kO channel vectors at one position: m = sum_ic u * v, ic in order.
 // u: U at (this position, the first tile, ic 0), items 16 floats apart; v: V at (position, ic 0,
@@ -547,7 +552,7 @@ HWY_INLINE void WinoGemmOcBlock(const float* HWY_RESTRICT u, const float* HWY_RE
     VT x[kT];
     for (int t = 0; t < kT; ++t) x[t] = wn::Set(d, u[(t * S::kC1 + ic) * kWinoGroup]);
     for (int o = 0; o < kO; ++o) {
-      VT w = wn::Load(d, v + ic * kWinoOcPad2 + 8 * o);
+      VT w = wn::Load(d, v + ic * kWinoOcLanes2 + 8 * o);
 #if defined(__GNUC__) || defined(__clang__)
       asm("" : "+x"(w.raw));  // one load, not one per tile (as in WinoGemmBlock)
 #endif
@@ -558,30 +563,64 @@ HWY_INLINE void WinoGemmOcBlock(const float* HWY_RESTRICT u, const float* HWY_RE
     for (int o = 0; o < kO; ++o) wn::Store(acc[t][o], d, m + t * kWinoM2Tile + o * kWinoM2Vec);
 }
 
-// M of a block of 12 tiles, one position at a time: V's slice at a position (20 x 56 floats,
-// 4.4 KiB) stays in L1 while the 12 tiles use it; U's 240 items at 16 positions (15 KiB) while
-// the 16 positions of a group do.
-HWY_NOINLINE void WinoGemmOc2(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, float* HWY_RESTRICT m) {
-  static_assert(kWinoBlockTiles2 % 3 == 0 && kWinoOcVecs2 == 7, "3-tile blocks, 4 + 3 channel vectors");
+// Channels 48-49 of kT tiles at one position vector: u = U at (position vector, the first tile,
+// ic 0), v = P.wino2 at (position vector, ic 0, channel 48), m = the rest's M at (position vector,
+// the first tile, channel 48).
+template <int kT>
+HWY_INLINE void WinoGemmRestBlock(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v, float* HWY_RESTRICT m) {
+  const DW8 d;
+  VT acc[kT][kWinoOcRest2];
+  for (int t = 0; t < kT; ++t)
+    for (int o = 0; o < kWinoOcRest2; ++o) acc[t][o] = wn::Zero(d);
+  for (int ic = 0; ic < S::kC1; ++ic) {
+    VT x[kT];
+    for (int t = 0; t < kT; ++t) x[t] = wn::Load(d, u + (t * S::kC1 + ic) * kWinoGroup);
+    for (int o = 0; o < kWinoOcRest2; ++o) {
+      VT w = wn::Load(d, v + (ic * S::kC2 + o) * kWinoGroup);
+#if defined(__GNUC__) || defined(__clang__)
+      asm("" : "+x"(w.raw));
+#endif
+      for (int t = 0; t < kT; ++t) acc[t][o] = wn::MulAdd(x[t], w, acc[t][o]);
+    }
+  }
+  for (int t = 0; t < kT; ++t)
+    for (int o = 0; o < kWinoOcRest2; ++o) wn::Store(acc[t][o], d, m + (t * kWinoOcRest2 + o) * kWinoGroup);
+}
+
+// M of a block of 12 tiles, one position at a time: V's slice at a position (20 x 48 floats,
+// 3.8 KiB) stays in L1 while the 12 tiles use it; U's 240 items at 16 positions (15 KiB) while
+// the 16 positions of a group do. Then channels 48-49, one position vector at a time.
+HWY_NOINLINE void WinoGemmOc2(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v,
+                              const float* HWY_RESTRICT v_rest, float* HWY_RESTRICT m) {
+  static_assert(kWinoBlockTiles2 % 12 == 0 && kWinoOcVecs2 == 6 && kWinoOcRest2 == 2,
+                "3-tile blocks of 4 + 2 channel vectors, 4-tile blocks of the rest");
   for (int p = 0; p < kWinoPos; ++p) {
     const float* up = u + (p / kWinoGroup) * kWinoU2Items * kWinoGroup + p % kWinoGroup;
-    const float* vp = v + p * S::kC1 * kWinoOcPad2;
+    const float* vp = v + p * S::kC1 * kWinoOcLanes2;
     float* mp = m + p * 8;
     for (int t = 0; t < kWinoBlockTiles2; t += 3) {
       const float* ut = up + t * S::kC1 * kWinoGroup;
       float* mt = mp + t * kWinoM2Tile;
       WinoGemmOcBlock<3, 4>(ut, vp, mt);
-      WinoGemmOcBlock<3, 3>(ut, vp + 32, mt + 4 * kWinoM2Vec);
+      WinoGemmOcBlock<3, 2>(ut, vp + 32, mt + 4 * kWinoM2Vec);
     }
+  }
+  constexpr std::size_t kVItems = std::size_t{S::kC1} * S::kC2;
+  for (int p = 0; p < kWinoPos; p += 8) {
+    const std::size_t g = p / kWinoGroup, o = p % kWinoGroup;
+    const float* up = u + g * kWinoU2Items * kWinoGroup + o;
+    const float* vp = v_rest + g * kVItems * kWinoGroup + kWinoOcLanes2 * kWinoGroup + o;
+    float* mp = m + kWinoM2Rest + g * kWinoM2RestItems * kWinoGroup + o;
+    for (int t = 0; t < kWinoBlockTiles2; t += 4)
+      WinoGemmRestBlock<4>(up + t * S::kC1 * kWinoGroup, vp, mp + t * kWinoOcRest2 * kWinoGroup);
   }
 }
 
-// Output transform, pool and bias of one tile and 8 channels: m = M at (tile, vector), bias = the
-// padded bias at the vector's first channel, feat = the features at pooled (2 ty, 2 tx) and that
-// channel, n = real channels in the vector (8, or 2 in the last). c2 = conv2's row-strided planes
-// at (the first channel, 4 ty, 4 tx), written only if kCapture.
+// Output transform, pool and bias of one tile and 8 channels: m = M at (tile, vector), bias = conv2's
+// bias at the vector's first channel, feat = the features at pooled (2 ty, 2 tx) and that channel.
+// c2 = conv2's row-strided planes at (the first channel, 4 ty, 4 tx), written only if kCapture.
 template <bool kCapture>
-HWY_INLINE void WinoOutputOc2(const float* HWY_RESTRICT m, const float* HWY_RESTRICT bias, int n,
+HWY_INLINE void WinoOutputOc2(const float* HWY_RESTRICT m, const float* HWY_RESTRICT bias,
                               float* HWY_RESTRICT feat, float* HWY_RESTRICT c2) {
   const DW8 d;
   alignas(32) float q[4][8][8];  // A^T M: rows i, columns b, 8 channels
@@ -591,7 +630,7 @@ HWY_INLINE void WinoOutputOc2(const float* HWY_RESTRICT m, const float* HWY_REST
     WinoOutputCombine(d, x, p);
     for (int i = 0; i < 4; ++i) wn::Store(p[i], d, q[i][b]);
   }
-  const VT vb = wn::Load(d, bias);
+  const VT vb = wn::LoadU(d, bias);
   for (int h = 0; h < 2; ++h) {  // pooled row 2 ty + h = output rows 2h, 2h + 1
     VT y[2][4];
     for (int k = 0; k < 2; ++k) {
@@ -602,51 +641,60 @@ HWY_INLINE void WinoOutputOc2(const float* HWY_RESTRICT m, const float* HWY_REST
     const VT f0 = wn::Add(wn::Max(wn::Max(y[0][0], y[0][1]), wn::Max(y[1][0], y[1][1])), vb);
     const VT f1 = wn::Add(wn::Max(wn::Max(y[0][2], y[0][3]), wn::Max(y[1][2], y[1][3])), vb);
     float* HWY_RESTRICT o = feat + h * S::kP2Size * S::kC2;
-    if (n == 8) {
-      wn::StoreU(f0, d, o);
-      wn::StoreU(f1, d, o + S::kC2);
-    } else {  // channels 48 and 49: a 2-lane store (8 would overwrite the next pixel's channels)
-      const wn::CappedTag<float, 2> d2;
-      wn::StoreU(wn::LowerHalf(d2, wn::LowerHalf(DW4(), f0)), d2, o);
-      wn::StoreU(wn::LowerHalf(d2, wn::LowerHalf(DW4(), f1)), d2, o + S::kC2);
-    }
+    wn::StoreU(f0, d, o);
+    wn::StoreU(f1, d, o + S::kC2);
     if constexpr (kCapture) {
       for (int k = 0; k < 2; ++k)
         for (int j = 0; j < 4; ++j) {
           alignas(32) float lane[8];
           wn::Store(wn::Add(y[k][j], vb), d, lane);
-          for (int l = 0; l < n; ++l) c2[l * kC2Pos + (2 * h + k) * S::kP1Size + j] = lane[l];
+          for (int l = 0; l < 8; ++l) c2[l * kC2Pos + (2 * h + k) * S::kP1Size + j] = lane[l];
         }
     }
   }
 }
 
-// conv2 + Pool2 of one image: s.p1 -> feat (GPD's HWC flatten; s.c2 too if kCapture).
+// conv2 + Pool2 of one image: s.p1 -> feat (GPD's HWC flatten; s.c2's channels 48-49 always,
+// all of s.c2 if kCapture).
 template <bool kCapture>
 HWY_NOINLINE void WinoConv2Oc(const LeNet::Packed& P, Slot& s, float* HWY_RESTRICT feat) {
   float* HWY_RESTRICT u = s.wu.data();
   float* HWY_RESTRICT m = s.wm.data();
   float* HWY_RESTRICT t = s.wt.data();
+  const float* bias = P.w.conv2_b.data();
   for (int ty0 = 0; ty0 < kWinoTiles2; ty0 += kWinoBlockRows2) {
     for (int ry = 0; ry < kWinoBlockRows2; ++ry)
       for (int ic = 0; ic < S::kC1; ++ic)
         WinoInputRow(s.p1.data() + ic * kIn2Plane + static_cast<std::size_t>(4 * (ty0 + ry)) * S::kP1Size, S::kP1Size,
                      kWinoTiles2, S::kC1, ic, kWinoU2Items,
                      u + static_cast<std::size_t>(ry) * kWinoTiles2 * S::kC1 * kWinoGroup, t);
-    WinoGemmOc2(u, P.wino2c.data(), m);
+    WinoGemmOc2(u, P.wino2c.data(), P.wino2.data(), m);
     for (int ry = 0; ry < kWinoBlockRows2; ++ry) {
       const int ty = ty0 + ry;
       for (int tx = 0; tx < kWinoTiles2; ++tx) {
-        const float* mt = m + static_cast<std::size_t>(ry * kWinoTiles2 + tx) * kWinoM2Tile;
+        const std::size_t tile = static_cast<std::size_t>(ry) * kWinoTiles2 + tx;
+        const float* mt = m + tile * kWinoM2Tile;
         float* ft = feat + ((2 * ty) * S::kP2Size + 2 * tx) * S::kC2;
         float* ct = s.c2.data() + (4 * ty) * S::kP1Size + 4 * tx;
-        for (int ov = 0; ov < kWinoOcVecs2; ++ov) {
-          const int n = std::min(8, S::kC2 - 8 * ov);
-          WinoOutputOc2<kCapture>(mt + ov * kWinoM2Vec, P.conv2_b_pad.data() + 8 * ov, n, ft + 8 * ov,
-                                  ct + 8 * ov * kC2Pos);
+        for (int ov = 0; ov < kWinoOcVecs2; ++ov)
+          WinoOutputOc2<kCapture>(mt + ov * kWinoM2Vec, bias + 8 * ov, ft + 8 * ov, ct + 8 * ov * kC2Pos);
+        for (int o = 0; o < kWinoOcRest2; ++o) {
+          const int oc = kWinoOcLanes2 + o;
+          WinoOutputTile(DW8(), DW4(), m + kWinoM2Rest, tile * kWinoOcRest2 + o, kWinoM2RestItems, bias[oc],
+                         ct + oc * kC2Pos, S::kP1Size);
         }
       }
     }
+  }
+  for (int o = 0; o < kWinoOcRest2; ++o) {  // Pool2 of channels 48-49
+    const int oc = kWinoOcLanes2 + o;
+    const float* c = s.c2.data() + oc * kC2Pos;
+    for (int r = 0; r < S::kP2Size; ++r)
+      for (int q = 0; q < S::kP2Size; ++q) {
+        const float* x = c + (2 * r) * S::kP1Size + 2 * q;
+        feat[(r * S::kP2Size + q) * S::kC2 + oc] =
+            std::max(std::max(x[0], x[1]), std::max(x[S::kP1Size], x[S::kP1Size + 1]));
+      }
   }
 }
 #endif  // HWY_TARGET == HWY_AVX2

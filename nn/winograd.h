@@ -138,13 +138,15 @@ inline constexpr int kWinoRowSlots1 = 16;
 inline constexpr int kWinoBlockTiles1 = kWinoBlockRows1 * kWinoRowSlots1;
 static_assert(kWinoTiles1 % kWinoBlockRows1 == 0, "whole blocks");
 
-// conv2 with lanes over output channels (the AVX2 kernel of nn/winograd-inl.h): the 50 channels
-// in 7 vectors of 8 (channels 50-55 have zero weights and are never stored). Blocks of
-// kWinoBlockRows2 tile rows (12 tiles: U 60 KiB, M 168 KiB; blocks of 1 and 3 rows measured
-// 3-20 % slower on Zen 3); M of a block [tile][oc vector][p][8], the transformed weights
-// [p][ic][56] (P.wino2c), U as the other kernels' [p / 16][tile * 20 + ic][16].
-inline constexpr int kWinoOcPad2 = 56;
-inline constexpr int kWinoOcVecs2 = kWinoOcPad2 / 8;
+// conv2 with lanes over output channels (the AVX2 kernel of nn/winograd-inl.h): channels 0-47 in
+// 6 vectors of 8, channels 48 and 49 with lanes over positions. Blocks of kWinoBlockRows2 tile
+// rows (12 tiles: U 60 KiB, M 150 KiB; blocks of 1 and 3 rows measured 3-20 % slower on Zen 3);
+// M of a block [tile][oc vector][p][8] then the 2 channels' [p / 16][tile * 2 + oc][16], the
+// transformed weights [p][ic][48] (P.wino2c) and P.wino2, U as the other kernels'
+// [p / 16][tile * 20 + ic][16].
+inline constexpr int kWinoOcLanes2 = 48;
+inline constexpr int kWinoOcVecs2 = kWinoOcLanes2 / 8;
+inline constexpr int kWinoOcRest2 = 50 - kWinoOcLanes2;
 inline constexpr int kWinoBlockRows2 = 2;
 inline constexpr int kWinoBlockTiles2 = kWinoBlockRows2 * kWinoTiles2;
 static_assert(kWinoTiles2 % kWinoBlockRows2 == 0, "whole blocks");
