@@ -533,7 +533,9 @@ constexpr std::size_t kWinoM2Tile = kWinoM2Vec * kWinoOcVecs2;                //
 constexpr std::size_t kWinoM2Rest = kWinoM2Tile * kWinoBlockTiles2;           // where channels 48-49 start
 constexpr std::size_t kWinoM2RestItems = std::size_t{kWinoBlockTiles2} * kWinoOcRest2;
 
-// kT tiles x kO channel vectors at one position: m = sum_ic u * v, ic in order.
+// kT tiles x kO channel vectors at one position: m = sum_ic u * v, ic in order. The kO weight
+// vectors of an input channel stay in registers and each tile's input is broadcast once (kT + kO
+// loads per kT kO multiply-adds).
 // u: U at (this position, the first tile, ic 0), items 16 floats apart; v: V at (position, ic 0,
 // the first channel vector); m: M at (the first tile, the first vector, position).
 template <int kT, int kO>
@@ -541,22 +543,24 @@ HWY_INLINE void WinoGemmOcBlock(const float* HWY_RESTRICT u, const float* HWY_RE
   const DW8 d;
   VT acc[kT][kO];
   {  // channel 0: a multiply instead of zeroing and a multiply-add (the same value)
-    VT x[kT];
-    for (int t = 0; t < kT; ++t) x[t] = wn::Set(d, u[t * S::kC1 * kWinoGroup]);
-    for (int o = 0; o < kO; ++o) {
-      VT w = wn::Load(d, v + 8 * o);
-      for (int t = 0; t < kT; ++t) acc[t][o] = wn::Mul(x[t], w);
+    VT w[kO];
+    for (int o = 0; o < kO; ++o) w[o] = wn::Load(d, v + 8 * o);
+    for (int t = 0; t < kT; ++t) {
+      const VT x = wn::Set(d, u[t * S::kC1 * kWinoGroup]);
+      for (int o = 0; o < kO; ++o) acc[t][o] = wn::Mul(x, w[o]);
     }
   }
   for (int ic = 1; ic < S::kC1; ++ic) {
-    VT x[kT];
-    for (int t = 0; t < kT; ++t) x[t] = wn::Set(d, u[(t * S::kC1 + ic) * kWinoGroup]);
+    VT w[kO];
     for (int o = 0; o < kO; ++o) {
-      VT w = wn::Load(d, v + ic * kWinoOcLanes2 + 8 * o);
+      w[o] = wn::Load(d, v + ic * kWinoOcLanes2 + 8 * o);
 #if defined(__GNUC__) || defined(__clang__)
-      asm("" : "+x"(w.raw));  // one load, not one per tile (as in WinoGemmBlock)
+      asm("" : "+x"(w[o].raw));  // one load, not one per tile (as in WinoGemmBlock)
 #endif
-      for (int t = 0; t < kT; ++t) acc[t][o] = wn::MulAdd(x[t], w, acc[t][o]);
+    }
+    for (int t = 0; t < kT; ++t) {
+      const VT x = wn::Set(d, u[(t * S::kC1 + ic) * kWinoGroup]);
+      for (int o = 0; o < kO; ++o) acc[t][o] = wn::MulAdd(x, w[o], acc[t][o]);
     }
   }
   for (int t = 0; t < kT; ++t)
@@ -598,11 +602,11 @@ HWY_NOINLINE void WinoGemmOc2(const float* HWY_RESTRICT u, const float* HWY_REST
     const float* up = u + (p / kWinoGroup) * kWinoU2Items * kWinoGroup + p % kWinoGroup;
     const float* vp = v + p * S::kC1 * kWinoOcLanes2;
     float* mp = m + p * 8;
-    for (int t = 0; t < kWinoBlockTiles2; t += 3) {
+    for (int t = 0; t < kWinoBlockTiles2; t += 4) {
       const float* ut = up + t * S::kC1 * kWinoGroup;
       float* mt = mp + t * kWinoM2Tile;
-      WinoGemmOcBlock<3, 4>(ut, vp, mt);
-      WinoGemmOcBlock<3, 2>(ut, vp + 32, mt + 4 * kWinoM2Vec);
+      WinoGemmOcBlock<4, 3>(ut, vp, mt);
+      WinoGemmOcBlock<4, 3>(ut, vp + 24, mt + 3 * kWinoM2Vec);
     }
   }
   constexpr std::size_t kVItems = std::size_t{S::kC1} * S::kC2;
