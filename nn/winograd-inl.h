@@ -520,7 +520,7 @@ HWY_NOINLINE void WinoConv1Tiles(const LeNet::Packed& P, Slot& s) {
 // go through the lanes-over-positions GEMM and output transform, which read the same U:
 //   1. input transform as WinoConv (U [p / 16][tile * 20 + ic][16], 2 tile rows = 12 tiles a block);
 //   2. the 64 GEMMs of the block with U broadcast and V (P.wino2c, [p][ic][48]) loaded as channel
-//      vectors, register-blocked 3 tiles x 4 (then 2) channel vectors; channels 48-49 over
+//      vectors, register-blocked 4 tiles x 3 channel vectors (twice); channels 48-49 over
 //      position vectors, 4 tiles x 2 channels (P.wino2); ic in order in both;
 //   3. output transform A^T M A of one (tile, channel vector), the 2x2 max pool in registers and
 //      + bias after the max (as conv1: rounding is monotonic), stored straight into the features
@@ -596,8 +596,8 @@ HWY_INLINE void WinoGemmRestBlock(const float* HWY_RESTRICT u, const float* HWY_
 // the 16 positions of a group do. Then channels 48-49, one position vector at a time.
 HWY_NOINLINE void WinoGemmOc2(const float* HWY_RESTRICT u, const float* HWY_RESTRICT v,
                               const float* HWY_RESTRICT v_rest, float* HWY_RESTRICT m) {
-  static_assert(kWinoBlockTiles2 % 12 == 0 && kWinoOcVecs2 == 6 && kWinoOcRest2 == 2,
-                "3-tile blocks of 4 + 2 channel vectors, 4-tile blocks of the rest");
+  static_assert(kWinoBlockTiles2 % 4 == 0 && kWinoOcVecs2 == 6 && kWinoOcRest2 == 2,
+                "4-tile blocks of 3 + 3 channel vectors, 4-tile blocks of the rest");
   for (int p = 0; p < kWinoPos; ++p) {
     const float* up = u + (p / kWinoGroup) * kWinoU2Items * kWinoGroup + p % kWinoGroup;
     const float* vp = v + p * S::kC1 * kWinoOcLanes2;
