@@ -107,21 +107,34 @@ void Ip1Rest(const float* slab, std::size_t u, const float* feat, float* hid, in
 // k-blocked so the block's rows of weights stay in cache while every image of the chunk passes
 // over them; each (image, unit) still sums k in order, so the result does not depend on m, on
 // the image's position in the chunk or on the blocking.
+//
+// The weights come from L3 or memory once per chunk, and without help the first image group of
+// each k-block waited for them: it needs the block's 24 KiB (AVX2) within ~1/10 of the block's
+// time. So the next block, which is the next 24 KiB of P.ip1 whatever the slab ([8][7200][64]
+// is one contiguous stream), is prefetched spread over the current block's Ip1Block calls, a few
+// lines before each (ip1 alone, 32 images, Zen 3: 54-66 -> 72-80 GFLOP/s, nn/README.md).
 void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
   const D d;
   const std::size_t L = hn::Lanes(d);
+  const std::size_t calls = (kIp1Slab / (kIpUnits * L)) * ((m + kIpImages - 1) / kIpImages);  // per k-block
+  const std::size_t lines = (std::size_t{kIpKBlock} * kIp1Slab * sizeof(float) / 64 + calls - 1) / calls;
+  const char* const pf_end = reinterpret_cast<const char*>(P.ip1.data() + P.ip1.size());
   for (std::size_t s = 0; s < kHidPad / kIp1Slab; ++s) {
     const float* slab = P.ip1.data() + s * S::kFlat * kIp1Slab;
     float* hs = hid + s * kIp1Slab;
     for (int k0 = 0; k0 < S::kFlat; k0 += kIpKBlock) {
       const int k1 = std::min(S::kFlat, k0 + kIpKBlock);
-      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L) {
-        std::size_t i = 0;
-        for (; i + kIpImages <= m; i += kIpImages)
-          Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
-        if (i < m)
-          Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
-      }
+      const char* pf = reinterpret_cast<const char*>(slab + static_cast<std::size_t>(k1) * kIp1Slab);
+      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L)
+        for (std::size_t i = 0; i < m; i += kIpImages) {
+          // Locality 2 (prefetcht1): measured 0-5 % faster than prefetcht0 on Zen 3.
+          for (std::size_t l = 0; l < lines && pf < pf_end; ++l, pf += 64) __builtin_prefetch(pf, 0, 2);
+          if (i + kIpImages <= m) {
+            Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
+          } else {
+            Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
+          }
+        }
     }
   }
   for (std::size_t i = 0; i < m; ++i)
@@ -183,14 +196,17 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       }
       Pool1(s.c1.data(), s.p1.data());
     }
+    float* HWY_RESTRICT feat = s.feat.data() + j * S::kFlat;
     if (int8) {
       Conv2Int8(P, s, int8_path);
-    } else if (wino) {
-      WinoConv2(P, s);
-    } else {
+      Pool2(s.c2.data(), feat);
+    } else if (!wino) {
       ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
+      Pool2(s.c2.data(), feat);
+    } else if (!WinoConv2Pooled(P, s, feat, act != nullptr)) {
+      WinoConv2(P, s);
+      Pool2(s.c2.data(), feat);
     }
-    Pool2(s.c2.data(), s.feat.data() + j * S::kFlat);
     if (act) {
       act->conv1.resize(S::kC1 * S::kC1Size * S::kC1Size);
       for (int c = 0; c < S::kC1; ++c)
@@ -229,8 +245,8 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
 }
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
-// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2, 3 = ip1
-// over kMaxGrain images.
+// layer 1 = conv1 (fp32_winograd: conv1 + Pool1, which its AVX2 kernel fuses), 2 = conv2
+// (fp32_winograd on AVX2: conv2 + Pool2, fused the same way), 3 = ip1 over kMaxGrain images.
 void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int8_path, int reps) {
   const bool int8 = IsInt8(precision);
   const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
@@ -253,7 +269,11 @@ void RunLayer(const LeNet::Packed& P, Slot& s, int layer, int precision, int int
       if (int8) {
         Conv2Int8(P, s, int8_path);
       } else if (wino) {
+#if HWY_TARGET == HWY_AVX2
+        WinoConv2Oc<false>(P, s, s.feat.data());  // conv2 + Pool2 (fused)
+#else
         WinoConv2(P, s);
+#endif
       } else {
         ConvLayer<kVec2>(s.p1.data(), P.off2, kK2, P.w2.data(), P.w.conv2_b.data(), S::kC2, kC2Pos, s.c2.data(), kC2Pos);
       }
