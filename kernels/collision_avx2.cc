@@ -437,10 +437,38 @@ TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, 
   return FoldBits(hits);
 }
 
-// In-place compaction of the points of (x, y, z, n_y)[0, m) with ylo < y < yhi and xlo < x < xhi
-// (infinite bounds: no test); the extremes of y of the kept points when ymin != nullptr.
-TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, std::size_t m, float ylo, float yhi,
-                                     float xlo, float xhi, float* ymin, float* ymax) {
+// Where the region compaction reads z and n_y of a block: columns beside x and y, compacted in
+// place with them (PackedColumns), or a slab whose pass 1 stored only x and y in place
+// (SlabNormalColumns, EvaluateHandNormalsImpl<false>: z read from the slab's column, n_y = b.n
+// computed from its normals, for the kept points only; pass 1 did that for every point below
+// x_cut, also for the orientations that collide at the fingers).
+struct PackedColumns {
+  const float* z;
+  const float* ny;
+  TONGS_AVX2 void Get(std::size_t q, const Block& live, __m256& vz, __m256& vn) const {
+    vz = Load(z + q, live);
+    vn = Load(ny + q, live);
+  }
+};
+struct SlabNormalColumns {
+  const float* z;
+  const float* nx;
+  const float* ny;
+  const float* nz;
+  __m256 b0, b1, b2;
+  TONGS_AVX2 void Get(std::size_t q, const Block& live, __m256& vz, __m256& vn) const {
+    vz = Load(z + q, live);
+    vn = Dot8(b0, b1, b2, Load(nx + q, live), Load(ny + q, live), Load(nz + q, live));
+  }
+};
+
+// Compaction of the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi (infinite
+// bounds: no test): x and y in place, their z and n_y from `cols` to (z, nyh) (which may be the
+// columns cols reads: a block is read before it is written); the extremes of y of the kept points
+// when ymin != nullptr.
+template <class Columns>
+TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, std::size_t m, float ylo, float yhi,
+                                       float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax) {
   const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
   const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
   constexpr float kInf = std::numeric_limits<float>::infinity();
@@ -453,8 +481,8 @@ TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, s
     const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
     const unsigned bits = Bits(k);
     if (!bits) continue;
-    const __m256 vz = Load(z + q, live);
-    const __m256 vn = Load(nyh + q, live);
+    __m256 vz, vn;
+    cols.Get(q, live, vz, vn);
     ymn = MinIn(ymn, k, vy);
     ymx = MaxIn(ymx, k, vy);
     const __m256i perm = CompressIndices8(bits);
@@ -471,43 +499,19 @@ TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, s
   return c;
 }
 
+// In-place compaction of the points of (x, y, z, n_y)[0, m) in the region (CompactRegionOf).
+TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, std::size_t m, float ylo, float yhi,
+                                     float xlo, float xhi, float* ymin, float* ymax) {
+  return CompactRegionOf(x, y, PackedColumns{z, nyh}, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax);
+}
+
 // CompactRegion for a slab whose pass 1 stored x and y of every point in place (slab index =
-// position, EvaluateHandNormalsImpl<false>): z is read from the slab's column and n_y = b.n
-// computed from its normals for the kept points only (pass 1 did that for every point below
-// x_cut, also for the orientations that collide at the fingers), both written compacted to
-// (z, nyh); x and y are compacted in place.
+// position): z and n_y from the slab's columns (SlabNormalColumns), written compacted to (z, nyh).
 TONGS_AVX2 std::size_t CompactRegionFromSlab(float* x, float* y, const float* sz, const float* snx, const float* sny,
                                              const float* snz, const float b[3], std::size_t m, float ylo, float yhi,
                                              float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax) {
-  const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
-  const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
-  const __m256 b0 = _mm256_set1_ps(b[0]), b1 = _mm256_set1_ps(b[1]), b2 = _mm256_set1_ps(b[2]);
-  constexpr float kInf = std::numeric_limits<float>::infinity();
-  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
-  std::size_t c = 0;
-  for (std::size_t q = 0; q < m; q += 8) {
-    const Block live = Live(q, m);
-    const __m256 vx = Load(x + q, live);
-    const __m256 vy = Load(y + q, live);
-    const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
-    const unsigned bits = Bits(k);
-    if (!bits) continue;
-    const __m256 vz = Load(sz + q, live);
-    const __m256 vn = Dot8(b0, b1, b2, Load(snx + q, live), Load(sny + q, live), Load(snz + q, live));
-    ymn = MinIn(ymn, k, vy);
-    ymx = MaxIn(ymx, k, vy);
-    const __m256i perm = CompressIndices8(bits);
-    Append(x, c, perm, vx);
-    Append(y, c, perm, vy);
-    Append(z, c, perm, vz);
-    Append(nyh, c, perm, vn);
-    c += Count(bits);
-  }
-  if (ymin) {
-    *ymin = ReduceMin(ymn);
-    *ymax = ReduceMax(ymx);
-  }
-  return c;
+  const SlabNormalColumns cols{sz, snx, sny, snz, _mm256_set1_ps(b[0]), _mm256_set1_ps(b[1]), _mm256_set1_ps(b[2])};
+  return CompactRegionOf(x, y, cols, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax);
 }
 
 // Squared distance of d = p - s with SquaredDistance()'s rounding.
