@@ -443,6 +443,27 @@ HWY_NOINLINE void WinoGemmTiles1(const float* HWY_RESTRICT u, const float* HWY_R
   }
 }
 
+// The output transform's two steps on 8 lanes (tiles of conv1, channels of conv2). First
+// A^T M: m = M's 64 positions 8 a + b, `stride` floats apart; q[i][b] = row i, column b.
+HWY_INLINE void WinoOutputColumns8(const float* HWY_RESTRICT m, std::size_t stride, float (*q)[8][8]) {
+  const DW8 d;
+  for (int b = 0; b < 8; ++b) {
+    VT x[8], p[4];
+    for (int a = 0; a < 8; ++a) x[a] = wn::Load(d, m + (8 * a + b) * stride);
+    WinoOutputCombine(d, x, p);
+    for (int i = 0; i < 4; ++i) wn::Store(p[i], d, q[i][b]);
+  }
+}
+// Then (A^T M) A for output rows 2h and 2h + 1 (one pooled row): y[k][j] = row 2h + k, column j.
+HWY_INLINE void WinoOutputRowPair8(const float (*q)[8][8], int h, VT y[2][4]) {
+  const DW8 d;
+  for (int k = 0; k < 2; ++k) {
+    VT x[8];
+    for (int b = 0; b < 8; ++b) x[b] = wn::Load(d, q[2 * h + k][b]);
+    WinoOutputCombine(d, x, y[k]);
+  }
+}
+
 // Output transform, pool and bias of the tiles tx .. tx + 7 of one tile row and one channel
 // (tx = 0, or 8 with 6 real tiles): m = M at (position 0, oc, the first slot), p1 = the pooled
 // plane at (2 ty, 2 tx), c1 = conv1's row-strided plane at (4 ty, 4 tx) (written only if kCapture).
@@ -451,20 +472,11 @@ HWY_INLINE void WinoOutputTiles1(const float* HWY_RESTRICT m, int tx, float bias
                                  float* HWY_RESTRICT c1) {
   const DW8 d;
   alignas(32) float q[4][8][8];  // A^T M: rows i, columns b, 8 tiles
-  for (int b = 0; b < 8; ++b) {
-    VT x[8], p[4];
-    for (int a = 0; a < 8; ++a) x[a] = wn::Load(d, m + (8 * a + b) * kWinoM1Pos);
-    WinoOutputCombine(d, x, p);
-    for (int i = 0; i < 4; ++i) wn::Store(p[i], d, q[i][b]);
-  }
+  WinoOutputColumns8(m, kWinoM1Pos, q);
   const VT vb = wn::Set(d, bias);
   for (int h = 0; h < 2; ++h) {  // pooled row 2 ty + h = output rows 2h, 2h + 1
     VT y[2][4];
-    for (int k = 0; k < 2; ++k) {
-      VT x[8];
-      for (int b = 0; b < 8; ++b) x[b] = wn::Load(d, q[2 * h + k][b]);
-      WinoOutputCombine(d, x, y[k]);
-    }
+    WinoOutputRowPair8(q, h, y);
     const VT e0 = wn::Max(wn::Max(y[0][0], y[0][1]), wn::Max(y[1][0], y[1][1]));
     const VT e1 = wn::Max(wn::Max(y[0][2], y[0][3]), wn::Max(y[1][2], y[1][3]));
     const VT f0 = wn::Add(e0, vb), f1 = wn::Add(e1, vb);
@@ -628,20 +640,11 @@ HWY_INLINE void WinoOutputOc2(const float* HWY_RESTRICT m, const float* HWY_REST
                               float* HWY_RESTRICT feat, float* HWY_RESTRICT c2) {
   const DW8 d;
   alignas(32) float q[4][8][8];  // A^T M: rows i, columns b, 8 channels
-  for (int b = 0; b < 8; ++b) {
-    VT x[8], p[4];
-    for (int a = 0; a < 8; ++a) x[a] = wn::Load(d, m + (8 * a + b) * 8);
-    WinoOutputCombine(d, x, p);
-    for (int i = 0; i < 4; ++i) wn::Store(p[i], d, q[i][b]);
-  }
+  WinoOutputColumns8(m, 8, q);
   const VT vb = wn::LoadU(d, bias);
   for (int h = 0; h < 2; ++h) {  // pooled row 2 ty + h = output rows 2h, 2h + 1
     VT y[2][4];
-    for (int k = 0; k < 2; ++k) {
-      VT x[8];
-      for (int b = 0; b < 8; ++b) x[b] = wn::Load(d, q[2 * h + k][b]);
-      WinoOutputCombine(d, x, y[k]);
-    }
+    WinoOutputRowPair8(q, h, y);
     const VT f0 = wn::Add(wn::Max(wn::Max(y[0][0], y[0][1]), wn::Max(y[1][0], y[1][1])), vb);
     const VT f1 = wn::Add(wn::Max(wn::Max(y[0][2], y[0][3]), wn::Max(y[1][2], y[1][3])), vb);
     float* HWY_RESTRICT o = feat + h * S::kP2Size * S::kC2;
