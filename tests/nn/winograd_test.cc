@@ -171,32 +171,44 @@ TEST(WinogradConformance, ConvolutionsAndScoresAgainstReference) {
   EXPECT_LE(a2, kLayerTol);
 }
 
+// The number of pooled values of `pooled` (channels x size x size, pooled_at(ch, y, x) its index)
+// that are not exactly the 2x2 max of `conv` (channels planes of 2 size x 2 size, row-major), each
+// of the first five reported.
+template <class PooledAt>
+int PoolMismatches(const std::vector<float>& conv, const std::vector<float>& pooled, int channels, int size,
+                   PooledAt pooled_at, std::size_t image) {
+  const int conv_size = 2 * size;
+  int mismatches = 0;
+  for (int ch = 0; ch < channels; ++ch)
+    for (int y = 0; y < size; ++y)
+      for (int x = 0; x < size; ++x) {
+        auto at = [&](int yy, int xx) { return conv[(ch * conv_size + yy) * conv_size + xx]; };
+        const float want = std::max(std::max(at(2 * y, 2 * x), at(2 * y, 2 * x + 1)),
+                                    std::max(at(2 * y + 1, 2 * x), at(2 * y + 1, 2 * x + 1)));
+        const float got = pooled[pooled_at(ch, y, x)];
+        if (got != want && ++mismatches <= 5)
+          ADD_FAILURE() << "image " << image << " channel " << ch << " (" << y << ", " << x << "): " << got
+                        << " != " << want;
+      }
+  return mismatches;
+}
+
 // pool1 of the Winograd path (on AVX2 pooled inside conv1's output transform, max before the bias,
 // each tile row's last 6 tiles stored as 12 columns) is exactly the 2x2 max pool of its conv1, for
 // every target: no column of p1 is dropped, shifted or taken from a padding lane.
 TEST(WinogradConformance, Pool1IsThePoolOfConv1) {
   const Conformance& c = Conformance::Get();
+  using Sh = LeNetShape;
   for (int64_t target : hwy::SupportedAndGeneratedTargets()) {
     hwy::SetSupportedTargetsForTest(target);
     SCOPED_TRACE(hwy::TargetName(target));
     for (std::size_t i = 0; i < 4; ++i) {
       LeNetActivations a;
       ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
-      ASSERT_EQ(a.conv1.size(), std::size_t{LeNetShape::kC1} * LeNetShape::kC1Size * LeNetShape::kC1Size);
-      ASSERT_EQ(a.pool1.size(), std::size_t{LeNetShape::kC1} * LeNetShape::kP1Size * LeNetShape::kP1Size);
-      int mismatches = 0;
-      for (int ch = 0; ch < LeNetShape::kC1; ++ch)
-        for (int y = 0; y < LeNetShape::kP1Size; ++y)
-          for (int x = 0; x < LeNetShape::kP1Size; ++x) {
-            auto at = [&](int yy, int xx) { return a.conv1[(ch * LeNetShape::kC1Size + yy) * LeNetShape::kC1Size + xx]; };
-            const float want = std::max(std::max(at(2 * y, 2 * x), at(2 * y, 2 * x + 1)),
-                                        std::max(at(2 * y + 1, 2 * x), at(2 * y + 1, 2 * x + 1)));
-            const float got = a.pool1[(ch * LeNetShape::kP1Size + y) * LeNetShape::kP1Size + x];
-            if (got != want && ++mismatches <= 5)
-              ADD_FAILURE() << "image " << i << " channel " << ch << " (" << y << ", " << x << "): " << got
-                            << " != " << want;
-          }
-      EXPECT_EQ(mismatches, 0) << "image " << i;
+      ASSERT_EQ(a.conv1.size(), std::size_t{Sh::kC1} * Sh::kC1Size * Sh::kC1Size);
+      ASSERT_EQ(a.pool1.size(), std::size_t{Sh::kC1} * Sh::kP1Size * Sh::kP1Size);
+      auto chw = [](int ch, int y, int x) { return (ch * Sh::kP1Size + y) * Sh::kP1Size + x; };
+      EXPECT_EQ(PoolMismatches(a.conv1, a.pool1, Sh::kC1, Sh::kP1Size, chw, i), 0) << "image " << i;
     }
   }
   hwy::SetSupportedTargetsForTest(0);
@@ -217,19 +229,8 @@ TEST(WinogradConformance, Pool2IsThePoolOfConv2) {
       ForwardActivations(Net(), c.images.image(i), a, Precision::kFp32Winograd);
       ASSERT_EQ(a.conv2.size(), std::size_t{Sh::kC2} * Sh::kC2Size * Sh::kC2Size);
       ASSERT_EQ(a.pool2.size(), std::size_t{Sh::kFlat});
-      int mismatches = 0;
-      for (int ch = 0; ch < Sh::kC2; ++ch)
-        for (int y = 0; y < Sh::kP2Size; ++y)
-          for (int x = 0; x < Sh::kP2Size; ++x) {
-            auto at = [&](int yy, int xx) { return a.conv2[(ch * Sh::kC2Size + yy) * Sh::kC2Size + xx]; };
-            const float want = std::max(std::max(at(2 * y, 2 * x), at(2 * y, 2 * x + 1)),
-                                        std::max(at(2 * y + 1, 2 * x), at(2 * y + 1, 2 * x + 1)));
-            const float got = a.pool2[(y * Sh::kP2Size + x) * Sh::kC2 + ch];
-            if (got != want && ++mismatches <= 5)
-              ADD_FAILURE() << "image " << i << " channel " << ch << " (" << y << ", " << x << "): " << got
-                            << " != " << want;
-          }
-      EXPECT_EQ(mismatches, 0) << "image " << i;
+      auto hwc = [](int ch, int y, int x) { return (y * Sh::kP2Size + x) * Sh::kC2 + ch; };
+      EXPECT_EQ(PoolMismatches(a.conv2, a.pool2, Sh::kC2, Sh::kP2Size, hwc, i), 0) << "image " << i;
     }
   }
   hwy::SetSupportedTargetsForTest(0);
