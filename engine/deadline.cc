@@ -1,16 +1,10 @@
 #include "engine/deadline.h"
 
 #include <cstdio>
-#include <limits>
 
 #include "geometry/error.h"
 
 namespace tongs {
-
-double Deadline::RemainingMs() const {
-  if (never()) return std::numeric_limits<double>::infinity();
-  return std::chrono::duration<double, std::milli>(at_ - Clock::now()).count();
-}
 
 void WriteChromeTrace(const std::string& path, const StageTimes& t, const std::string& label) {
   std::FILE* f = std::fopen(path.c_str(), "w");

@@ -131,20 +131,57 @@ LeNet LoadModel(const ModelConfig& m) {
   return LeNet(ParseWeights(embedded, "embedded default model"));
 }
 
-constexpr std::size_t kChunkSamples = 64;   ///< samples per candidate chunk under a deadline
+constexpr std::size_t kChunkSamples = 64;   ///< largest candidate chunk (samples) under a deadline
 constexpr std::size_t kChunkImages = 256;   ///< images per encode+score chunk (the image buffer)
-constexpr std::size_t kFirstChunkImages = 32;  ///< first chunk under a deadline: measures the rate
-constexpr std::size_t kMinChunkImages = 16;    ///< smallest chunk under a deadline
-constexpr std::size_t kExtraChunk = 16;        ///< generated candidates per chunk under a deadline
 
-// Images of the next chunk under a deadline: as many as the rate of the chunks so far says fit
-// in the time left, so that a chunk rarely runs far past the deadline.
-std::size_t ChunkForDeadline(const Deadline& dl, std::size_t done, double spent_ms) {
-  if (dl.never()) return kChunkImages;
-  if (done == 0 || spent_ms <= 0) return kFirstChunkImages;
-  const double fit = dl.RemainingMs() * static_cast<double>(done) / spent_ms;
-  return std::clamp<std::size_t>(fit > 0 ? static_cast<std::size_t>(fit) : 0, kMinChunkImages, kChunkImages);
-}
+// Sizes the chunks of one stage under a deadline so that the stage ends in time: the next chunk
+// takes as many items (samples, images) as the measured cost per item says fit in half of the
+// time left. A chunk may then cost twice its estimate (a small chunk splits worse over the
+// threads, samples differ in neighbours and hands, the host is loaded) and still end before the
+// deadline; the chunks shrink towards it, and the stage stops when not one more item fits
+// (Next() == 0). The cost per item is the time of the chunks over their items (a throughput:
+// the few items of the last, small chunks weigh little), this call's together with the earlier
+// calls' (a Planner plans one kind of scene), those halved in weight at every call; before any
+// chunk, a small first chunk measures it.
+class DeadlineChunks {
+ public:
+  DeadlineChunks(std::size_t first, std::size_t max) : first_(first), max_(max) {}
+
+  void Begin() {
+    start_ = Clock::now();
+    past_ms_ = 0.5 * past_ms_ + ms_;
+    past_items_ = 0.5 * past_items_ + items_;
+    ms_ = 0;
+    items_ = 0;
+  }
+  /// Items of the next chunk; 0: stop.
+  std::size_t Next(const Deadline& dl) const {
+    if (dl.never()) return max_;
+    const double per = ms_per_item();
+    if (per <= 0) return first_;
+    const double fit = 0.5 * dl.RemainingMs() / per;
+    if (fit >= static_cast<double>(max_)) return max_;
+    if (fit >= 1) return static_cast<std::size_t>(fit);
+    return dl.RemainingMs() >= per ? 1 : 0;  // the last item: its estimate fits, without the margin
+  }
+  void Done(std::size_t items) {
+    const Clock::time_point now = Clock::now();
+    ms_ += std::chrono::duration<double, std::milli>(now - start_).count();
+    items_ += static_cast<double>(items);
+    start_ = now;
+  }
+  /// Measured cost per item [ms]; 0 before any chunk.
+  double ms_per_item() const {
+    const double n = past_items_ + items_;
+    return n > 0 ? (past_ms_ + ms_) / n : 0.0;
+  }
+
+ private:
+  std::size_t first_, max_;
+  Clock::time_point start_{};
+  double ms_ = 0, items_ = 0;            // this call's chunks: time [ms], items
+  double past_ms_ = 0, past_items_ = 0;  // the earlier calls', halved at every call
+};
 
 }  // namespace
 
@@ -195,6 +232,9 @@ struct Planner::Workspace final : NeighbourScorer {
   Precision precision = Precision::kFp32;  ///< cfg.model.precision resolved for this CPU
   uint64_t seed = 0;                       ///< of the current plan() call (its own or cfg.seed)
   Deadline deadline = Deadline::Never();  ///< of the current plan() call (CheckAndScore stops at it)
+  // Chunk sizes under a deadline, by each stage's measured cost (samples, images, extra images).
+  DeadlineChunks sample_chunks{4, kChunkSamples}, image_chunks{8, kChunkImages}, extra_chunks{2, kChunkImages};
+  double cands_per_sample = 0;  ///< valid candidates per sample of the last call
   bool extras_cut = false;                 ///< CheckAndScore left generated candidates unscored
   Result result;
 };
@@ -270,23 +310,39 @@ void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
     r.stats.samples = ns;
   }
   // HCR'18 §3.2.2-3.2.4: frames, 2D/3D grid search, collision, approach depth, projection.
-  // Without a deadline one call covers every sample; with one, chunks of samples keep the
-  // clock checks frequent, and the candidates of finished chunks are kept.
+  // Without a deadline one call covers every sample; with one, chunks of samples sized to fit
+  // the time left (DeadlineChunks), and the candidates of finished chunks are kept.
   ScopedStage t(r.times, Stage::kGridSearch);
   const std::span<const uint32_t> all(samples.data(), ns);
   CandidateStats st;
   if (dl.never()) {
     GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all, exec, cand_ws, cands, &st);
     r.stats.projected = st.projected;
+    if (ns > 0) cands_per_sample = static_cast<double>(st.valid) / static_cast<double>(ns);
   } else {
     cands.Resize(0);
-    for (std::size_t b = 0; b < ns; b += kChunkSamples) {
-      if (dl.Expired()) {
+    // The neighbour index first (no samples): it is per frame, not per chunk of samples.
+    GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all.subspan(0, 0), exec, cand_ws, chunk, &st);
+    sample_chunks.Begin();
+    // Every sample's candidates are encoded and scored after this stage: it takes no more
+    // samples than the cost of all three (from the earlier calls) says fit in 70 % of the time
+    // left now; the chunks inside that are sized by the grid search's own cost.
+    const double per_sample = sample_chunks.ms_per_item() + cands_per_sample * image_chunks.ms_per_item();
+    const double fit = per_sample > 0 ? 0.7 * dl.RemainingMs() / per_sample : static_cast<double>(ns);
+    const std::size_t take = fit >= static_cast<double>(ns) ? ns : static_cast<std::size_t>(fit);
+    if (take < ns) r.partial = true;
+    std::size_t valid = 0;
+    for (std::size_t b = 0, e = 0; b < take; b = e) {
+      const std::size_t want = std::min(sample_chunks.Next(dl), take - b);
+      if (want == 0 || dl.Expired()) {
         r.partial = true;
         break;
       }
-      const std::size_t e = std::min(ns, b + kChunkSamples);
-      GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all.subspan(b, e - b), exec, cand_ws, chunk, &st);
+      e = b + want;
+      GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all.subspan(b, e - b), exec, cand_ws, chunk, &st,
+                           /*reuse_index=*/true);
+      sample_chunks.Done(e - b);
+      valid += st.valid;
       r.stats.projected += st.projected;
       const std::size_t at = cands.size;
       cands.Resize(at + chunk.size);
@@ -294,6 +350,7 @@ void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
         cands.CopyFrom(at + i, chunk, i);
         cands.sample_index[at + i] += static_cast<uint32_t>(b);
       }
+      cands_per_sample = static_cast<double>(valid) / static_cast<double>(e);
     }
   }
   // Keep every valid candidate up to the scoring capacity (ordered by sample, then grid cell).
@@ -426,17 +483,20 @@ void Planner::Workspace::CheckAndScore(CandidateBatch& x) {
     for (std::size_t i = b; i < e; ++i)
       if (!Recheck(x, i, s)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
   });
-  // Under a deadline, small chunks; the ones the deadline leaves unscored drop out (not valid).
-  const std::size_t step = deadline.never() ? kChunkImages : kExtraChunk;
-  for (std::size_t b = 0; b < x.size; b += step) {
-    if (deadline.Expired()) {
+  // Under a deadline, chunks sized to fit the time left; the candidates the deadline leaves
+  // unscored drop out (not valid).
+  extra_chunks.Begin();
+  for (std::size_t b = 0, e = 0; b < x.size; b = e) {
+    const std::size_t want = extra_chunks.Next(deadline);
+    if (want == 0 || deadline.Expired()) {
       for (std::size_t i = b; i < x.size; ++i) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
       extras_cut = true;
       break;
     }
-    const std::size_t e = std::min(x.size, b + step);
+    e = std::min(x.size, b + want);
     BuildNeighbourLists(x, b, e, /*per_candidate=*/true, extra_nbr);
     EncodeAndScore(x, b, e, extra_nbr, /*per_candidate=*/true);
+    extra_chunks.Done(e - b);
   }
   for (std::size_t i = 0; i < x.size; ++i) result.stats.extra_scored += (x.flags[i] & cand::kValid) ? 1 : 0;
 }
@@ -480,11 +540,14 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
     r.stats.points_in = obs.cloud.n;
   }
   PreprocessCounts counts;
+  bool stopped = false;  // the deadline passed inside preprocessing
   {
     // HCR'18 §3.1: crop, voxel grid, outliers, support plane found and removed, normals.
     ScopedStage t(r.times, Stage::kPreprocess);
-    const PreprocessResult pr = Preprocess(w.cloud, w.cfg.preprocess, w.exec, w.pre);
+    const PreprocessResult pr = Preprocess(w.cloud, w.cfg.preprocess, w.exec, w.pre, deadline);
     counts = pr.counts;
+    stopped = pr.stopped;
+    if (stopped) w.cloud.Resize(0);  // half-preprocessed: nothing of it is usable (processed_cloud() is empty)
     w.plane.valid = pr.plane.found;
     w.plane.normal_up = pr.plane.normal;
     w.plane.offset_m = pr.plane.offset_m;
@@ -497,6 +560,10 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
   TONGS_CHECK(counts.cropped > 0, "observation.cloud: no point inside preprocess.workspace (", r.stats.points_in,
               " points; box x (", box.min_x, ", ", box.max_x, "), y (", box.min_y, ", ", box.max_y, "), z (", box.min_z,
               ", ", box.max_z, "))");
+  if (stopped) {
+    r.partial = true;
+    return finish();
+  }
   if (w.cloud.empty()) return finish();  // e.g. only the support plane was in view: nothing to grasp
   if (deadline.Expired()) {
     r.partial = true;
@@ -505,18 +572,18 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
   w.Candidates(deadline, r);
 
   // GPD's 15-channel images and LeNet scores, in chunks so that a deadline can stop between them
-  // (sized by the rate so far, ChunkForDeadline). Chunks end at a sample boundary where one lies
+  // (sized to fit the time left, DeadlineChunks). Chunks end at a sample boundary where one lies
   // inside: the hands of one sample share its neighbour list and shadow (kernels/image_encoder.h),
   // which a split would compute twice.
   std::size_t scored = 0;
-  const Clock::time_point scoring_start = Clock::now();
+  w.image_chunks.Begin();
   for (std::size_t b = 0, e = 0; b < w.cands.size; b = e) {
-    if (deadline.Expired()) {
+    const std::size_t want = w.image_chunks.Next(deadline);
+    if (want == 0 || deadline.Expired()) {
       r.partial = true;
       break;
     }
-    const double spent_ms = std::chrono::duration<double, std::milli>(Clock::now() - scoring_start).count();
-    e = std::min(w.cands.size, b + ChunkForDeadline(deadline, scored, spent_ms));
+    e = std::min(w.cands.size, b + want);
     std::size_t f = e;
     while (e < w.cands.size && f > b && w.cands.sample_index[f] == w.cands.sample_index[f - 1]) --f;
     if (f > b) e = f;
@@ -525,6 +592,7 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
       w.BuildNeighbourLists(w.cands, b, e, /*per_candidate=*/false, w.nbr);
     }
     w.EncodeAndScore(w.cands, b, e, w.nbr, /*per_candidate=*/false, &r.times);
+    w.image_chunks.Done(e - b);
     scored = e;
   }
   w.cands.Resize(scored);

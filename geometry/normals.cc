@@ -30,7 +30,7 @@ void NormalsConfig::Validate(std::string_view p) const {
 }
 
 std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index,
-                                    const Executor& exec, std::vector<uint8_t>& ok) {
+                                    const Executor& exec, std::vector<uint8_t>& ok, const Deadline& deadline) {
   const std::size_t n = cloud.size();
   TONGS_CHECK(index.source_size() == n, "EstimateNormals: index built over ", index.source_size(),
               " points, cloud has ", n);
@@ -41,6 +41,7 @@ std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& cfg, cons
   const float* z = cloud.z.data();
   // Fixed grain 256: one task holds ~256 radius queries (~0.1-0.3 ms), enough to amortise TBB.
   exec.ForEach(n, 256, [&](std::size_t b, std::size_t e) {
+    if (deadline.Expired()) return;  // the caller discards the normals
     for (std::size_t i = b; i < e; ++i) {
       const Vec3f p(x[i], y[i], z[i]);
       const std::size_t v = cloud.view_index[i];
@@ -316,7 +317,8 @@ using SumLanesFn = void (*)(NeighbourLists&, const float*, const float*, const f
 
 // The grouped kernel over one ISA's Filter and SumLanes.
 void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud, const NormalsConfig& cfg,
-                            const SpatialIndex& index, const Executor& exec, std::vector<uint8_t>& ok) {
+                            const SpatialIndex& index, const Executor& exec, std::vector<uint8_t>& ok,
+                            const Deadline& deadline) {
   const float r = cfg.radius_m;
   const float r2 = r * r;
   const float* x = cloud.x.data();
@@ -333,6 +335,7 @@ void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud,
     cloud.curvature[i] = curv;
   };
   exec.ForEach(m, kGrain, [&](std::size_t b, std::size_t e) {
+    if (deadline.Expired()) return;  // the caller discards the normals
     // Stack scratch: no allocation inside tasks.
     NormalCandidates cand;
     NeighbourLists lists;
@@ -417,7 +420,7 @@ void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud,
 }  // namespace
 
 std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const SpatialIndex& index, const Executor& exec,
-                            std::vector<uint8_t>& ok) {
+                            std::vector<uint8_t>& ok, const Deadline& deadline) {
 #if TONGS_GEOMETRY_X86
   const std::size_t n = cloud.size();
   // The grouped kernel covers the indexed (finite) points; clouds with non-finite points take
@@ -426,16 +429,16 @@ std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& cfg, const Spatia
   if (isa != GeometryIsa::kPortable && index.source_size() == n && index.size() == n && n > 0) {
     ok.resize(n);
     if (isa == GeometryIsa::kAvx512)
-      EstimateNormalsGrouped(FilterAvx512, SumLanesAvx512, cloud, cfg, index, exec, ok);
+      EstimateNormalsGrouped(FilterAvx512, SumLanesAvx512, cloud, cfg, index, exec, ok, deadline);
     else
-      EstimateNormalsGrouped(FilterAvx2, SumLanesAvx2, cloud, cfg, index, exec, ok);
+      EstimateNormalsGrouped(FilterAvx2, SumLanesAvx2, cloud, cfg, index, exec, ok, deadline);
     cloud.set_has_normals(true);
     std::size_t bad = 0;
     for (std::size_t i = 0; i < n; ++i) bad += !ok[i];
     return bad;
   }
 #endif
-  return EstimateNormalsPerPoint(cloud, cfg, index, exec, ok);
+  return EstimateNormalsPerPoint(cloud, cfg, index, exec, ok, deadline);
 }
 
 void EstimateNormalsReference(const Cloud& cloud, const NormalsConfig& cfg, Cloud& out) {

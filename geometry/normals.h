@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "geometry/cloud.h"
+#include "geometry/deadline.h"
 #include "geometry/exec.h"
 #include "geometry/spatial_index.h"
 
@@ -44,15 +45,18 @@ bool EstimateNormalAt(const Vec3f& p, const Vec3f& viewpoint, int min_neighbors,
 
 /// Estimates normals of all points with `index` built over `cloud` (parallel, fixed grain).
 /// ok[i] = 0 for points with too few neighbours (their normal is zero). Sets has_normals.
-/// Returns the number of such points.
+/// Returns the number of such points. Chunks that start after `deadline` are skipped: a caller
+/// that passes a deadline checks deadline.Expired() before using the normals.
 std::size_t EstimateNormals(Cloud& cloud, const NormalsConfig& config, const SpatialIndex& index,
-                            const Executor& exec, std::vector<uint8_t>& ok);
+                            const Executor& exec, std::vector<uint8_t>& ok,
+                            const Deadline& deadline = Deadline::Never());
 
 /// The per-point formulation (one ForEachInRadius per point): the same results as
 /// EstimateNormals bit for bit, and its path on CPUs without AVX-512; kept for tests and
 /// same-binary benchmarks.
 std::size_t EstimateNormalsPerPoint(Cloud& cloud, const NormalsConfig& config, const SpatialIndex& index,
-                                    const Executor& exec, std::vector<uint8_t>& ok);
+                                    const Executor& exec, std::vector<uint8_t>& ok,
+                                    const Deadline& deadline = Deadline::Never());
 
 /// Serial reference with brute-force neighbour search, into nx/ny/nz/curvature of `out`
 /// (resized to cloud.size()).

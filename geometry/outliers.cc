@@ -407,7 +407,8 @@ void MeanNeighbourDistancesPerPoint(const CloudView& c, const OutlierConfig& cfg
   });
 }
 
-void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const Executor& exec, OutlierWorkspace& ws) {
+void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const Executor& exec, OutlierWorkspace& ws,
+                            const Deadline& deadline) {
   const std::size_t n = c.n;
   ws.mean_dist.resize(n);
   if (n == 0) return;
@@ -425,6 +426,7 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
   const float extent_yz = ws.index.cell_m();
   const float max_radius = kMaxRadiusCells * ws.index.cell_m();
   exec.ForEach(m, kGroupedGrain, [&](std::size_t b, std::size_t e) {
+    if (deadline.Expired()) return;  // the caller discards the result
     // Stack scratch: no allocation inside tasks.
     CandidateBlock cand, own;
     SelectScratch sel;
@@ -515,10 +517,11 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
 }
 
 std::size_t RemoveStatisticalOutliers(Cloud& cloud, const OutlierConfig& cfg, const Executor& exec,
-                                      OutlierWorkspace& ws) {
+                                      OutlierWorkspace& ws, const Deadline& deadline) {
   const std::size_t n = cloud.size();
   if (n < 2) return 0;
-  MeanNeighbourDistances(cloud.view(), cfg, exec, ws);
+  MeanNeighbourDistances(cloud.view(), cfg, exec, ws, deadline);
+  if (deadline.Expired()) return 0;
   const double thr = Threshold(ws.mean_dist.data(), n, cfg.stddev_mul);
   ws.keep.resize(n);
   std::size_t removed = 0;

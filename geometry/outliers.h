@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "geometry/cloud.h"
+#include "geometry/deadline.h"
 #include "geometry/exec.h"
 #include "geometry/spatial_index.h"
 
@@ -44,17 +45,20 @@ struct OutlierWorkspace {
 /// with fewer than mean_k neighbours average over those they have (0 if none). Groups of nearby
 /// points share one candidate gather and select their k nearest from it (AVX-512 where the CPU
 /// has it, portable otherwise); exact, so the result equals the per-point path bit for bit.
+/// Chunks that start after `deadline` are skipped (their slots are left as they were): a caller
+/// that passes a deadline checks deadline.Expired() before using the result.
 void MeanNeighbourDistances(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
-                            OutlierWorkspace& ws);
+                            OutlierWorkspace& ws, const Deadline& deadline = Deadline::Never());
 
 /// The previous formulation (one hint-radius pass or best-first Knn per point), same results as
 /// MeanNeighbourDistances; kept for tests and same-binary benchmarks.
 void MeanNeighbourDistancesPerPoint(const CloudView& cloud, const OutlierConfig& config, const Executor& exec,
                                     OutlierWorkspace& ws);
 
-/// Removes outliers from cloud (stable order); returns the number removed.
+/// Removes outliers from cloud (stable order); returns the number removed. If `deadline` passes
+/// before the distances are complete, the cloud is left unchanged and 0 is returned.
 std::size_t RemoveStatisticalOutliers(Cloud& cloud, const OutlierConfig& config, const Executor& exec,
-                                      OutlierWorkspace& ws);
+                                      OutlierWorkspace& ws, const Deadline& deadline = Deadline::Never());
 
 /// Serial brute-force reference of the keep mask (1 = inlier), for tests.
 std::vector<uint8_t> StatisticalOutlierMaskReference(const CloudView& cloud, const OutlierConfig& config);

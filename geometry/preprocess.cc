@@ -59,11 +59,11 @@ std::size_t CropToWorkspace(Cloud& cloud, const WorkspaceConfig& cfg, const Exec
 }
 
 namespace {
-using Clock = std::chrono::steady_clock;
 double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 }  // namespace
 
-PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Executor& exec, PreprocessWorkspace& ws) {
+PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Executor& exec, PreprocessWorkspace& ws,
+                            const Deadline& deadline) {
   // The config is validated once by the owner (Planner, tools); here only the cloud is checked,
   // without allocating.
   TONGS_CHECK(!cloud.viewpoints.empty(), "Preprocess: cloud has no viewpoint");
@@ -92,18 +92,26 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   res.counts.cropped = cloud.size();
   const auto t1 = Clock::now();
   res.times.crop_ms = Ms(t0, t1);
+  // Each step checks the deadline first; the cloud of a stopped call is of no use downstream.
+  auto stop = [&]() {
+    res.stopped = deadline.Expired();
+    return res.stopped;
+  };
+  if (stop()) return res;
 
   // HCR'18 §3.1: voxel grid (centroids; not GPD's corner-snapped duplicates, SPEC NOTE 2).
   if (cfg.voxel.enabled) VoxelDownsample(cloud, cfg.voxel.leaf_m, exec, ws.voxel);
   res.counts.voxelized = cloud.size();
   const auto t2 = Clock::now();
   res.times.voxel_ms = Ms(t1, t2);
+  if (stop()) return res;
 
   // HCR'18 §3.1: outlier removal.
-  if (cfg.outliers.enabled) RemoveStatisticalOutliers(cloud, cfg.outliers, exec, ws.outliers);
+  if (cfg.outliers.enabled) RemoveStatisticalOutliers(cloud, cfg.outliers, exec, ws.outliers, deadline);
   res.counts.inliers = cloud.size();
   const auto t3 = Clock::now();
   res.times.outliers_ms = Ms(t2, t3);
+  if (stop()) return res;
 
   // HCR'18 §3.1: the support surface is removed; its normal is kept for §3.2.3.
   if (cfg.plane.enabled) {
@@ -115,11 +123,13 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   res.counts.plane_removed = res.counts.inliers - cloud.size();
   const auto t4 = Clock::now();
   res.times.plane_ms = Ms(t3, t4);
+  if (stop()) return res;
 
   // Normals + curvature from the local covariance, oriented to each point's camera.
   if (cfg.normals.enabled) {
     ws.index.Build(cloud.view(), cfg.normals.IndexCell());
-    const std::size_t bad = EstimateNormals(cloud, cfg.normals, ws.index, exec, ws.keep);
+    const std::size_t bad = EstimateNormals(cloud, cfg.normals, ws.index, exec, ws.keep, deadline);
+    if (stop()) return res;
     if (bad) {
       // Isolated points have no surface: drop them and re-index the final cloud.
       cloud.Compact(ws.keep);

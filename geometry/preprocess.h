@@ -18,6 +18,7 @@
 
 #include "geometry/cloud.h"
 #include "geometry/config_fields.h"
+#include "geometry/deadline.h"
 #include "geometry/exec.h"
 #include "geometry/normals.h"
 #include "geometry/outliers.h"
@@ -86,6 +87,7 @@ struct PreprocessCounts {
 
 struct PreprocessResult {
   PlaneFit plane;  ///< support plane (found flag, normal toward the camera, offset)
+  bool stopped = false;  ///< the deadline passed first: the cloud is incomplete, use none of it
   PreprocessTimes times;
   PreprocessCounts counts;
 };
@@ -105,9 +107,11 @@ struct PreprocessWorkspace {
 /// Runs the enabled steps on `cloud` in place (base frame; viewpoints[view_index] is each
 /// point's camera). Points with a non-finite coordinate are dropped first. The caller validates
 /// `config` once (config.Validate("preprocess.")); Preprocess checks only the cloud (view
-/// indices) and throws tongs::Error(kInvalidInput) on a bad one.
+/// indices) and throws tongs::Error(kInvalidInput) on a bad one. The deadline is checked
+/// between the steps and inside the outlier and normal loops (per chunk of ~1,000 points), so a
+/// call returns within about one chunk of it, with `stopped` set.
 PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& config, const Executor& exec,
-                            PreprocessWorkspace& ws);
+                            PreprocessWorkspace& ws, const Deadline& deadline = Deadline::Never());
 
 /// Workspace crop alone: keeps points strictly inside the box (stable). Returns removed count.
 std::size_t CropToWorkspace(Cloud& cloud, const WorkspaceConfig& config, const Executor& exec,

@@ -90,6 +90,7 @@ struct CandidateWorkspace::Impl {
   SpatialIndex grid;
   SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (vector pipeline, one hand axis)
   AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (vector pipeline)
+  std::size_t index_points = 0;  // cloud size of the last index build (a check for reuse_index)
   CandidateBatch slots;
   std::vector<HandRotationFactors> rotations;  // per grid cell (ky * num_orientations + iz)
   std::vector<uint8_t> sample_ok;
@@ -525,8 +526,9 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
 
 static_assert(std::is_trivially_copyable_v<CandidateConfig>);
 
+// out must hold every orientation of the samples a call evaluates (max_samples of them).
 void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
-                 const CandidateBatch& out, CandidateWorkspace::Impl* ws = nullptr) {
+                 std::size_t max_samples, const CandidateBatch& out, CandidateWorkspace::Impl* ws = nullptr) {
   if (!ws || !ws->has_validated || std::memcmp(&ws->validated, &config, sizeof(config)) != 0) {
     config.Validate("candidates.");
     if (ws) {
@@ -542,16 +544,18 @@ void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const Su
                                std::abs(plane.normal_up.norm() - 1.0f) < 1e-3f),
               "candidates: support plane must have a finite unit normal, got normal (", plane.normal_up.x(), ", ",
               plane.normal_up.y(), ", ", plane.normal_up.z(), ") offset ", plane.offset_m);
-  TONGS_CHECK(out.capacity() >= config.max_candidates(), "candidates: output capacity ", out.capacity(),
-              " < num_samples x cells = ", config.max_candidates());
+  const std::size_t need =
+      std::min(max_samples, static_cast<std::size_t>(config.sampler.num_samples)) *
+      static_cast<std::size_t>(config.grid.num_cells());
+  TONGS_CHECK(out.capacity() >= need, "candidates: output capacity ", out.capacity(), " < samples x cells = ", need);
 }
 
 }  // namespace
 
 void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                           std::span<const uint32_t> samples, const Executor& exec, CandidateWorkspace& workspace,
-                          CandidateBatch& out, CandidateStats* stats) {
-  CheckInputs(config, cloud, plane, out, &workspace.impl());
+                          CandidateBatch& out, CandidateStats* stats, bool reuse_index) {
+  CheckInputs(config, cloud, plane, samples.size(), out, &workspace.impl());
   for (uint32_t i : samples) TONGS_CHECK(i < cloud.n, "candidates: sample index ", i, " >= cloud size ", cloud.n);
   CandidateWorkspace::Impl& ws = workspace.impl();
   // Grows only when the config or the cloud outgrow the reservation (first frames).
@@ -562,7 +566,9 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
 
   const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
   // Per-frame neighbour index over the cloud.
-  if (config.collision.backend == NeighbourBackend::kGrid) {
+  if (reuse_index && ws.index_points == cloud.n) {
+    // Built by the previous call over this cloud.
+  } else if (config.collision.backend == NeighbourBackend::kGrid) {
     ws.grid.Build(cloud, hp.reach_m * 0.5f);
     if (hp.isa != CollisionIsa::kPortable) {  // normals beside the sorted positions: the ball gather reads runs
       const std::vector<uint32_t>& order = ws.grid.sorted_index();
@@ -577,7 +583,9 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
       if (OneHandAxis(config, plane)) ws.lrf_grid.Build(cloud, static_cast<float>(config.frames.nn_radius_m));
     }
   }
-  if (config.collision.backend == NeighbourBackend::kEmbree) ws.scene->Build(cloud);
+  if (!(reuse_index && ws.index_points == cloud.n) && config.collision.backend == NeighbourBackend::kEmbree)
+    ws.scene->Build(cloud);
+  ws.index_points = cloud.n;
 
   const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));
   const int cells = config.grid.num_cells();
@@ -619,7 +627,7 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
 void GenerateCandidates(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                         uint64_t seed, const Executor& exec, CandidateWorkspace& workspace, CandidateBatch& out,
                         CandidateStats* stats) {
-  CheckInputs(config, cloud, plane, out, &workspace.impl());
+  CheckInputs(config, cloud, plane, static_cast<std::size_t>(config.sampler.num_samples), out, &workspace.impl());
   CandidateWorkspace::Impl& ws = workspace.impl();
   if (ws.samples.size() < static_cast<std::size_t>(config.sampler.num_samples) || ws.max_points < cloud.n)
     workspace.Reserve(config, std::max(ws.max_points, cloud.n), std::max(exec.threads(), 1));
@@ -632,7 +640,7 @@ void GenerateCandidates(const CandidateConfig& config, const CloudView& cloud, c
 
 void GenerateCandidatesReference(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                                  std::span<const uint32_t> samples, CandidateBatch& out) {
-  CheckInputs(config, cloud, plane, out);
+  CheckInputs(config, cloud, plane, samples.size(), out);
   const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
   const std::size_t ns = std::min(samples.size(), static_cast<std::size_t>(config.sampler.num_samples));
   CandidateBatch one;

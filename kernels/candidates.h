@@ -121,10 +121,14 @@ void GenerateCandidates(const CandidateConfig& config, const CloudView& cloud, c
                         CandidateStats* stats = nullptr);
 
 /// From given sample indices (into `cloud`), e.g. GPD's dumped samples. At most
-/// config.sampler.num_samples of them are used.
+/// config.sampler.num_samples of them are used; `out` must hold their orientations (capacity >=
+/// min(samples, num_samples) x grid cells). reuse_index: the previous call of this workspace
+/// had the same cloud and config, so its neighbour index (built per call otherwise: on a large
+/// cloud the larger part of a call over few samples) still holds; e.g. one frame's samples in
+/// chunks under a deadline.
 void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                           std::span<const uint32_t> samples, const Executor& exec, CandidateWorkspace& ws,
-                          CandidateBatch& out, CandidateStats* stats = nullptr);
+                          CandidateBatch& out, CandidateStats* stats = nullptr, bool reuse_index = false);
 
 /// Plain serial reference of GenerateCandidatesAt: brute-force neighbourhoods and
 /// EvaluateHandReference for every orientation. Same output, slowly (tests only).

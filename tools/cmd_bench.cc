@@ -1,5 +1,6 @@
 // tongs bench: N plan() calls on one input; p50/p90/p99/max per stage and end to end.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -32,7 +33,8 @@ int RunDeadlineSweep(const CommonFlags& f, const BenchFlags& b, const PlannerCon
   const Observation obs = ObservationOf(in);
   for (int i = 0; i < b.warmup; ++i) planner.plan(obs);
   const std::vector<double> deadlines = {5, 10, 20, 30, 50, 75, 100, 150, 200, 300, 500, 1000};
-  std::vector<double> best(deadlines.size(), std::nan("")), partial(deadlines.size(), 0), latency(deadlines.size(), 0);
+  std::vector<double> best(deadlines.size(), std::nan("")), partial(deadlines.size(), 0), latency(deadlines.size(), 0),
+      latency_max(deadlines.size(), 0);
   Progress progress("deadline sweep", deadlines.size() * static_cast<std::size_t>(b.runs));
   std::size_t done = 0;
   for (std::size_t d = 0; d < deadlines.size(); ++d) {
@@ -46,6 +48,7 @@ int RunDeadlineSweep(const CommonFlags& f, const BenchFlags& b, const PlannerCon
     }
     if (!s.empty()) best[d] = Percentile(s, 50);
     latency[d] = Percentile(t, 50);
+    latency_max[d] = *std::max_element(t.begin(), t.end());
   }
   progress.Finish();
   MakeDirs(f.out);
@@ -53,9 +56,10 @@ int RunDeadlineSweep(const CommonFlags& f, const BenchFlags& b, const PlannerCon
   DrawDeadlinePlot(png, deadlines, best, partial, latency,
                    in.name + ", " + std::string(EnumName(kModeNames, cfg.mode)) + ", " +
                        std::to_string(cfg.candidates.sampler.num_samples) + " samples");
-  std::printf("  deadline_ms  best_S(p50)  partial  latency_ms(p50)\n");
+  std::printf("  deadline_ms  best_S(p50)  partial  latency_ms(p50)  latency_ms(max)\n");
   for (std::size_t d = 0; d < deadlines.size(); ++d)
-    std::printf("  %11.0f  %11.2f  %6.0f%%  %15.1f\n", deadlines[d], best[d], 100 * partial[d], latency[d]);
+    std::printf("  %11.0f  %11.2f  %6.0f%%  %15.1f  %15.1f\n", deadlines[d], best[d], 100 * partial[d], latency[d],
+                latency_max[d]);
   std::printf("  wrote %s\n", png.c_str());
   return 0;
 }
@@ -71,14 +75,19 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
 
   constexpr std::size_t kS = StageTimes::kStages;
   std::vector<std::vector<double>> stage(kS);
-  std::vector<double> total;
-  std::size_t partial = 0, empty = 0;
+  std::vector<double> total, overrun;  // overrun: how long after the deadline plan() returned (0: in time)
+  std::size_t partial = 0, empty = 0, late = 0;
   Progress progress("bench", static_cast<std::size_t>(b.runs));
   for (int i = 0; i < b.runs; ++i) {
     const Deadline deadline = f.deadline_ms ? Deadline::In(*f.deadline_ms) : Deadline::Never();
     const Result& r = planner.plan(obs, deadline);
     for (std::size_t s = 0; s < kS; ++s) stage[s].push_back(r.times.ms[s]);
     total.push_back(r.times.total_ms);
+    if (f.deadline_ms) {
+      const double past = std::chrono::duration<double, std::milli>(Clock::now() - deadline.at()).count();
+      overrun.push_back(std::max(0.0, past));
+      late += past > 0;
+    }
     partial += r.partial;
     empty += r.grasps.empty();
     progress.Update(static_cast<std::size_t>(i + 1));
@@ -103,6 +112,11 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
     };
     for (std::size_t s = 0; s < kS; ++s) j["stages_ms"][kStageNames[s]] = row(stage[s]);
     j["total_ms"] = row(total);
+    if (f.deadline_ms) {
+      j["deadline_ms"] = *f.deadline_ms;
+      j["late_runs"] = late;
+      j["overrun_ms"] = row(overrun);
+    }
     std::printf("%s\n", j.dump().c_str());
     return 0;
   }
@@ -116,6 +130,10 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
   std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", "total", Percentile(total, 50), Percentile(total, 90),
               Percentile(total, 99), *std::max_element(total.begin(), total.end()));
   if (partial) std::printf("  %zu of %d runs hit the deadline (partial results)\n", partial, b.runs);
+  if (f.deadline_ms)
+    std::printf("  %zu of %d runs returned after the %.1f ms deadline; overrun p50 %.3f p99 %.3f max %.3f ms\n", late,
+                b.runs, *f.deadline_ms, Percentile(overrun, 50), Percentile(overrun, 99),
+                *std::max_element(overrun.begin(), overrun.end()));
   if (empty) std::printf("  %zu of %d runs found no grasp\n", empty, b.runs);
   return 0;
 }

@@ -140,10 +140,31 @@ TEST(Planner, ShortDeadlineGivesAValidPartialResult) {
   EXPECT_TRUE(r.partial);
   for (const Grasp& g : r.grasps) EXPECT_TRUE(std::isfinite(g.score));
   EXPECT_LE(r.stats.scored, r.stats.candidates);
-  // An expired deadline still returns (nothing scored).
+  // An expired deadline still returns (nothing scored), and stops inside preprocessing: no
+  // half-preprocessed cloud is left behind.
   const Result& late = planner.plan(ObservationOf(c), Deadline::In(-1.0));
   EXPECT_TRUE(late.partial);
   EXPECT_TRUE(late.grasps.empty());
+  EXPECT_EQ(late.stats.scored, 0u);
+  EXPECT_EQ(planner.processed_cloud().size(), 0u);
+}
+
+TEST(Planner, FarDeadlineGivesTheResultOfNone) {
+  // Under a deadline the samples and images go in chunks sized by the measured rate (the first
+  // ones small), later candidate chunks reuse the first one's neighbour index, and the extras are
+  // scored in chunks too: with a deadline that never comes, all of it must add up to the same
+  // result as one pass without a deadline, bit for bit, in both modes.
+  const Cloud c = DemoCloud(3);
+  for (Mode mode : {Mode::kImproved, Mode::kGpd}) {
+    SCOPED_TRACE(mode == Mode::kGpd ? "gpd" : "improved");
+    Planner planner(TestConfig(mode, 200, 2));
+    const Result none = planner.plan(ObservationOf(c));
+    ASSERT_FALSE(none.partial);
+    for (int call = 0; call < 2; ++call) {  // the first call measures the rates, the second uses them
+      const Result far = planner.plan(ObservationOf(c), Deadline::In(600'000.0));
+      ExpectIdentical(none, far);
+    }
+  }
 }
 
 std::string PlanError(const Observation& obs, const PlannerConfig& cfg) {

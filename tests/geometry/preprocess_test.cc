@@ -265,6 +265,47 @@ TEST(Outliers, RemovesInjectedFarPoints) {
   for (std::size_t i = 0; i < c.size(); ++i) EXPECT_LT(c.x[i], 0.2f);
 }
 
+TEST(Outliers, PassedDeadlineLeavesTheCloudUnchanged) {
+  // The same cloud as above: with the deadline gone before the distances, nothing is removed,
+  // in the serial and the TBB executor; with one far ahead, the five far points go.
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0f));
+  for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(0.5f + 0.1f * k, 0.5f, 0.3f));
+  OutlierConfig cfg;
+  const Executor tbb(Backend::kTbb, 2);
+  for (const Executor* ex : {&SerialExecutor(), &tbb}) {
+    OutlierWorkspace ws;
+    Cloud late = c;
+    EXPECT_EQ(RemoveStatisticalOutliers(late, cfg, *ex, ws, Deadline::In(-1.0)), 0u);
+    EXPECT_EQ(late.size(), c.size());
+    Cloud ahead = c;
+    EXPECT_EQ(RemoveStatisticalOutliers(ahead, cfg, *ex, ws, Deadline::In(60'000.0)), 5u);
+  }
+}
+
+TEST(Normals, PassedDeadlineSkipsEveryChunk) {
+  Cloud c;
+  for (int i = 0; i < 40; ++i)
+    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0001f * static_cast<float>((i * j) % 7)));
+  c.viewpoints.assign(1, Vec3f(0, 0, 1));
+  NormalsConfig cfg;
+  SpatialIndex index;
+  index.Build(c.view(), cfg.IndexCell());
+  std::vector<uint8_t> ok;
+  const Executor tbb(Backend::kTbb, 2);
+  for (const Executor* ex : {&SerialExecutor(), &tbb}) {
+    Cloud late = c;
+    std::fill(late.nx.begin(), late.nx.end(), 7.0f);  // a value no normal has
+    EstimateNormals(late, cfg, index, *ex, ok, Deadline::In(-1.0));
+    for (std::size_t i = 0; i < late.size(); ++i) ASSERT_EQ(late.nx[i], 7.0f) << "point " << i;
+    Cloud ahead = c;
+    std::fill(ahead.nx.begin(), ahead.nx.end(), 7.0f);
+    EXPECT_EQ(EstimateNormals(ahead, cfg, index, *ex, ok, Deadline::In(60'000.0)), 0u);
+    for (std::size_t i = 0; i < ahead.size(); ++i) ASSERT_LE(std::abs(ahead.nx[i]), 1.0f) << "point " << i;
+  }
+}
+
 TEST(Plane, FindsTheTableInTabletopClouds) {
   const Executor tbb(Backend::kTbb, 2);
   for (const char* name : kTableClouds) {
@@ -583,6 +624,25 @@ Cloud PreprocessByReferencePaths(const Cloud& in, const PreprocessConfig& cfg) {
   index.Build(c.view(), cfg.normals.IndexCell());
   if (EstimateNormalsPerPoint(c, cfg.normals, index, SerialExecutor(), keep) > 0) c.Compact(keep);
   return c;
+}
+
+TEST(Preprocess, StopsAtThePassedDeadlineAndIgnoresAFarOne) {
+  const Cloud in = ReadCloud(Cloud_("table_mug.pcd"));
+  PreprocessConfig cfg = PreprocessConfigFor(PreprocessMode::kImproved);
+  cfg.workspace = TestConfig().workspace;
+  cfg.Validate("preprocess.");
+  const Executor tbb(Backend::kTbb, 2);
+  PreprocessWorkspace ws;
+  Cloud never = in, ahead = in, late = in;
+  const PreprocessResult rn = Preprocess(never, cfg, tbb, ws);
+  const PreprocessResult ra = Preprocess(ahead, cfg, tbb, ws, Deadline::In(60'000.0));
+  EXPECT_FALSE(rn.stopped);
+  EXPECT_FALSE(ra.stopped);
+  ExpectSameColumns(never, ahead, true);
+  const PreprocessResult rl = Preprocess(late, cfg, tbb, ws, Deadline::In(-1.0));
+  EXPECT_TRUE(rl.stopped);
+  EXPECT_EQ(rl.counts.voxelized, 0u);  // stopped before the voxel grid
+  EXPECT_FALSE(late.has_normals());
 }
 
 TEST(Preprocess, EveryRealCloudMatchesTheReferencePaths) {

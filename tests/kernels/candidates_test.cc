@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <set>
 
+#include "candidate_compare.h"
 #include "candidate_fixtures.h"
 #include "geometry/embree_scene.h"
 #include "geometry/error.h"
@@ -332,6 +333,51 @@ TEST(Candidates, EmptyCloudGivesEmptyBatch) {
   CandidateWorkspace ws;
   GenerateCandidates(cfg, c.view(), SupportPlane{}, 1, SerialExecutor(), ws, out);
   EXPECT_EQ(out.size, 0u);
+}
+
+TEST(Candidates, ChunksReusingTheIndexEqualOneCall) {
+  // The planner under a deadline: the index built once by a call over no samples, then chunks
+  // of samples with reuse_index, each into a batch sized for its own samples only (fewer than
+  // num_samples x cells). Concatenated (sample indices shifted), they are the one-call batch.
+  const test::Scene s = test::LoadRealScene("table_mug.pcd", 0.003f);
+  for (CandidateMode mode : {CandidateMode::kGpd, CandidateMode::kImproved}) {
+    SCOPED_TRACE(mode == CandidateMode::kGpd ? "gpd" : "improved");
+    CandidateConfig cfg = CandidateConfigFor(mode);
+    cfg.sampler.num_samples = 40;
+    const Executor tbb(Backend::kTbb, 2);
+    CandidateWorkspace ws;
+    CandidateBatch whole;
+    whole.Reserve(cfg.max_candidates());
+    GenerateCandidates(cfg, s.cloud.view(), s.plane, 3, tbb, ws, whole);
+    ASSERT_GT(whole.size, 0u);
+    const std::vector<uint32_t> samples(ws.samples().begin(), ws.samples().end());
+    const std::span<const uint32_t> all(samples);
+
+    const std::size_t chunk_samples = 7;
+    CandidateBatch chunk, joined;
+    chunk.Reserve(chunk_samples * static_cast<std::size_t>(cfg.grid.num_cells()));
+    joined.Reserve(cfg.max_candidates());
+    CandidateWorkspace cws;
+    GenerateCandidatesAt(cfg, s.cloud.view(), s.plane, all.subspan(0, 0), tbb, cws, chunk);
+    EXPECT_EQ(chunk.size, 0u);
+    for (std::size_t b = 0; b < all.size(); b += chunk_samples) {
+      const std::size_t e = std::min(all.size(), b + chunk_samples);
+      GenerateCandidatesAt(cfg, s.cloud.view(), s.plane, all.subspan(b, e - b), tbb, cws, chunk, nullptr,
+                           /*reuse_index=*/true);
+      const std::size_t at = joined.size;
+      joined.Resize(at + chunk.size);
+      for (std::size_t i = 0; i < chunk.size; ++i) {
+        joined.CopyFrom(at + i, chunk, i);
+        joined.sample_index[at + i] += static_cast<uint32_t>(b);
+      }
+    }
+    EXPECT_EQ(test::DiffBatches(whole, joined), "");
+    // A batch too small for the samples of a call is still refused.
+    CandidateBatch tiny;
+    tiny.Reserve(static_cast<std::size_t>(cfg.grid.num_cells()));
+    const std::size_t over = tiny.capacity() / static_cast<std::size_t>(cfg.grid.num_cells()) + 1;  // one sample too many
+    EXPECT_THROW(GenerateCandidatesAt(cfg, s.cloud.view(), s.plane, all.subspan(0, over), tbb, cws, tiny), Error);
+  }
 }
 
 TEST(EmbreeScene, RadiusQueryEqualsBruteForce) {
