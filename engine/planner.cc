@@ -224,6 +224,8 @@ struct Planner::Workspace final : NeighbourScorer {
   Csr nbr, extra_nbr;
   // Neighbour-list rows as (d2, index) keys, filled in parallel and then joined into a Csr; their
   // capacities persist (no thread-local scratch, whose growth would depend on TBB's scheduling).
+  // Row j is always sample j's (or generated candidate j's), however a deadline cuts the chunks,
+  // so after warm-up no row meets a longer list than it has held.
   std::vector<std::vector<uint64_t>> rows;
   std::vector<RecheckScratch> recheck;  // one per parallel chunk of generated candidates
   HandSearchParams hand_params;
@@ -268,7 +270,7 @@ Planner::Workspace::Workspace(const PlannerConfig& c)
   nbr.indices.reserve(max_samples * 4096);
   extra_nbr.offsets.reserve(max_extra + 1);
   extra_nbr.indices.reserve(max_extra * 4096);
-  rows.resize(std::max(max_samples, std::min(max_extra, kChunkImages)));
+  rows.resize(std::max(max_samples, max_extra));
   for (auto& row : rows) row.reserve(4096);
   recheck.resize(static_cast<std::size_t>(std::max(1, exec.threads())));
   precision = ResolvePrecision(cfg.model.precision);
@@ -375,7 +377,7 @@ void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_
   const std::size_t n_rows = per_candidate ? b.size : samples.size();
   const std::size_t first = per_candidate ? begin : (begin < end ? b.sample_index[begin] : 0);
   const std::size_t last = per_candidate ? end : (begin < end ? b.sample_index[end - 1] + std::size_t{1} : 0);
-  TONGS_CHECK(last - first <= rows.size(), "planner: ", last - first, " neighbour rows > workspace ", rows.size());
+  TONGS_CHECK(last <= rows.size(), "planner: ", last, " neighbour rows > workspace ", rows.size());
   exec.ForEach(last - first, 1, [&](std::size_t rb, std::size_t re) {
     for (std::size_t r = rb; r < re; ++r) {
       const std::size_t row = first + r;
@@ -386,17 +388,17 @@ void Planner::Workspace::BuildNeighbourLists(const CandidateBatch& b, std::size_
                                               static_cast<uint32_t>(row));
         i = static_cast<std::size_t>(at - b.sample_index.data());
         if (i == end || b.sample_index[i] != row) {
-          rows[r].clear();
+          rows[row].clear();
           continue;
         }
       }
-      pre.index.SortedRadiusKeys(Vec3f(b.sx[i], b.sy[i], b.sz[i]), radius, rows[r]);  // nearest first
+      pre.index.SortedRadiusKeys(Vec3f(b.sx[i], b.sy[i], b.sz[i]), radius, rows[row]);  // nearest first
     }
   });
   out.Clear();
   for (std::size_t r = 0; r < n_rows; ++r) {
     if (r >= first && r < last) {
-      for (const uint64_t key : rows[r - first]) out.indices.push_back(static_cast<uint32_t>(key));
+      for (const uint64_t key : rows[r]) out.indices.push_back(static_cast<uint32_t>(key));
     }
     out.Close();
   }

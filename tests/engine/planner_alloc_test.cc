@@ -29,5 +29,33 @@ TEST(PlannerAlloc, PlanMakesNoHeapAllocationAfterWarmUp) {
 #endif
 }
 
+TEST(PlannerAlloc, PlanUnderADeadlineMakesNoHeapAllocationAfterWarmUp) {
+  // The chunked paths: samples, images and extras in chunks sized by the measured cost (a far
+  // deadline: every chunk runs), and a deadline already passed (preprocessing stops at once).
+#if !TONGS_COUNT_ALLOCS
+  GTEST_SKIP() << "allocation counting is off under sanitizers";
+#else
+  const Cloud frames[2] = {DemoCloud(4), DemoCloud(5)};
+  for (Mode mode : {Mode::kGpd, Mode::kImproved})
+    for (int threads : {1, 2}) {
+      Planner planner(test::TestConfig(mode, 100, threads));
+      for (const Cloud& c : frames) {  // warm-up: buffers reach size
+        planner.plan(test::ObservationOf(c), Deadline::In(600'000.0));
+        planner.plan(test::ObservationOf(c), Deadline::In(-1.0));
+      }
+      for (const Cloud& c : frames) {
+        const Result* r = nullptr;
+        EXPECT_EQ(test::CountAllocations([&] { r = &planner.plan(test::ObservationOf(c), Deadline::In(600'000.0)); }), 0)
+            << EnumName(kModeNames, mode) << ", " << threads << " threads, far deadline";
+        EXPECT_FALSE(r->grasps.empty());
+        EXPECT_FALSE(r->partial);
+        EXPECT_EQ(test::CountAllocations([&] { r = &planner.plan(test::ObservationOf(c), Deadline::In(-1.0)); }), 0)
+            << EnumName(kModeNames, mode) << ", " << threads << " threads, passed deadline";
+        EXPECT_TRUE(r->partial);
+      }
+    }
+#endif
+}
+
 }  // namespace
 }  // namespace tongs
