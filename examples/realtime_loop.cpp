@@ -74,7 +74,7 @@ int main(int argc, char** argv) {
   // 10 Hz perception loop on this thread.
   const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / rate_hz));
   const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
-  int plans = 0, misses = 0, partial = 0, overruns = 0;
+  int plans = 0, misses = 0, partial = 0, with_grasps = 0, overruns = 0;
   std::vector<double> plan_ms;
   auto next = Clock::now();
   while (Clock::now() < end) {
@@ -86,6 +86,7 @@ int main(int argc, char** argv) {
     misses += ms > deadline_ms;
     partial += r.partial;
     if (!r.grasps.empty()) {
+      ++with_grasps;
       const Slot s{r.grasps[0].T_base_grasp, r.grasps[0].score, static_cast<uint64_t>(plans + 1)};
       std::lock_guard<std::mutex> lock(latest_mutex);
       latest = s;
@@ -107,9 +108,9 @@ int main(int argc, char** argv) {
     return v.empty() ? 0.0 : v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * static_cast<double>(v.size())))];
   };
   std::printf("perception: %d plans at %.0f Hz, deadline %.0f ms: p50 %.1f ms, p99 %.1f ms, max %.1f ms; "
-              "%d over the deadline, %d partial, %d period overruns\n",
+              "%d over the deadline, %d partial, %d with grasps, %d period overruns\n",
               plans, rate_hz, deadline_ms, pct(plan_ms, 50), pct(plan_ms, 99), plan_ms.empty() ? 0 : plan_ms.back(),
-              misses, partial, overruns);
+              misses, partial, with_grasps, overruns);
   std::printf("control: %zu ticks at 1 kHz, wake-up lateness p50 %.0f us, p99 %.0f us, max %.0f us; "
               "latest grasp from frame %llu\n",
               late_us.size(), pct(late_us, 50), pct(late_us, 99), late_us.empty() ? 0 : late_us.back(),
