@@ -327,11 +327,16 @@ void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
     GenerateCandidatesAt(cfg.candidates, cloud.view(), plane, all.subspan(0, 0), exec, cand_ws, chunk, &st);
     sample_chunks.Begin();
     // Every sample's candidates are encoded and scored after this stage: it takes no more
-    // samples than the cost of all three (from the earlier calls) says fit in 70 % of the time
-    // left now; the chunks inside that are sized by the grid search's own cost.
+    // samples than the cost of all three (from the earlier calls) says fit in the time left,
+    // with room to spare (x1.5: a sample's grid search costs ~1 % of scoring its candidates, so
+    // a few samples too many cost little, too few leave the scoring idle); the chunks inside
+    // that are sized by the grid search's own cost.
     const double per_sample = sample_chunks.ms_per_item() + cands_per_sample * image_chunks.ms_per_item();
-    const double fit = per_sample > 0 ? 0.7 * dl.RemainingMs() / per_sample : static_cast<double>(ns);
-    const std::size_t take = fit >= static_cast<double>(ns) ? ns : static_cast<std::size_t>(fit);
+    const double fit = per_sample > 0 ? 1.5 * dl.RemainingMs() / per_sample : static_cast<double>(ns);
+    // At least one sample while its grid search fits: a part of its candidates may still be scored.
+    const std::size_t take = fit >= static_cast<double>(ns) ? ns
+                             : fit >= 1                   ? static_cast<std::size_t>(fit)
+                                                          : std::min<std::size_t>(ns, 1);
     if (take < ns) r.partial = true;
     std::size_t valid = 0;
     for (std::size_t b = 0, e = 0; b < take; b = e) {
@@ -475,18 +480,10 @@ bool Planner::Workspace::Recheck(CandidateBatch& x, std::size_t i, RecheckScratc
 }
 
 void Planner::Workspace::CheckAndScore(CandidateBatch& x) {
-  // Collision-check every generated candidate, compact the valid ones to the front (keeping the
-  // selection's cluster map in step), then encode and score them in chunks.
-  // One chunk per thread, each with its own scratch; every candidate writes only its own slot.
-  const std::size_t chunks = recheck.size();
-  const std::size_t grain = std::max<std::size_t>(1, (x.size + chunks - 1) / chunks);
-  exec.ForEach(x.size, grain, [&](std::size_t b, std::size_t e) {
-    RecheckScratch& s = recheck[b / grain];
-    for (std::size_t i = b; i < e; ++i)
-      if (!Recheck(x, i, s)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
-  });
-  // Under a deadline, chunks sized to fit the time left; the candidates the deadline leaves
-  // unscored drop out (not valid).
+  // Collision-check the generated candidates, then encode and score them, in chunks: one chunk
+  // without a deadline, chunks sized to fit the time left under one (the candidates the deadline
+  // leaves unchecked drop out: not valid). The check runs one part per thread, each with its own
+  // scratch; every candidate writes only its own slot.
   extra_chunks.Begin();
   for (std::size_t b = 0, e = 0; b < x.size; b = e) {
     const std::size_t want = extra_chunks.Next(deadline);
@@ -496,6 +493,13 @@ void Planner::Workspace::CheckAndScore(CandidateBatch& x) {
       break;
     }
     e = std::min(x.size, b + want);
+    const std::size_t parts = recheck.size();
+    const std::size_t grain = std::max<std::size_t>(1, (e - b + parts - 1) / parts);
+    exec.ForEach(e - b, grain, [&](std::size_t pb, std::size_t pe) {
+      RecheckScratch& s = recheck[pb / grain];
+      for (std::size_t i = b + pb; i < b + pe; ++i)
+        if (!Recheck(x, i, s)) x.flags[i] &= static_cast<uint8_t>(~cand::kValid);
+    });
     BuildNeighbourLists(x, b, e, /*per_candidate=*/true, extra_nbr);
     EncodeAndScore(x, b, e, extra_nbr, /*per_candidate=*/true);
     extra_chunks.Done(e - b);
