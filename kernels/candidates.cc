@@ -62,6 +62,8 @@ struct Worker {
   AlignedVec<float> ncol[3];   // normals of the neighbourhood (vector pipeline)
   AlignedVec<float> slab_z, slab_n[3];  // z = c.d and normals of the slab (vector pipeline)
   std::vector<uint64_t> lrf_bits;       // one bit per cloud point, all zero between uses (SortLrf)
+  AlignedVec<float> box[6];             // chunk boxes of the ball: lo x, y, z, hi x, y, z (AVX2 pipeline)
+  std::vector<uint32_t> ranges;         // the chunk ranges one hand visits (BallRangesAvx2)
   std::size_t cap = 0;
   void Reserve(std::size_t n) {
     // kSimdPad of room past the last point: vector compaction stores whole blocks (collision.h).
@@ -74,6 +76,9 @@ struct Worker {
     }
     slab_z.resize(n);
     lrf_bits.resize(n / 64 + 1);
+    const std::size_t chunks = detail::BallChunks(n);
+    for (auto& b : box) b.resize(PadToBlock(chunks) + kSimdPad);
+    ranges.resize(2 * chunks + 2);
     for (int k = 0; k < 6; ++k) label[k].resize(n);
     z.resize(n); x.resize(n); y.resize(n); cx.resize(n);
   }
@@ -289,11 +294,22 @@ struct Avx512Kernels {
   static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx512;
   static constexpr auto SortIndices = detail::SortIndicesAvx512;
   static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx512;
-  // No palm probe in the 16-lane passes (collision_internal.h EvaluateHandNormalsAvx2).
+  // No palm probe and no chunk boxes in the 16-lane passes (collision_internal.h
+  // EvaluateHandNormalsAvx2, ChunkBoxesAvx2): every hand visits the whole ball.
+  static constexpr bool kChunkBoxes = false;
   static HandResult EvaluateHandNormals(const HandSearchParams& p, const HandAxes& R, const detail::BallView& pts,
                                         const float* slab_z, const HandPlane& plane, const HandScratch& sc,
-                                        std::size_t* /*palm_hint*/) {
+                                        std::size_t* /*palm_hint*/, const detail::BallRanges* /*ranges*/) {
     return detail::EvaluateHandNormalsAvx512(p, R, pts, slab_z, plane, sc);
+  }
+  static void ChunkBoxes(const detail::BallView&, const detail::ChunkBoxes&) {}
+  static std::size_t BallRanges(const HandSearchParams&, const float*, const float*, const detail::ChunkBoxes&,
+                                std::size_t, uint32_t*) {
+    return 0;
+  }
+  static std::size_t CropToSlabNormalsRanges(const HandSearchParams& p, const float c[3], const detail::BallView& ball,
+                                             const detail::BallRanges&, const detail::SlabColumns& out) {
+    return detail::CropToSlabNormalsAvx512(p, c, ball, out);
   }
 };
 struct Avx2Kernels {
@@ -303,6 +319,10 @@ struct Avx2Kernels {
   static constexpr auto SortIndices = detail::SortIndicesAvx2;
   static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx2;
   static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx2;
+  static constexpr bool kChunkBoxes = true;
+  static constexpr auto ChunkBoxes = detail::ChunkBoxesAvx2;
+  static constexpr auto BallRanges = detail::BallRangesAvx2;
+  static constexpr auto CropToSlabNormalsRanges = detail::CropToSlabNormalsRangesAvx2;
 };
 
 // ProcessSample on the vector pipeline (collision_internal.h), K = the ISA's kernel set: the
@@ -390,6 +410,20 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
   // its palm collision. Only speed depends on them.
   constexpr std::size_t kNoHint = ~std::size_t{0};
   std::size_t slab_hint = kNoHint, ball_hint = kNoHint;
+  // Chunk boxes of the ball (K::kChunkBoxes), made when the first hand needs the ball: each
+  // hand that crops the ball then visits only the chunks its slab (and, projected, its reach
+  // x < x_cut) can meet. On table_mug improved a ball is ~2,000 points, ~20 projected hands
+  // crop it per sample, and a slab holds a fraction of it.
+  const detail::ChunkBoxes boxes{{w.box[0].data(), w.box[1].data(), w.box[2].data()},
+                                 {w.box[3].data(), w.box[4].data(), w.box[5].data()}};
+  bool boxes_ready = false;
+  auto ball_ranges = [&](const float* c, const float* a) {
+    if (!boxes_ready) {
+      K::ChunkBoxes(detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, boxes);
+      boxes_ready = true;
+    }
+    return detail::BallRanges{w.ranges.data(), K::BallRanges(hp, c, a, boxes, n, w.ranges.data())};
+  };
   for (int ky = 0; ky < cfg.grid.num_y_rotations; ++ky) {
     for (int iz = 0; iz < cfg.grid.num_orientations; ++iz) {
       const int cell = ky * cfg.grid.num_orientations + iz;
@@ -405,8 +439,13 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
       HandResult r;
       if (projected) {  // an axis of its own: cropped inside the evaluation's first pass
         if (!have_ball) gather_ball(-1.0f);
-        r = K::EvaluateHandNormals(hp, ax, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, nullptr, pl, sc,
-                                   &ball_hint);
+        const detail::BallView ball{dx, dy, dz, bnx, bny, bnz, n};
+        if constexpr (K::kChunkBoxes) {
+          const detail::BallRanges rg = ball_ranges(ax.c, ax.a);
+          r = K::EvaluateHandNormals(hp, ax, ball, nullptr, pl, sc, &ball_hint, &rg);
+        } else {
+          r = K::EvaluateHandNormals(hp, ax, ball, nullptr, pl, sc, &ball_hint, nullptr);
+        }
       } else {
         // All theta of one phi share the hand axis (frames.h); recrop only if the float axis
         // differs in any bit, so the result never depends on the sharing.
@@ -421,7 +460,12 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
             counted = true;
           } else {
             if (!have_ball) gather_ball(-1.0f);
-            slab_n = K::CropToSlabNormals(hp, ax.c, detail::BallView{dx, dy, dz, bnx, bny, bnz, n}, slab_out);
+            const detail::BallView ball{dx, dy, dz, bnx, bny, bnz, n};
+            if constexpr (K::kChunkBoxes) {
+              slab_n = K::CropToSlabNormalsRanges(hp, ax.c, ball, ball_ranges(ax.c, nullptr), slab_out);
+            } else {
+              slab_n = K::CropToSlabNormals(hp, ax.c, ball, slab_out);
+            }
           }
           slab_axis[0] = ax.c[0]; slab_axis[1] = ax.c[1]; slab_axis[2] = ax.c[2];
           slab_valid = true;
@@ -429,7 +473,7 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
         }
         detail::BallView sl = slab;
         sl.n = slab_n;
-        r = K::EvaluateHandNormals(hp, ax, sl, w.slab_z.data(), pl, sc, &slab_hint);
+        r = K::EvaluateHandNormals(hp, ax, sl, w.slab_z.data(), pl, sc, &slab_hint, nullptr);
       }
       WriteCandidate(slots, slot, hp, s, R, r, static_cast<uint32_t>(si), CellIndex(cfg, ky, iz, r.finger),
                      projected ? cand::kProjected : 0);

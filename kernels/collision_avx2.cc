@@ -811,6 +811,131 @@ TONGS_AVX2 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const fl
   return m;
 }
 
+TONGS_AVX2 std::size_t CropToSlabNormalsRangesAvx2(const HandSearchParams& p, const float c[3],
+                                                   const BallView& ball_in, const BallRanges& ranges,
+                                                   const SlabColumns& out_in) {
+  const BallView ball = ball_in;  // local copies: see GatherSlabRunAvx2
+  const SlabColumns out = out_in;
+  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
+  const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+  std::size_t m = 0;
+  for (std::size_t r = 0; r < ranges.count; ++r) {
+    const std::size_t e = ranges.r[2 * r + 1];
+    for (std::size_t i = ranges.r[2 * r]; i < e; i += 8) {
+      const Block live = Live(i, e);
+      const __m256 vx = Load(ball.dx + i, live);
+      const __m256 vy = Load(ball.dy + i, live);
+      const __m256 vz = Load(ball.dz + i, live);
+      const __m256 z = Dot8(c0, c1, c2, vx, vy, vz);
+      const unsigned bits = Bits(Inside(live.live, z, vnh, vh));
+      if (!bits) continue;
+      const __m256i perm = CompressIndices8(bits);
+      AppendSlab(out, m, perm, vx, vy, vz, z, Load(ball.nx + i, live), Load(ball.ny + i, live),
+                 Load(ball.nz + i, live));
+      m += Count(bits);
+    }
+  }
+  return m;
+}
+
+namespace {
+// Horizontal min / max of 8 lanes by shuffles (exact in any order), for the chunk boxes.
+TONGS_AVX2 inline float HMin(__m256 v) {
+  __m256 t = _mm256_min_ps(v, _mm256_permute2f128_ps(v, v, 1));
+  t = _mm256_min_ps(t, _mm256_shuffle_ps(t, t, _MM_SHUFFLE(1, 0, 3, 2)));
+  t = _mm256_min_ps(t, _mm256_shuffle_ps(t, t, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm256_cvtss_f32(t);
+}
+TONGS_AVX2 inline float HMax(__m256 v) {
+  __m256 t = _mm256_max_ps(v, _mm256_permute2f128_ps(v, v, 1));
+  t = _mm256_max_ps(t, _mm256_shuffle_ps(t, t, _MM_SHUFFLE(1, 0, 3, 2)));
+  t = _mm256_max_ps(t, _mm256_shuffle_ps(t, t, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm256_cvtss_f32(t);
+}
+// Lowest and highest value of e . d over the box [lo, hi] (per lane: 8 chunks), in float. Exact
+// bounds are min / max of e_i lo_i, e_i hi_i per axis, summed; the float sums are within a few
+// ulp of |e| |d| of them, as Dot8's z of any point of the box is of its exact value.
+TONGS_AVX2 inline void BoxRange(__m256 e0, __m256 e1, __m256 e2, const __m256* lo, const __m256* hi, __m256& mn,
+                                __m256& mx) {
+  const __m256 a0 = _mm256_mul_ps(e0, lo[0]), b0 = _mm256_mul_ps(e0, hi[0]);
+  const __m256 a1 = _mm256_mul_ps(e1, lo[1]), b1 = _mm256_mul_ps(e1, hi[1]);
+  const __m256 a2 = _mm256_mul_ps(e2, lo[2]), b2 = _mm256_mul_ps(e2, hi[2]);
+  mn = _mm256_add_ps(_mm256_add_ps(_mm256_min_ps(a0, b0), _mm256_min_ps(a1, b1)), _mm256_min_ps(a2, b2));
+  mx = _mm256_add_ps(_mm256_add_ps(_mm256_max_ps(a0, b0), _mm256_max_ps(a1, b1)), _mm256_max_ps(a2, b2));
+}
+}  // namespace
+
+TONGS_AVX2 void ChunkBoxesAvx2(const BallView& ball_in, const ChunkBoxes& out_in) {
+  const BallView ball = ball_in;  // local copies: see GatherSlabRunAvx2
+  const ChunkBoxes out = out_in;
+  const std::size_t n = ball.n;
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  for (std::size_t q = 0, b = 0; b < n; ++q, b += kBallChunk) {
+    const std::size_t e = std::min(n, b + kBallChunk);
+    __m256 lx = _mm256_set1_ps(kInf), ly = lx, lz = lx;
+    __m256 hx = _mm256_set1_ps(-kInf), hy = hx, hz = hx;
+    for (std::size_t i = b; i < e; i += 8) {
+      const Block live = Live(i, e);
+      const __m256 vx = Load(ball.dx + i, live), vy = Load(ball.dy + i, live), vz = Load(ball.dz + i, live);
+      if (live.full) {
+        lx = _mm256_min_ps(lx, vx); ly = _mm256_min_ps(ly, vy); lz = _mm256_min_ps(lz, vz);
+        hx = _mm256_max_ps(hx, vx); hy = _mm256_max_ps(hy, vy); hz = _mm256_max_ps(hz, vz);
+      } else {
+        lx = MinIn(lx, live.live, vx); ly = MinIn(ly, live.live, vy); lz = MinIn(lz, live.live, vz);
+        hx = MaxIn(hx, live.live, vx); hy = MaxIn(hy, live.live, vy); hz = MaxIn(hz, live.live, vz);
+      }
+    }
+    out.lo[0][q] = HMin(lx); out.lo[1][q] = HMin(ly); out.lo[2][q] = HMin(lz);
+    out.hi[0][q] = HMax(hx); out.hi[1][q] = HMax(hy); out.hi[2][q] = HMax(hz);
+  }
+}
+
+TONGS_AVX2 std::size_t BallRangesAvx2(const HandSearchParams& p, const float c[3], const float* a,
+                                      const ChunkBoxes& boxes, std::size_t n, uint32_t* r) {
+  // Margin of the box tests: the float z of a point and the float bound of its box each lie
+  // within ~3 ulp of |c| |d| <= sqrt(3) reach of the exact values (~1e-8 m for a 0.11 m reach),
+  // so 1e-5 m (+ 1e-4 of the reach for larger hands) keeps every chunk holding a kept point.
+  const float margin = 1e-5f + 1e-4f * p.reach_m;
+  const __m256 vh = _mm256_set1_ps(p.half_height_m + margin), vnh = _mm256_set1_ps(-(p.half_height_m + margin));
+  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
+  const bool cut = a != nullptr;
+  const __m256 a0 = _mm256_set1_ps(cut ? a[0] : 0.0f), a1 = _mm256_set1_ps(cut ? a[1] : 0.0f),
+               a2 = _mm256_set1_ps(cut ? a[2] : 0.0f);
+  const __m256 vcut = _mm256_set1_ps(p.top[p.num_steps - 1] + margin);
+  const std::size_t nc = BallChunks(n);
+  std::size_t count = 0;
+  for (std::size_t q = 0; q < nc; q += 8) {
+    const __m256 lo[3] = {_mm256_loadu_ps(boxes.lo[0] + q), _mm256_loadu_ps(boxes.lo[1] + q),
+                          _mm256_loadu_ps(boxes.lo[2] + q)};
+    const __m256 hi[3] = {_mm256_loadu_ps(boxes.hi[0] + q), _mm256_loadu_ps(boxes.hi[1] + q),
+                          _mm256_loadu_ps(boxes.hi[2] + q)};
+    __m256 zmn, zmx;
+    BoxRange(c0, c1, c2, lo, hi, zmn, zmx);
+    __m256 keep = And(Lt(zmn, vh), Gt(zmx, vnh));
+    if (cut) {
+      __m256 xmn, xmx;
+      BoxRange(a0, a1, a2, lo, hi, xmn, xmx);
+      keep = And(keep, Lt(xmn, vcut));
+    }
+    unsigned bits = Bits(keep);
+    if (nc - q < 8) bits &= (1u << (nc - q)) - 1u;  // lanes past the last chunk: padding
+    while (bits) {
+      const unsigned s = static_cast<unsigned>(__builtin_ctz(bits));
+      const unsigned len = static_cast<unsigned>(__builtin_ctz(~(bits >> s)));
+      const std::size_t b = (q + s) * kBallChunk, e = std::min(n, (q + s + len) * kBallChunk);
+      if (count > 0 && r[2 * count - 1] == b) {
+        r[2 * count - 1] = static_cast<uint32_t>(e);
+      } else {
+        r[2 * count] = static_cast<uint32_t>(b);
+        r[2 * count + 1] = static_cast<uint32_t>(e);
+        ++count;
+      }
+      bits &= ~(((1u << len) - 1u) << s);
+    }
+  }
+  return count;
+}
+
 namespace {
 
 // collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
@@ -818,7 +943,7 @@ namespace {
 template <bool kCrop>
 TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const HandAxes& R, const BallView& pts_in,
                                               const float* slab_z, const HandPlane& plane, const HandScratch& sc,
-                                              std::size_t* palm_hint) {
+                                              std::size_t* palm_hint, const BallRanges* ranges) {
   const BallView pts = pts_in;  // local copy: see GatherSlabRunAvx2
   HandResult res;
   const std::size_t n = pts.n;
@@ -859,7 +984,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   // x_cut, and such a point cannot bring the minimum below that. z and n_y come from the slab's
   // columns in the first region compaction (CompactRegionFromSlab).
   // Pass 1 on a ball (kCrop): slab crop, x, palm test, lowest x; y, z, n_y of the points below
-  // x_cut, compacted.
+  // x_cut, compacted; over the chunks of `ranges` only when given (BallRangesAvx2: the others
+  // hold no point of the slab below x_cut, so they add nothing to the palm test or the kept
+  // points, and lower the lowest x only at or beyond x_cut >= t0, where it decides nothing).
   std::size_t m1 = 0;
   float min_x;
   if constexpr (!kCrop) {
@@ -889,32 +1016,38 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
     const __m256 b0 = _mm256_set1_ps(R.b[0]), b1 = _mm256_set1_ps(R.b[1]), b2 = _mm256_set1_ps(R.b[2]);
     const __m256 vbot = _mm256_set1_ps(p.bottom[0]), vcut = _mm256_set1_ps(x_cut);
     __m256 mn = _mm256_set1_ps(kInf);
-    for (std::size_t i = 0; i < n; i += 8) {
-      const Block live = Live(i, n);
-      const __m256 vx = Load(pts.dx + i, live);
-      const __m256 vy = Load(pts.dy + i, live);
-      const __m256 vz = Load(pts.dz + i, live);
-      const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
-      const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
-      const __m256 zi = Dot8(c0, c1, c2, vx, vy, vz);
-      const __m256 in = Inside(live.live, zi, vnh, vh);
-      const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
-      if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
-        if (palm_hint) *palm_hint = i;
-        res.flags = cand::kCollides;
-        return res;
+    const uint32_t whole[2] = {0, static_cast<uint32_t>(n)};
+    const uint32_t* rr = ranges ? ranges->r : whole;
+    const std::size_t nr = ranges ? ranges->count : 1;
+    for (std::size_t r = 0; r < nr; ++r) {
+      const std::size_t e = rr[2 * r + 1];
+      for (std::size_t i = rr[2 * r]; i < e; i += 8) {
+        const Block live = Live(i, e);
+        const __m256 vx = Load(pts.dx + i, live);
+        const __m256 vy = Load(pts.dy + i, live);
+        const __m256 vz = Load(pts.dz + i, live);
+        const __m256 c0 = _mm256_set1_ps(R.c[0]), c1 = _mm256_set1_ps(R.c[1]), c2 = _mm256_set1_ps(R.c[2]);
+        const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
+        const __m256 zi = Dot8(c0, c1, c2, vx, vy, vz);
+        const __m256 in = Inside(live.live, zi, vnh, vh);
+        const __m256 xi = Dot8(a0, a1, a2, vx, vy, vz);
+        if (Bits(And(in, Lt(xi, vbot)))) {  // palm collides at the initial bite
+          if (palm_hint) *palm_hint = i;
+          res.flags = cand::kCollides;
+          return res;
+        }
+        mn = MinIn(mn, in, xi);
+        const unsigned keep = Bits(And(in, Lt(xi, vcut)));
+        if (!keep) continue;
+        const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
+        const __m256 ni = Dot8(b0, b1, b2, Load(pts.nx + i, live), Load(pts.ny + i, live), Load(pts.nz + i, live));
+        const __m256i perm = CompressIndices8(keep);
+        Append(x, m1, perm, xi);
+        Append(y, m1, perm, yi);
+        Append(z, m1, perm, zi);
+        Append(nyh, m1, perm, ni);
+        m1 += Count(keep);
       }
-      mn = MinIn(mn, in, xi);
-      const unsigned keep = Bits(And(in, Lt(xi, vcut)));
-      if (!keep) continue;
-      const __m256 yi = Dot8(b0, b1, b2, vx, vy, vz);
-      const __m256 ni = Dot8(b0, b1, b2, Load(pts.nx + i, live), Load(pts.ny + i, live), Load(pts.nz + i, live));
-      const __m256i perm = CompressIndices8(keep);
-      Append(x, m1, perm, xi);
-      Append(y, m1, perm, yi);
-      Append(z, m1, perm, zi);
-      Append(nyh, m1, perm, ni);
-      m1 += Count(keep);
     }
     min_x = ReduceMin(mn);
   }
@@ -994,9 +1127,10 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
 
 TONGS_AVX2 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
                                               const float* slab_z, const HandPlane& plane,
-                                              const HandScratch& scratch, std::size_t* palm_hint) {
-  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch, palm_hint)
-                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch, palm_hint);
+                                              const HandScratch& scratch, std::size_t* palm_hint,
+                                              const BallRanges* ranges) {
+  return slab_z ? EvaluateHandNormalsImpl<false>(p, R, pts, slab_z, plane, scratch, palm_hint, nullptr)
+                : EvaluateHandNormalsImpl<true>(p, R, pts, nullptr, plane, scratch, palm_hint, ranges);
 }
 
 }  // namespace tongs::detail

@@ -155,12 +155,41 @@ std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts
 void SortIndicesAvx2(const uint32_t* v, std::size_t n, uint32_t* out);
 std::size_t CropToSlabNormalsAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
                                   const SlabColumns& out);
+/// Chunk boxes of a ball (AVX2 pipeline): the axis-aligned bounding box of each chunk of
+/// kBallChunk consecutive ball points (chunk q: points [q kBallChunk, min(n, (q + 1) kBallChunk))),
+/// as columns lo[3], hi[3] of BallChunks(n) entries with room for PadToBlock(BallChunks(n)). A
+/// hand whose slab or reach cannot meet a chunk's box skips the chunk (BallRangesAvx2): the
+/// points it visits are a superset of those its passes keep, in the same order, so its results
+/// do not change.
+inline constexpr std::size_t kBallChunk = 32;
+inline constexpr std::size_t BallChunks(std::size_t n) { return (n + kBallChunk - 1) / kBallChunk; }
+struct ChunkBoxes {
+  float *lo[3], *hi[3];
+};
+/// Point ranges [r[2 i], r[2 i + 1]) of a ball, ascending, chunk-aligned (count ranges).
+struct BallRanges {
+  const uint32_t* r;
+  std::size_t count;
+};
+void ChunkBoxesAvx2(const BallView& ball, const ChunkBoxes& out);
+/// Writes to r the ranges of the chunks of the n-point ball whose boxes may hold a point with
+/// |Dot(c, d)| < half_height and, when a != nullptr, Dot(a, d) < x_cut = top[num_steps - 1]
+/// (the float expressions of the crop and of pass 1, bounded over the box with a margin far above
+/// their rounding); adjacent chunks merge into one range. Room: 2 BallChunks(n) entries. Returns
+/// the range count.
+std::size_t BallRangesAvx2(const HandSearchParams& p, const float c[3], const float* a, const ChunkBoxes& boxes,
+                           std::size_t n, uint32_t* r);
+/// CropToSlabNormalsAvx2 over the points of `ranges` only (BallRangesAvx2 with a == nullptr):
+/// the same slab.
+std::size_t CropToSlabNormalsRangesAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
+                                        const BallRanges& ranges, const SlabColumns& out);
 /// Scratch: x, y, label[0] to label[5] (the label's viable points in label[0, 1, 3, 5]).
 /// palm_hint (nullptr: none): a block start in `pts` tested first for the palm collision (any
 /// value gives the same result); set to the block where this orientation found one. Reset it
-/// when the points change.
+/// when the points change. ranges (self-cropping form only, nullptr: the whole ball): pass 1
+/// visits only these points of the ball (BallRangesAvx2 with R's axis c and approach a).
 HandResult EvaluateHandNormalsAvx2(const HandSearchParams& p, const HandAxes& R, const BallView& pts,
                                    const float* slab_z, const HandPlane& plane, const HandScratch& scratch,
-                                   std::size_t* palm_hint);
+                                   std::size_t* palm_hint, const BallRanges* ranges = nullptr);
 
 }  // namespace tongs::detail

@@ -7,6 +7,7 @@
 
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <string>
@@ -16,6 +17,7 @@
 #include "geometry/spatial_index.h"
 #include "kernels/candidates.h"
 #include "kernels/collision_internal.h"
+#include "kernels/projection.h"
 
 namespace tongs {
 namespace {
@@ -465,6 +467,179 @@ TEST(Collision, Avx2SlabPointsBeyondFingertipsSameResult) {
   EXPECT_GT(full, 100u);  // the label's overlap test ran on both sides
   EXPECT_GT(half, 100u);
 }
+// Chunk boxes (ChunkBoxesAvx2, BallRangesAvx2): a chunk left out of a hand's ranges holds no point
+// of its slab (below x_cut when the approach is given), the ranges' crop is the whole ball's
+// crop, and the self-cropping pass 1 over the ranges gives the reference's result, on real balls
+// (table scenes, projected frames as the pipeline makes them) and on synthetic ones (1-300
+// points: partial chunks and partial groups of 8 chunks; points in thin sheets at the slab faces
+// and at x_cut).
+TEST(Collision, Avx2ChunkBoxesSkipOnlyChunksWithoutSlabPoints) {
+  if (CpuCollisionIsa() < CollisionIsa::kAvx2) GTEST_SKIP() << "CPU without AVX2";
+  std::size_t hands = 0, chunks = 0, skipped = 0, skipped_cut = 0, near_face = 0;
+  auto check = [&](const HandSearchParams& hp, const HandAxes& ax, const Vec3f& sp, const CloudView& cloud,
+                   const HandPlane& pl, const detail::BallView& bv, const std::string& what) {
+    const std::size_t n = bv.n, nc = detail::BallChunks(n);
+    const std::size_t cap = PadToBlock(std::max<std::size_t>(n, 1)) + kSimdPad;
+    std::vector<float> box[6], s0[7], s1[7], x(cap), y(cap), cx(cap), label[6];
+    std::vector<uint32_t> cidx(cap), rs(2 * nc + 2), rc(2 * nc + 2);
+    for (auto& v : box) v.assign(PadToBlock(nc) + kSimdPad, std::numeric_limits<float>::quiet_NaN());
+    for (auto& v : s0) v.resize(cap);
+    for (auto& v : s1) v.resize(cap);
+    for (auto& v : label) v.resize(cap);
+    const HandScratch sc{x.data(), y.data(), cx.data(), cidx.data(),
+                         {label[0].data(), label[1].data(), label[2].data(), label[3].data(), label[4].data(),
+                          label[5].data()}};
+    const detail::ChunkBoxes boxes{{box[0].data(), box[1].data(), box[2].data()},
+                                   {box[3].data(), box[4].data(), box[5].data()}};
+    detail::ChunkBoxesAvx2(bv, boxes);
+    const detail::BallRanges slab_r{rs.data(), detail::BallRangesAvx2(hp, ax.c, nullptr, boxes, n, rs.data())};
+    const detail::BallRanges cut_r{rc.data(), detail::BallRangesAvx2(hp, ax.c, ax.a, boxes, n, rc.data())};
+    const float h = hp.half_height_m, x_cut = hp.top[hp.num_steps - 1];
+    for (const detail::BallRanges* rg : {&slab_r, &cut_r}) {
+      std::vector<char> in(nc, 0);
+      uint32_t last = 0;
+      for (std::size_t r = 0; r < rg->count; ++r) {
+        const uint32_t b = rg->r[2 * r], e = rg->r[2 * r + 1];
+        // Chunk-aligned, non-empty, ascending and merged (no two ranges touch).
+        ASSERT_TRUE(b % detail::kBallChunk == 0 && b < e && e <= n && (r == 0 || b > last)) << what;
+        ASSERT_TRUE(e == n || e % detail::kBallChunk == 0) << what;
+        last = e;
+        for (uint32_t q = b / detail::kBallChunk; q * detail::kBallChunk < e; ++q) in[q] = 1;
+      }
+      for (std::size_t q = 0; q < nc; ++q) {
+        if (rg == &slab_r) ++chunks;
+        if (in[q]) continue;
+        (rg == &slab_r ? skipped : skipped_cut) += 1;
+        for (std::size_t i = q * detail::kBallChunk; i < std::min(n, (q + 1) * detail::kBallChunk); ++i) {
+          const float z = detail::Dot(ax.c, bv.dx[i], bv.dy[i], bv.dz[i]);
+          const float xa = detail::Dot(ax.a, bv.dx[i], bv.dy[i], bv.dz[i]);
+          const bool kept = -h < z && z < h && (rg == &slab_r || xa < x_cut);
+          ASSERT_FALSE(kept) << what << ": chunk " << q << " skipped, point " << i << " z " << z << " x " << xa;
+        }
+      }
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const float z = detail::Dot(ax.c, bv.dx[i], bv.dy[i], bv.dz[i]);
+      near_face += std::abs(std::abs(z) - h) < 1e-4f;
+    }
+    const detail::SlabColumns o0{s0[0].data(), s0[1].data(), s0[2].data(), s0[3].data(),
+                                 s0[4].data(), s0[5].data(), s0[6].data()};
+    const detail::SlabColumns o1{s1[0].data(), s1[1].data(), s1[2].data(), s1[3].data(),
+                                 s1[4].data(), s1[5].data(), s1[6].data()};
+    const std::size_t m0 = detail::CropToSlabNormalsAvx2(hp, ax.c, bv, o0);
+    const std::size_t m1 = detail::CropToSlabNormalsRangesAvx2(hp, ax.c, bv, slab_r, o1);
+    ASSERT_EQ(m0, m1) << what;
+    for (int k = 0; k < 7; ++k) ASSERT_EQ(0, std::memcmp(s0[k].data(), s1[k].data(), m0 * sizeof(float))) << what;
+    const HandResult ref = EvaluateHandReference(hp, ax, sp, cloud, pl);
+    std::size_t hint = ~std::size_t{0};
+    const HandResult whole = detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, nullptr);
+    const HandResult ranged = detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, nullptr, &cut_r);
+    const HandResult probed = detail::EvaluateHandNormalsAvx2(hp, ax, bv, nullptr, pl, sc, &hint, &cut_r);
+    for (const HandResult* a : {&whole, &ranged, &probed}) {
+      ASSERT_EQ(a->flags, ref.flags) << what;
+      ASSERT_EQ(a->finger, ref.finger) << what;
+      ASSERT_EQ(a->step, ref.step) << what;
+      ASSERT_EQ(a->closing_count, ref.closing_count) << what;
+      ASSERT_EQ(0, std::memcmp(&a->width_m, &ref.width_m, sizeof(float))) << what;
+    }
+    ++hands;
+  };
+  // Real balls: every cell of a few samples per scene, projected as CellRotation does.
+  for (const Case& c : Cases()) {
+    if (!c.cfg.projection.enabled) continue;
+    HandSearchParams hp = MakeHandSearchParams(c.cfg.gripper, c.cfg.grid, c.cfg.collision, c.cfg.antipodal);
+    hp.isa = CollisionIsa::kAvx2;
+    const CloudView cloud = c.cloud->view();
+    const std::size_t cap = PadToBlock(cloud.n) + kSimdPad;
+    std::vector<float> b[6];
+    for (auto& v : b) v.resize(cap);
+    std::vector<uint32_t> ball;
+    const float nn_r = static_cast<float>(c.cfg.frames.nn_radius_m);
+    for (std::size_t si = 0; si < cloud.n; si += cloud.n / 6 + 1) {
+      const Vec3f sp(cloud.x[si], cloud.y[si], cloud.z[si]);
+      ball.clear();
+      RadiusSearchBruteForce(cloud, sp, hp.reach_m, ball);
+      const std::size_t n = ball.size();
+      for (std::size_t k = 0; k < n; ++k) {
+        const uint32_t i = ball[k];
+        b[0][k] = cloud.x[i] - sp.x(); b[1][k] = cloud.y[i] - sp.y(); b[2][k] = cloud.z[i] - sp.z();
+        b[3][k] = cloud.nx[i]; b[4][k] = cloud.ny[i]; b[5][k] = cloud.nz[i];
+      }
+      std::vector<uint32_t> lrf;
+      RadiusSearchBruteForce(cloud, sp, nn_r, lrf);
+      Mat3 F;
+      if (!EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf.data(), lrf.size(), F)) continue;
+      const detail::BallView bv{b[0].data(), b[1].data(), b[2].data(), b[3].data(), b[4].data(), b[5].data(), n};
+      for (int ky = 0; ky < c.cfg.grid.num_y_rotations; ++ky) {
+        for (int iz = 0; iz < c.cfg.grid.num_orientations; ++iz) {
+          Mat3 R = HandRotation(F, GridTheta(c.cfg.grid, iz), GridPhi(c.cfg.grid, ky));
+          const Vec3 up = c.plane.normal_up.cast<double>();
+          if (c.plane.valid && ApproachesFromBelow(R, up) && !ProjectApproach(up, c.cfg.projection.min_norm, R))
+            continue;
+          const HandAxes ax = ToHandAxes(R);
+          check(hp, ax, sp, cloud, MakeHandPlane(hp, c.plane, ax, sp), bv,
+                std::string(c.name) + " sample " + std::to_string(si) + " cell " + std::to_string(ky) + "," +
+                    std::to_string(iz));
+        }
+      }
+    }
+  }
+  // Synthetic balls: points in sheets at the slab faces and at x_cut, random order.
+  const CandidateConfig cfg = Config(CandidateMode::kImproved, 1);
+  HandSearchParams hp = MakeHandSearchParams(cfg.gripper, cfg.grid, cfg.collision, cfg.antipodal);
+  hp.isa = CollisionIsa::kAvx2;
+  const float h = hp.half_height_m, x_cut = hp.top[hp.num_steps - 1];
+  for (uint64_t t = 0; t < 400; ++t) {
+    constexpr uint64_t seed = 91;
+    auto u = [&](uint64_t draw) { return RandomUniform(seed, t, draw); };
+    const Eigen::Quaterniond q(RandomNormal(seed, t, 0), RandomNormal(seed, t, 1), RandomNormal(seed, t, 2),
+                               RandomNormal(seed, t, 3));
+    const Mat3 R = q.normalized().toRotationMatrix();
+    const HandAxes ax = ToHandAxes(R);
+    const Vec3f sp(0.2f * u(4) - 0.1f, 0.2f * u(5) - 0.1f, 0.6f + 0.2f * u(6));
+    const std::size_t draws = 1 + RandomBelow(300, seed, t, 7);
+    std::vector<Vec3f> pts, nrms;
+    // Runs of nearby points (as the grid's order gives), each run in one band of z and x.
+    Vec3 anchor(0, 0, 0);
+    int band = 0;
+    for (std::size_t k = 0; k < draws; ++k) {
+      const uint64_t d = 16 + 8 * k;
+      if (k % 12 == 0) {
+        band = static_cast<int>(RandomBelow(5, seed, t, d));
+        anchor = Vec3(0.2 * u(d + 1) - 0.1, 0.2 * u(d + 2) - 0.1, 0.2 * u(d + 3) - 0.1);
+      }
+      Vec3 hv = anchor + Vec3(0.01 * (u(d + 1) - 0.5), 0.01 * (u(d + 2) - 0.5), 0.01 * (u(d + 3) - 0.5));
+      const double sheet = (u(d + 4) - 0.5) * 2e-6;  // within a few float steps of the face
+      if (band == 1) hv.z() = h + sheet;
+      if (band == 2) hv.z() = -h + sheet;
+      if (band == 3) hv.x() = x_cut + sheet, hv.z() = 0.5 * h * (u(d + 5) - 0.5);
+      const Vec3f p = (sp.cast<double>() + R * hv).cast<float>();
+      if (SquaredDistance(p.x(), p.y(), p.z(), sp.x(), sp.y(), sp.z()) > hp.reach_m * hp.reach_m) continue;
+      pts.push_back(p);
+      nrms.push_back((R * Vec3(0.3 * (u(d + 6) - 0.5), u(d + 7) < 0.5 ? -1.0 : 1.0, 0.2)).normalized().cast<float>());
+    }
+    const std::size_t n = pts.size();
+    Cloud cloud(n);
+    const std::size_t cap = PadToBlock(std::max<std::size_t>(n, 1)) + kSimdPad;
+    std::vector<float> b[6];
+    for (auto& v : b) v.resize(cap);
+    for (std::size_t k = 0; k < n; ++k) {
+      cloud.set_point(k, pts[k]);
+      cloud.set_normal(k, nrms[k]);
+      b[0][k] = pts[k].x() - sp.x(); b[1][k] = pts[k].y() - sp.y(); b[2][k] = pts[k].z() - sp.z();
+      b[3][k] = nrms[k].x(); b[4][k] = nrms[k].y(); b[5][k] = nrms[k].z();
+    }
+    const detail::BallView bv{b[0].data(), b[1].data(), b[2].data(), b[3].data(), b[4].data(), b[5].data(), n};
+    check(hp, ax, sp, cloud.view(), HandPlane{}, bv, "synthetic hand " + std::to_string(t));
+  }
+  std::printf("[collision] chunk boxes: %zu hands == reference, %zu chunks, %zu skipped by the slab, %zu by the "
+              "slab or x_cut, %zu points within 0.1 mm of a slab face\n",
+              hands, chunks, skipped, skipped_cut, near_face);
+  EXPECT_GT(skipped, chunks / 8);  // the boxes do skip (~20 % of the chunks of these balls)
+  EXPECT_GT(skipped_cut, skipped);
+  EXPECT_GT(near_face, 1000u);
+}
+
 #endif
 
 }  // namespace
