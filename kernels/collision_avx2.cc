@@ -462,17 +462,43 @@ struct SlabNormalColumns {
   }
 };
 
+// The closing counts of HCR'18's conservative depth at the first kFirstSteps depth steps,
+// taken by the region's first compaction (CompactRegionOf) from the points it keeps: count[k] =
+// CountInside(kept, bottom[k], top[k]), the value ApproachDepth asks for at step k. It asked
+// ~4 times per hand on table_mug improved, each a pass over the ~540 region points; the first
+// steps' counts cost a compare pair per step on the blocks the compaction handles anyway.
+// Steps past num_steps count nothing (never asked for).
+struct FirstStepCounts {
+  static constexpr int kFirstSteps = 4;
+  __m256 bottom[kFirstSteps], top[kFirstSteps];
+  std::size_t count[kFirstSteps];
+};
+TONGS_AVX2 inline void InitFirstStepCounts(const HandSearchParams& p, FirstStepCounts& f) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  for (int k = 0; k < FirstStepCounts::kFirstSteps; ++k) {
+    const bool in = k < p.num_steps;
+    f.bottom[k] = _mm256_set1_ps(in ? p.bottom[k] : kInf);
+    f.top[k] = _mm256_set1_ps(in ? p.top[k] : -kInf);
+    f.count[k] = 0;
+  }
+}
+
 // Compaction of the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi (infinite
 // bounds: no test): x and y in place, their z and n_y from `cols` to (z, nyh) (which may be the
 // columns cols reads: a block is read before it is written); the extremes of y of the kept points
-// when ymin != nullptr.
+// when ymin != nullptr; the first steps' closing counts of the kept points when steps != nullptr.
 template <class Columns>
 TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, std::size_t m, float ylo, float yhi,
-                                       float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax) {
+                                       float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax,
+                                       FirstStepCounts* steps = nullptr) {
   const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
   const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
   constexpr float kInf = std::numeric_limits<float>::infinity();
   __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
+  constexpr int kSteps = FirstStepCounts::kFirstSteps;
+  // Per-lane counts: an all-ones lane is -1, so subtracting the mask counts.
+  __m256i sc[kSteps];
+  for (int j = 0; j < kSteps; ++j) sc[j] = _mm256_setzero_si256();
   std::size_t c = 0;
   for (std::size_t q = 0; q < m; q += 8) {
     const Block live = Live(q, m);
@@ -485,6 +511,9 @@ TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, 
     cols.Get(q, live, vz, vn);
     ymn = MinIn(ymn, k, vy);
     ymx = MaxIn(ymx, k, vy);
+    if (steps)
+      for (int j = 0; j < kSteps; ++j)
+        sc[j] = _mm256_sub_epi32(sc[j], _mm256_castps_si256(Inside(k, vx, steps->bottom[j], steps->top[j])));
     const __m256i perm = CompressIndices8(bits);
     Append(x, c, perm, vx);
     Append(y, c, perm, vy);
@@ -496,22 +525,33 @@ TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, 
     *ymin = ReduceMin(ymn);
     *ymax = ReduceMax(ymx);
   }
+  if (steps) {
+    for (int j = 0; j < kSteps; ++j) {
+      alignas(32) uint32_t t[8];
+      _mm256_store_si256(reinterpret_cast<__m256i*>(t), sc[j]);
+      std::size_t n = 0;
+      for (int i = 0; i < 8; ++i) n += t[i];
+      steps->count[j] = n;
+    }
+  }
   return c;
 }
 
 // In-place compaction of the points of (x, y, z, n_y)[0, m) in the region (CompactRegionOf).
 TONGS_AVX2 std::size_t CompactRegion(float* x, float* y, float* z, float* nyh, std::size_t m, float ylo, float yhi,
-                                     float xlo, float xhi, float* ymin, float* ymax) {
-  return CompactRegionOf(x, y, PackedColumns{z, nyh}, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax);
+                                     float xlo, float xhi, float* ymin, float* ymax,
+                                     FirstStepCounts* steps = nullptr) {
+  return CompactRegionOf(x, y, PackedColumns{z, nyh}, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax, steps);
 }
 
 // CompactRegion for a slab whose pass 1 stored x and y of every point in place (slab index =
 // position): z and n_y from the slab's columns (SlabNormalColumns), written compacted to (z, nyh).
 TONGS_AVX2 std::size_t CompactRegionFromSlab(float* x, float* y, const float* sz, const float* snx, const float* sny,
                                              const float* snz, const float b[3], std::size_t m, float ylo, float yhi,
-                                             float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax) {
+                                             float xlo, float xhi, float* z, float* nyh, float* ymin, float* ymax,
+                                             FirstStepCounts* steps = nullptr) {
   const SlabNormalColumns cols{sz, snx, sny, snz, _mm256_set1_ps(b[0]), _mm256_set1_ps(b[1]), _mm256_set1_ps(b[2])};
-  return CompactRegionOf(x, y, cols, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax);
+  return CompactRegionOf(x, y, cols, m, ylo, yhi, xlo, xhi, z, nyh, ymin, ymax, steps);
 }
 
 // Squared distance of d = p - s with SquaredDistance()'s rounding.
@@ -1090,16 +1130,21 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   const bool conservative = p.depth_mode == DepthMode::kConservative;
   // On a slab, the first compaction also drops the points at or beyond x_cut that pass 1 kept
   // (the conservative interval bounds x by x_cut, as pass 1 on a ball did).
-  auto compact_first = [&](float xlo, float xhi, float* ymin, float* ymax) {
-    if constexpr (kCrop) return CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, xlo, xhi, ymin, ymax);
+  auto compact_first = [&](float xlo, float xhi, float* ymin, float* ymax, FirstStepCounts* steps) {
+    if constexpr (kCrop) return CompactRegion(x, y, z, nyh, m1, cl_lo, cl_hi, xlo, xhi, ymin, ymax, steps);
     else
       return CompactRegionFromSlab(x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo, cl_hi, xlo, xhi, z, nyh,
-                                   ymin, ymax);
+                                   ymin, ymax, steps);
   };
   std::size_t m2 = m1;
-  if (conservative) m2 = compact_first(-kInf, x_cut, nullptr, nullptr);
-  const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm,
-                              [&](int kk) { return CountInside(x, m2, p.bottom[kk], p.top[kk]); }, res);
+  FirstStepCounts first;
+  if (conservative) {
+    InitFirstStepCounts(p, first);
+    m2 = compact_first(-kInf, x_cut, nullptr, nullptr, &first);
+  }
+  const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [&](int kk) {
+    return kk < FirstStepCounts::kFirstSteps ? first.count[kk] : CountInside(x, m2, p.bottom[kk], p.top[kk]);
+  }, res);
   float ymin, ymax;
   if constexpr (!kCrop) {
     if (!conservative) {  // the region measured and labelled in place (LabelInPlace)
@@ -1114,7 +1159,7 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
     }
   }
   const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
-                                     : compact_first(p.bottom[k], p.top[k], &ymin, &ymax);
+                                     : compact_first(p.bottom[k], p.top[k], &ymin, &ymax, nullptr);
   res.closing_count = static_cast<uint32_t>(c);
   if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
   res.width_m = ymax - ymin;
