@@ -607,7 +607,12 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
   const HandSearchParams hp = MakeHandSearchParams(config.gripper, config.grid, config.collision, config.antipodal);
   // Per-frame neighbour index over the cloud.
   if (config.collision.backend == NeighbourBackend::kGrid) {
-    ws.grid.Build(cloud, hp.reach_m * 0.5f);
+    // The AVX2 ball pipeline uses cells of reach / 4: the ball (the same set, any cell size)
+    // then comes in runs of thinner cells, so 32 consecutive points span less and the chunk
+    // boxes skip more (ChunkBoxesAvx2; callgrind table_mug improved: -4 %, against +2 % in the
+    // gather; reach / 8: the gather's extra runs eat the gain).
+    const bool fine = hp.isa == CollisionIsa::kAvx2 && !OneHandAxis(config, plane);
+    ws.grid.Build(cloud, hp.reach_m * (fine ? 0.25f : 0.5f));
     if (hp.isa != CollisionIsa::kPortable) {  // normals beside the sorted positions: the ball gather reads runs
       const std::vector<uint32_t>& order = ws.grid.sorted_index();
       const float* cn[3] = {cloud.nx, cloud.ny, cloud.nz};
