@@ -467,13 +467,18 @@ struct SlabNormalColumns {
 // CountInside(kept, bottom[k], top[k]), the value ApproachDepth asks for at step k. It asked
 // ~4 times per hand on table_mug improved, each a pass over the ~540 region points; the first
 // steps' counts cost a compare pair per step on the blocks the compaction handles anyway.
-// Steps past num_steps count nothing (never asked for).
+// Steps past num_steps count nothing (never asked for). With `finger`, the same pass also
+// takes FingerMin of placement jm over all its points (before it compacts them; the minimum
+// does not depend on the order), instead of a pass of its own.
 struct FirstStepCounts {
   static constexpr int kFirstSteps = 4;
   __m256 bottom[kFirstSteps], top[kFirstSteps];
   std::size_t count[kFirstSteps];
+  bool finger = false;
+  __m256 llo, lhi, rlo, rhi;  // placement jm's finger intervals along y
+  float finger_min = 0;
 };
-TONGS_AVX2 inline void InitFirstStepCounts(const HandSearchParams& p, FirstStepCounts& f) {
+TONGS_AVX2 inline void InitFirstStepCounts(const HandSearchParams& p, int jm, bool finger, FirstStepCounts& f) {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   for (int k = 0; k < FirstStepCounts::kFirstSteps; ++k) {
     const bool in = k < p.num_steps;
@@ -481,6 +486,11 @@ TONGS_AVX2 inline void InitFirstStepCounts(const HandSearchParams& p, FirstStepC
     f.top[k] = _mm256_set1_ps(in ? p.top[k] : -kInf);
     f.count[k] = 0;
   }
+  f.finger = finger;
+  f.llo = _mm256_set1_ps(p.left_lo[jm]);
+  f.lhi = _mm256_set1_ps(p.left_hi[jm]);
+  f.rlo = _mm256_set1_ps(p.right_lo[jm]);
+  f.rhi = _mm256_set1_ps(p.right_hi[jm]);
 }
 
 // Compaction of the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi (infinite
@@ -499,11 +509,16 @@ TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, 
   // Per-lane counts: an all-ones lane is -1, so subtracting the mask counts.
   __m256i sc[kSteps];
   for (int j = 0; j < kSteps; ++j) sc[j] = _mm256_setzero_si256();
+  const bool finger = steps && steps->finger;
+  __m256 fmn = _mm256_set1_ps(kInf);
   std::size_t c = 0;
   for (std::size_t q = 0; q < m; q += 8) {
     const Block live = Live(q, m);
     const __m256 vx = Load(x + q, live);
     const __m256 vy = Load(y + q, live);
+    if (finger)  // FingerMin's lanes and minimum
+      fmn = MinIn(fmn, _mm256_or_ps(Inside(live.live, vy, steps->llo, steps->lhi),
+                                    Inside(live.live, vy, steps->rlo, steps->rhi)), vx);
     const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
     const unsigned bits = Bits(k);
     if (!bits) continue;
@@ -533,6 +548,7 @@ TONGS_AVX2 std::size_t CompactRegionOf(float* x, float* y, const Columns& cols, 
       for (int i = 0; i < 8; ++i) n += t[i];
       steps->count[j] = n;
     }
+    if (finger) steps->finger_min = ReduceMin(fmn);
   }
   return c;
 }
@@ -1097,8 +1113,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   const int nf = p.num_fingers;
   int feasible[HandSearchParams::kMaxFingers];
   int count = 0;
-  float fmin_jm;
+  float fmin_jm = 0;
   int jm;
+  const bool fused_finger_min = p.bins_ok && p.depth_mode == DepthMode::kConservative;
   if (p.bins_ok) {
     const uint32_t hit = FingerHitsAtBite(p, x, y, m1);
     for (int j = 0; j < nf; ++j)
@@ -1108,7 +1125,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
       return res;
     }
     jm = MiddleOf(feasible, count);
-    fmin_jm = FingerMin(x, y, m1, p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]);
+    // HCR'18's conservative depth takes it in the region's first compaction (FirstStepCounts).
+    if (!fused_finger_min)
+      fmin_jm = FingerMin(x, y, m1, p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]);
   } else {
     float fmin[HandSearchParams::kMaxFingers];
     for (int j = 0; j < nf; ++j) {
@@ -1139,8 +1158,9 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   std::size_t m2 = m1;
   FirstStepCounts first;
   if (conservative) {
-    InitFirstStepCounts(p, first);
+    InitFirstStepCounts(p, jm, fused_finger_min, first);
     m2 = compact_first(-kInf, x_cut, nullptr, nullptr, &first);
+    if (fused_finger_min) fmin_jm = first.finger_min;
   }
   const int k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [&](int kk) {
     return kk < FirstStepCounts::kFirstSteps ? first.count[kk] : CountInside(x, m2, p.bottom[kk], p.top[kk]);
