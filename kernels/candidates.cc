@@ -317,8 +317,8 @@ struct Avx2Kernels {
   static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx2;
   static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx2;
   static constexpr auto SortIndices = detail::SortIndicesAvx2;
-  static constexpr auto CropToSlabNormals = detail::CropToSlabNormalsAvx2;
   static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx2;
+  // Slabs of the ball are cropped over its chunk boxes' ranges (CropToSlabNormalsRanges).
   static constexpr bool kChunkBoxes = true;
   static constexpr auto ChunkBoxes = detail::ChunkBoxesAvx2;
   static constexpr auto BallRanges = detail::BallRangesAvx2;
