@@ -165,7 +165,20 @@ void BM_Forward(benchmark::State& state) {
 }
 BENCHMARK(BM_Forward)
     ->ArgNames({"batch", "threads", "precision"})  // precision: 0 fp32, 1 int8, 2 int8_full, 3 fp32_winograd
-    ->ArgsProduct({{1, 64, 1024}, {1, 2}, {0, 1, 2, 3}})
+    ->ArgsProduct({{1, 64, 97, 256, 1024}, {1, 2}, {0, 1, 2, 3}})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
+
+// 2+ threads with every chunk of images through its own ip1, as 1 thread runs (BM_Forward splits
+// ip1 by unit slabs over the group's images instead): the A/B of that split in one binary.
+void BM_ForwardChunkIp1(benchmark::State& state) {
+  nn_internal::SetIp1SplitForBench(false);
+  BM_Forward(state);
+  nn_internal::SetIp1SplitForBench(true);
+}
+BENCHMARK(BM_ForwardChunkIp1)
+    ->ArgNames({"batch", "threads", "precision"})
+    ->ArgsProduct({{1, 64, 97, 256, 1024}, {2}, {0, 3}})
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
@@ -228,6 +241,20 @@ void BM_Layer(benchmark::State& state) {
   label += PrecisionLabel(p);
   state.SetLabel(label);
 }
+// ip1 alone over m images and the units of `slabs` 64-unit slabs, 1 thread (CPU time): what
+// the weight stream costs per image at the group sizes of the 2-thread unit split.
+void BM_Ip1(benchmark::State& state) {
+  const std::size_t m = static_cast<std::size_t>(state.range(0)), slabs = static_cast<std::size_t>(state.range(1));
+  AlignedVec<float> feat(m * LeNetShape::kFlat), hid(m * nn_internal::kHidPad);
+  for (std::size_t i = 0; i < feat.size(); ++i) feat[i] = static_cast<float>(i % 97) * 0.01f;
+  for (auto _ : state) nn_internal::RunIp1ForBench(Net(), feat.data(), hid.data(), m, 0, slabs);
+  const double flops = 2.0 * LeNetShape::kFlat * 64.0 * static_cast<double>(slabs * m);
+  state.counters["GFLOP/s"] = benchmark::Counter(flops * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["us/img/slab"] = benchmark::Counter(static_cast<double>(m * slabs) * 1e-6,
+                                                     benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_Ip1)->ArgNames({"images", "slabs"})->ArgsProduct({{32, 64, 128, 256}, {4, 8}})->Unit(benchmark::kMicrosecond);
+
 // Single-threaded, so rates use the CPU time of this thread (robust on a shared machine).
 BENCHMARK(BM_Layer)
     ->ArgNames({"layer", "precision"})

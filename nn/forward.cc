@@ -103,45 +103,64 @@ void Ip1Rest(const float* slab, std::size_t u, const float* feat, float* hid, in
   }
 }
 
-// ip1 + bias + ReLU for m images (features stride 7200, hidden stride 512). Per 64-unit slab,
-// k-blocked so the block's rows of weights stay in cache while every image of the chunk passes
-// over them; each (image, unit) still sums k in order, so the result does not depend on m, on
-// the image's position in the chunk or on the blocking.
+// ip1 + bias + ReLU for m images (features stride 7200, hidden stride 512), units of the slabs
+// [s0, s1) (64 each). k-blocked so the block's rows of weights stay in cache while every image
+// passes over them; each (image, unit) still sums k in order, so the result does not depend on
+// m, on the image's position among the m, on the blocking or on the slab range.
 //
-// The weights come from L3 or memory once per chunk, and without help the first image group of
-// each k-block waited for them: it needs the block's 24 KiB (AVX2) within ~1/10 of the block's
-// time. So the next block, which is the next 24 KiB of P.ip1 whatever the slab ([8][7200][64]
-// is one contiguous stream), is prefetched spread over the current block's Ip1Block calls, a few
-// lines before each (ip1 alone, 32 images, Zen 3: 54-66 -> 72-80 GFLOP/s, nn/README.md).
-void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
+// The k-blocks are the outer loop and the slabs of the range the inner one, so the m images'
+// features of one k-block (m x 384 B) stay in L1/L2 while every slab of the range uses them:
+// with the slabs outermost each slab read all m x 28.8 KB of features again from L3 (ip1 alone,
+// 1 thread, 32 images, Zen 3: 3,223 -> 3,132 us median of 12, 1.03x).
+//
+// The weights come from L3 or memory once per call, and without help the first image group of
+// each (k-block, slab) waited for them: it needs the block's 24 KiB (AVX2) within ~1/10 of the
+// block's time. So the next block in this loop order (the same k-block of the next slab, or the
+// next k-block of the first slab) is prefetched spread over the current block's Ip1Block calls,
+// a few lines before each (ip1 alone, 32 images, Zen 3: 54-66 -> 72-80 GFLOP/s, nn/README.md).
+void Ip1Slabs(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m, std::size_t s0,
+              std::size_t s1) {
   const D d;
   const std::size_t L = hn::Lanes(d);
-  const std::size_t calls = (kIp1Slab / (kIpUnits * L)) * ((m + kIpImages - 1) / kIpImages);  // per k-block
+  const std::size_t calls = (kIp1Slab / (kIpUnits * L)) * ((m + kIpImages - 1) / kIpImages);  // per block
   const std::size_t lines = (std::size_t{kIpKBlock} * kIp1Slab * sizeof(float) / 64 + calls - 1) / calls;
-  const char* const pf_end = reinterpret_cast<const char*>(P.ip1.data() + P.ip1.size());
-  for (std::size_t s = 0; s < kHidPad / kIp1Slab; ++s) {
+  constexpr int kBlocks = (S::kFlat + kIpKBlock - 1) / kIpKBlock;  // k-blocks per slab
+  const int ns = static_cast<int>(s1 - s0), nb = kBlocks * ns;
+  // Block q: k-block q / ns of slab s0 + q % ns (k-blocks outer).
+  const auto slab_of = [&](int q) { return s0 + static_cast<std::size_t>(q % ns); };
+  const auto kb_of = [&](int q) { return q / ns; };
+  for (int q = 0; q < nb; ++q) {
+    const std::size_t s = slab_of(q);
+    const int k0 = kb_of(q) * kIpKBlock, k1 = std::min(S::kFlat, k0 + kIpKBlock);
     const float* slab = P.ip1.data() + s * S::kFlat * kIp1Slab;
     float* hs = hid + s * kIp1Slab;
-    for (int k0 = 0; k0 < S::kFlat; k0 += kIpKBlock) {
-      const int k1 = std::min(S::kFlat, k0 + kIpKBlock);
-      const char* pf = reinterpret_cast<const char*>(slab + static_cast<std::size_t>(k1) * kIp1Slab);
-      for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L)
-        for (std::size_t i = 0; i < m; i += kIpImages) {
-          // Locality 2 (prefetcht1): measured 0-5 % faster than prefetcht0 on Zen 3.
-          for (std::size_t l = 0; l < lines && pf < pf_end; ++l, pf += 64) __builtin_prefetch(pf, 0, 2);
-          if (i + kIpImages <= m) {
-            Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
-          } else {
-            Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
-          }
-        }
+    const char* pf = nullptr;
+    const char* pf_end = nullptr;
+    if (q + 1 < nb) {
+      const int nk0 = kb_of(q + 1) * kIpKBlock, nk1 = std::min(S::kFlat, nk0 + kIpKBlock);
+      pf = reinterpret_cast<const char*>(P.ip1.data() + (slab_of(q + 1) * S::kFlat + nk0) * kIp1Slab);
+      pf_end = pf + static_cast<std::size_t>(nk1 - nk0) * kIp1Slab * sizeof(float);
     }
+    for (std::size_t u = 0; u < kIp1Slab; u += kIpUnits * L)
+      for (std::size_t i = 0; i < m; i += kIpImages) {
+        // Locality 2 (prefetcht1): measured 0-5 % faster than prefetcht0 on Zen 3.
+        for (std::size_t l = 0; l < lines && pf < pf_end; ++l, pf += 64) __builtin_prefetch(pf, 0, 2);
+        if (i + kIpImages <= m) {
+          Ip1Block<kIpImages>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, k0, k1);
+        } else {
+          Ip1Rest<kIpImages - 1>(slab, u, feat + i * S::kFlat, hs + i * kHidPad, static_cast<int>(m - i), k0, k1);
+        }
+      }
   }
   for (std::size_t i = 0; i < m; ++i)
-    for (std::size_t u = 0; u < kHidPad; u += L) {
+    for (std::size_t u = s0 * kIp1Slab; u < s1 * kIp1Slab; u += L) {
       float* h = hid + i * kHidPad + u;
       hn::Store(hn::Max(hn::Add(hn::Load(d, h), hn::Load(d, P.ip1_bias_pad.data() + u)), hn::Zero(d)), d, h);
     }
+}
+
+void Ip1(const LeNet::Packed& P, const float* feat, float* hid, std::size_t m) {
+  Ip1Slabs(P, feat, hid, m, 0, kHidPad / kIp1Slab);
 }
 
 // 2x2 max pools over the row-strided conv outputs.
@@ -173,11 +192,10 @@ inline bool IsInt8(int precision) {
   return precision == static_cast<int>(Precision::kInt8) || precision == static_cast<int>(Precision::kInt8Full);
 }
 
-// Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
-// e == b + 1), receives every intermediate of the image.
-void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
-                  std::size_t e, Slot& s, int precision, int int8_path, float* scores, float* logits,
-                  LeNetActivations* act) {
+// conv1, conv2 and their pools of images [b, e): the ip1 features of image b + j go to
+// feats + j * 7200. act: if non-null (then e == b + 1), receives the conv intermediates.
+void ConvImages(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
+                std::size_t e, Slot& s, int precision, int int8_path, float* feats, LeNetActivations* act) {
   const std::size_t m = e - b;
   const bool int8 = IsInt8(precision);
   const bool wino = precision == static_cast<int>(Precision::kFp32Winograd);
@@ -196,7 +214,7 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
       }
       Pool1(s.c1.data(), s.p1.data());
     }
-    float* HWY_RESTRICT feat = s.feat.data() + j * S::kFlat;
+    float* HWY_RESTRICT feat = feats + j * S::kFlat;
     if (int8) {
       Conv2Int8(P, s, int8_path);
       Pool2(s.c2.data(), feat);
@@ -219,29 +237,44 @@ void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t str
         for (int y = 0; y < S::kC2Size; ++y)
           std::memcpy(&act->conv2[(c * S::kC2Size + y) * S::kC2Size], &s.c2[c * kC2Pos + y * S::kP1Size],
                       S::kC2Size * sizeof(float));
-      act->pool2.assign(s.feat.begin(), s.feat.begin() + S::kFlat);
+      act->pool2.assign(feats, feats + S::kFlat);
     }
   }
-  if (precision == static_cast<int>(Precision::kInt8Full)) {
-    Ip1Int8(P, s, m, int8_path);
-  } else {
-    Ip1(P, s.feat.data(), s.hid.data(), m);
-  }
+}
+
+// ip2 and the scores of m images from their hidden units (stride 512).
+void Ip2Scores(const LeNet::Packed& P, const float* hid, std::size_t m, float* scores, float* logits,
+               LeNetActivations* act) {
   for (std::size_t j = 0; j < m; ++j) {
     float l[2];
-    Ip2(P.w, s.hid.data() + j * kHidPad, l);
+    Ip2(P.w, hid + j * kHidPad, l);
     scores[j] = l[1] - l[0];
     if (logits) {
       logits[2 * j] = l[0];
       logits[2 * j + 1] = l[1];
     }
     if (act) {
-      act->hidden.assign(s.hid.begin(), s.hid.begin() + S::kHidden);
+      act->hidden.assign(hid, hid + S::kHidden);
       act->logits[0] = l[0];
       act->logits[1] = l[1];
       act->score = l[1] - l[0];
     }
   }
+}
+
+// Scores images [b, e) into scores/logits (indexed from 0 = image b). act: if non-null (then
+// e == b + 1), receives every intermediate of the image.
+void ForwardChunk(const LeNet::Packed& P, const uint8_t* images, std::size_t stride, std::size_t b,
+                  std::size_t e, Slot& s, int precision, int int8_path, float* scores, float* logits,
+                  LeNetActivations* act) {
+  const std::size_t m = e - b;
+  ConvImages(P, images, stride, b, e, s, precision, int8_path, s.feat.data(), act);
+  if (precision == static_cast<int>(Precision::kInt8Full)) {
+    Ip1Int8(P, s, m, int8_path);
+  } else {
+    Ip1(P, s.feat.data(), s.hid.data(), m);
+  }
+  Ip2Scores(P, s.hid.data(), m, scores, logits, act);
 }
 
 // One layer of one image, `reps` times, on the slot's current buffers (benchmark hook):
@@ -294,6 +327,9 @@ HWY_AFTER_NAMESPACE();
 namespace tongs {
 namespace nn_internal {
 HWY_EXPORT(ForwardChunk);
+HWY_EXPORT(ConvImages);
+HWY_EXPORT(Ip1Slabs);
+HWY_EXPORT(Ip2Scores);
 HWY_EXPORT(RunLayer);
 
 bool UsesInt8(Precision p) { return p == Precision::kInt8 || p == Precision::kInt8Full; }
@@ -303,6 +339,11 @@ void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision
   ws.Reserve(1, 1);
   HWY_DYNAMIC_DISPATCH(RunLayer)(net.packed(), ws.impl().slots[0], layer, static_cast<int>(precision),
                                  static_cast<int>(CurrentInt8Path()), reps);
+}
+
+void RunIp1ForBench(const LeNet& net, const float* feat, float* hid, std::size_t m, std::size_t s0,
+                    std::size_t s1) {
+  HWY_DYNAMIC_DISPATCH(Ip1Slabs)(net.packed(), feat, hid, m, s0, s1);
 }
 
 void Slot::Allocate() {
@@ -320,6 +361,9 @@ void Slot::Allocate() {
   wm.assign(kWinoM, 0.0f);
   wt.assign(8 * 64 + kPad, 0.0f);
 }
+
+bool g_ip1_split = true;
+void SetIp1SplitForBench(bool on) { g_ip1_split = on; }
 
 namespace {
 // Takes a free slot; at most exec.threads() chunks run at once and there are that many slots,
@@ -400,6 +444,13 @@ void LeNetWorkspace::Reserve(std::size_t max_batch, int threads) {
     impl_->slots.back().Allocate();
   }
   impl_->max_batch = std::max(impl_->max_batch, max_batch);
+  // The features and hidden units of one group, shared by the threads (ForwardBatch below).
+  const std::size_t group = want > 1 ? std::clamp<std::size_t>(max_batch, 1, nn_internal::kIp1Group) : 0;
+  if (group > impl_->group) {
+    impl_->group = group;
+    impl_->feat.assign(group * S::kFlat, 0.0f);
+    impl_->hid.assign(group * nn_internal::kHidPad, 0.0f);
+  }
 }
 
 namespace {
@@ -422,14 +473,44 @@ void ForwardBatch(const LeNet& net, const uint8_t* images, std::size_t n, std::s
   ws.Reserve(n, exec.threads());
   LeNetWorkspace::Impl& impl = ws.impl();
   const int int8_path = static_cast<int>(nn_internal::CurrentInt8Path());
+  const int prec = static_cast<int>(precision);
   const LeNet::Packed& P = net.packed();
-  exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
-    const std::size_t slot = nn_internal::AcquireSlot(impl);
-    HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(P, images, stride, b, e, impl.slots[slot],
-                                                    static_cast<int>(precision), int8_path, scores + b,
-                                                    logits ? logits + 2 * b : nullptr, nullptr);
-    nn_internal::ReleaseSlot(impl, slot);
-  });
+  if (exec.threads() < 2 || precision == Precision::kInt8Full || !nn_internal::g_ip1_split) {
+    exec.ForEach(n, Grain(n, exec.threads()), [&](std::size_t b, std::size_t e) {
+      const std::size_t slot = nn_internal::AcquireSlot(impl);
+      HWY_DYNAMIC_DISPATCH(nn_internal::ForwardChunk)(P, images, stride, b, e, impl.slots[slot], prec, int8_path,
+                                                      scores + b, logits ? logits + 2 * b : nullptr, nullptr);
+      nn_internal::ReleaseSlot(impl, slot);
+    });
+    return;
+  }
+  // Several threads, fp32 ip1: per group of up to kIp1Group images, the convolutions split by
+  // images (chunks of 2, ~0.5 ms: the thread that finishes first waits at most that long for
+  // the other, and one that loses its core for a while leaves the rest to the other), then ip1
+  // split by its 64-unit slabs over every image of the group, so each weight is read from L3
+  // once per group instead of once per chunk per thread, then ip2 by images.
+  // Every (image, unit) sums k in order as in ForwardChunk, so the scores are bit-identical to
+  // the 1-thread path's, whatever the thread count, the group or the chunking.
+  const std::size_t t = static_cast<std::size_t>(exec.threads());
+  constexpr std::size_t kSlabs = nn_internal::kHidPad / nn_internal::kIp1Slab;
+  for (std::size_t g0 = 0; g0 < n; g0 += impl.group) {
+    const std::size_t gm = std::min(impl.group, n - g0);
+    float* feat = impl.feat.data();
+    float* hid = impl.hid.data();
+    exec.ForEach(gm, 2, [&](std::size_t b, std::size_t e) {
+      const std::size_t slot = nn_internal::AcquireSlot(impl);
+      HWY_DYNAMIC_DISPATCH(nn_internal::ConvImages)(P, images, stride, g0 + b, g0 + e, impl.slots[slot], prec,
+                                                    int8_path, feat + b * S::kFlat, nullptr);
+      nn_internal::ReleaseSlot(impl, slot);
+    });
+    exec.ForEach(kSlabs, (kSlabs + t - 1) / t, [&](std::size_t s0, std::size_t s1) {
+      HWY_DYNAMIC_DISPATCH(nn_internal::Ip1Slabs)(P, feat, hid, gm, s0, s1);
+    });
+    exec.ForEach(gm, (gm + t - 1) / t, [&](std::size_t b, std::size_t e) {
+      HWY_DYNAMIC_DISPATCH(nn_internal::Ip2Scores)(P, hid + b * nn_internal::kHidPad, e - b, scores + g0 + b,
+                                                   logits ? logits + 2 * (g0 + b) : nullptr, nullptr);
+    });
+  }
 }
 
 void ForwardBatch(const LeNet& net, const ImageBatch& images, std::span<float> scores,

@@ -45,6 +45,9 @@ inline constexpr int kIp1KBlock = 240;
 // reads less per image (ip1 alone, Zen 3, 1 thread, while other jobs loaded the machine: 40-47
 // GFLOP/s with 16, 58-60 with 32; forward +5 %). 32 chunks of features are 0.9 MB per slot.
 inline constexpr std::size_t kMaxGrain = 32;
+// With 2+ threads ip1 runs split by unit slabs over groups of up to this many images (one
+// weight stream per group; features of a group 3.7 MB).
+inline constexpr std::size_t kIp1Group = 128;
 
 // Winograd scratch (floats): U and M of one block of tile rows, 64 positions per (tile, channel);
 // the AVX2 conv1 kernel's block is one tile row of 16 tile slots.
@@ -122,6 +125,11 @@ struct LeNetWorkspace::Impl {
   std::vector<nn_internal::Slot> slots;
   std::atomic<uint64_t> busy{0};  // bit s set: slot s is in use by a running chunk
   std::size_t max_batch = 0;
+  // With 2+ threads (fp32 ip1): the ip1 features and hidden units of one group of up to
+  // kIp1Group images, written by every thread (nn/forward.cc ForwardBatch).
+  std::size_t group = 0;
+  AlignedVec<float> feat;  // group x 7200
+  AlignedVec<float> hid;   // group x 512
 };
 }  // namespace tongs
 
@@ -151,6 +159,13 @@ void ForcePortableInt8ForTest(bool portable);
 // Runs one layer (1 conv1, 2 conv2, 3 ip1 over kMaxGrain images) `reps` times on slot 0's buffers.
 bool UsesInt8(Precision p);  // kInt8 or kInt8Full (the paths that run int8 convolutions)
 void RunLayerForBench(const LeNet& net, LeNetWorkspace& ws, int layer, Precision precision, int reps);
+// Benchmark hook (not thread-safe against a running ForwardBatch): false runs 2+ threads as
+// 1 thread does, every chunk of images through its own ip1.
+// ip1 of m images (features stride 7200, hidden stride 512), units of slabs [s0, s1).
+void RunIp1ForBench(const LeNet& net, const float* feat, float* hid, std::size_t m, std::size_t s0,
+                    std::size_t s1);
+extern bool g_ip1_split;
+void SetIp1SplitForBench(bool on);
 
 // ip2 + score, shared by every path (500 x 2: scalar, same order everywhere).
 inline void Ip2(const LeNetWeights& w, const float* hid, float* logits) {

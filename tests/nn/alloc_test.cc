@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "conformance_data.h"
+#include "geometry/exec.h"
 #include "nn/lenet.h"
 
 #include "support/count_allocs.h"
@@ -16,17 +17,21 @@ TEST(LeNetWorkspaceAlloc, ForwardBatchDoesNotAllocateOnceSized) {
 #else
   const auto& c = test::Conformance::Get();
   const LeNet net(c.weights);
-  LeNetWorkspace ws(c.n, 1);
   std::vector<float> scores(c.n), logits(2 * c.n);
-  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd}) {
-    ForwardBatch(net, c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
-                 SerialExecutor(), p);  // warm (first call may initialise dispatch tables)
-    EXPECT_EQ(test::CountAllocations([&] {
-                ForwardBatch(net, c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
-                             SerialExecutor(), p);
-              }),
-              0)
-        << EnumName(kPrecisionNames, p);
+  // 2 threads too: their fp32 ip1 runs over the workspace's shared group buffers.
+  const Executor two(Backend::kTbb, 2);
+  for (const Executor* exec : {&SerialExecutor(), &two}) {
+    LeNetWorkspace ws(c.n, exec->threads());
+    for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kInt8Full, Precision::kFp32Winograd}) {
+      ForwardBatch(net, c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(), ws,
+                   *exec, p);  // warm (first call may initialise dispatch tables)
+      EXPECT_EQ(test::CountAllocations([&] {
+                  ForwardBatch(net, c.images.data.data(), c.n, ImageBatch::kStride, scores.data(), logits.data(),
+                               ws, *exec, p);
+                }),
+                0)
+          << EnumName(kPrecisionNames, p) << ", " << exec->threads() << " thread(s)";
+    }
   }
 #endif
 }

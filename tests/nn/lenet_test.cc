@@ -187,6 +187,29 @@ TEST(LeNetDeterminism, IdenticalWithOneAndTwoThreadsAndIndependentOfBatch) {
   }
 }
 
+// With 2 threads the fp32 ip1 runs split by unit slabs over groups of up to kIp1Group images
+// (nn/forward.cc): scores and logits must be the bits of the 1-thread path at every batch size,
+// a single image, a group and a part, several groups, and a workspace first sized for fewer
+// images than the call brings.
+TEST(LeNetDeterminism, Ip1SplitOverThreadsMatchesOneThread) {
+  const std::size_t kGroup = nn_internal::kIp1Group;
+  const BigBatch big(2 * kGroup + 44);
+  const Executor two(Backend::kTbb, 2);
+  for (Precision p : {Precision::kFp32, Precision::kInt8, Precision::kFp32Winograd}) {
+    SCOPED_TRACE(EnumName(kPrecisionNames, p));
+    LeNetWorkspace ws1, ws2(3, 2);
+    for (std::size_t n : {std::size_t{1}, std::size_t{5}, kGroup, kGroup + 1, big.batch.size}) {
+      SCOPED_TRACE(n);
+      std::vector<float> s1(n), s2(n), l1(2 * n), l2(2 * n);
+      ForwardBatch(Net(), big.batch.data.data(), n, ImageBatch::kStride, s1.data(), l1.data(), ws1,
+                   SerialExecutor(), p);
+      ForwardBatch(Net(), big.batch.data.data(), n, ImageBatch::kStride, s2.data(), l2.data(), ws2, two, p);
+      ASSERT_EQ(0, std::memcmp(s1.data(), s2.data(), n * sizeof(float)));
+      ASSERT_EQ(0, std::memcmp(l1.data(), l2.data(), 2 * n * sizeof(float)));
+    }
+  }
+}
+
 // Runs the int8 kernels of `path` while in scope (the CPU must support it).
 struct ScopedInt8Path {
   explicit ScopedInt8Path(Int8Path path) { ok = nn_internal::ForceInt8PathForTest(path); }
