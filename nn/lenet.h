@@ -157,7 +157,8 @@ Int8Path ActiveInt8Path();
 Precision ResolvePrecision(Precision p);
 
 /// Preallocated scratch for ForwardBatch: per-thread activation buffers (~1.6 MB per thread,
-/// at most 64). Reserve once for the largest batch and thread count; ForwardBatch then performs
+/// at most 64) and, for 2+ threads, the ip1 inputs and outputs of one group of up to 128 images
+/// shared by the threads (30 KB per image of min(max_batch, 128)). Reserve once for the largest batch and thread count; ForwardBatch then performs
 /// no heap allocation. One workspace serves one ForwardBatch call at a time.
 class LeNetWorkspace {
  public:
