@@ -161,8 +161,7 @@ class DeadlineChunks {
     if (per <= 0) return first_;
     const double fit = 0.5 * dl.RemainingMs() / per;
     if (fit >= static_cast<double>(max_)) return max_;
-    if (fit >= 1) return static_cast<std::size_t>(fit);
-    return dl.RemainingMs() >= per ? 1 : 0;  // the last item: its estimate fits, without the margin
+    return fit >= 1 ? static_cast<std::size_t>(fit) : 0;
   }
   void Done(std::size_t items) {
     const Clock::time_point now = Clock::now();

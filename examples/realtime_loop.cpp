@@ -6,7 +6,7 @@
 // own wake-up jitter;
 // the perception thread plans at 10 Hz with a deadline shorter than its period, over a stream of
 // frames (the demo scene re-rendered with fresh sensor noise each frame), and counts deadline
-// misses. Usage: example_realtime_loop [seconds=5] [rate_hz=10] [deadline_ms=60] [threads=1]
+// misses. Usage: example_realtime_loop [seconds=5] [rate_hz=10] [deadline_ms=90] [threads=1]
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -35,7 +35,7 @@ struct Slot {
 int main(int argc, char** argv) {
   const double seconds = argc > 1 ? std::atof(argv[1]) : 5.0;
   const double rate_hz = argc > 2 ? std::atof(argv[2]) : 10.0;
-  const double deadline_ms = argc > 3 ? std::atof(argv[3]) : 60.0;
+  const double deadline_ms = argc > 3 ? std::atof(argv[3]) : 90.0;  // the 206k-point demo frame: preprocessing alone is ~65 ms on 1 thread here
   const int threads = argc > 4 ? std::atoi(argv[4]) : 1;
 
   // A stream of frames: same scene, new sensor noise per frame (rendered up front, like a driver's
