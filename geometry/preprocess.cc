@@ -100,7 +100,7 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   if (stop()) return res;
 
   // HCR'18 §3.1: voxel grid (centroids; not GPD's corner-snapped duplicates, SPEC NOTE 2).
-  if (cfg.voxel.enabled) VoxelDownsample(cloud, cfg.voxel.leaf_m, exec, ws.voxel);
+  if (cfg.voxel.enabled) VoxelDownsample(cloud, cfg.voxel.leaf_m, exec, ws.voxel, deadline);
   res.counts.voxelized = cloud.size();
   const auto t2 = Clock::now();
   res.times.voxel_ms = Ms(t1, t2);

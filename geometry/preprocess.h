@@ -108,8 +108,9 @@ struct PreprocessWorkspace {
 /// point's camera). Points with a non-finite coordinate are dropped first. The caller validates
 /// `config` once (config.Validate("preprocess.")); Preprocess checks only the cloud (view
 /// indices) and throws tongs::Error(kInvalidInput) on a bad one. The deadline is checked
-/// between the steps and inside the outlier and normal loops (per chunk of ~1,000 points), so a
-/// call returns within about one chunk of it, with `stopped` set.
+/// between the steps, between the passes of the voxel grid's sort and inside the outlier and
+/// normal loops (per chunk of ~1,000 points), so a call returns within about one pass or chunk
+/// of it, with `stopped` set.
 PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& config, const Executor& exec,
                             PreprocessWorkspace& ws, const Deadline& deadline = Deadline::Never());
 

@@ -67,7 +67,8 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void PackedKeys(
 
 }  // namespace
 
-std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelWorkspace& ws) {
+std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelWorkspace& ws,
+                            const Deadline& deadline) {
   TONGS_CHECK(std::isfinite(leaf_m) && leaf_m > 0.0f, "voxel grid: leaf_m must be > 0, got ", leaf_m);
   const std::size_t n = c.size();
   if (n == 0) return 0;
@@ -99,6 +100,7 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
     uint64_t* src = ws.key.data();
     uint64_t* dst = ws.key_tmp.data();
     for (int p = 0; p < passes; ++p) {
+      if (deadline.Expired()) return n;  // the cloud is still the input
       const int shift = 32 + p * digit;
       const uint64_t mask = buckets - 1;
       std::fill(ws.hist.begin(), ws.hist.end(), 0u);
@@ -135,6 +137,7 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
     constexpr std::size_t kBuckets = std::size_t{1} << kBits;
     ws.hist.resize(kBuckets);
     for (int shift = 0; shift < 64 && (shift == 0 || (max_key >> shift) != 0); shift += kBits) {
+      if (deadline.Expired()) return n;  // the cloud is still the input
       std::fill(ws.hist.begin(), ws.hist.end(), 0u);
       for (std::size_t i = 0; i < n; ++i) ++ws.hist[(ws.key[i] >> shift) & (kBuckets - 1)];
       uint32_t sum = 0;
@@ -171,6 +174,7 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
     for (std::size_t j = 0; j < n; ++j)
       if (j == 0 || key_at(j) != key_at(j - 1)) ws.voxel_start.push_back(static_cast<uint32_t>(j));
   }
+  if (deadline.Expired()) return n;
   const std::size_t m = ws.voxel_start.size();
   ws.voxel_start.push_back(static_cast<uint32_t>(n));
   ws.ox.resize(m); ws.oy.resize(m); ws.oz.resize(m); ws.oview.resize(m);

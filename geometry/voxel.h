@@ -20,6 +20,7 @@
 
 #include "geometry/aligned.h"
 #include "geometry/cloud.h"
+#include "geometry/deadline.h"
 #include "geometry/exec.h"
 
 namespace tongs {
@@ -53,8 +54,11 @@ inline int64_t VoxelCoord(float v, float min_v, float leaf_m) {
 
 /// Replaces cloud by its voxel centroids; returns the new size. Parallel over fixed grains;
 /// bit-identical for every backend and thread count. Throws tongs::Error (kInvalidInput) if the
-/// extent over leaf_m exceeds 2^21 voxels per axis (crop the workspace first).
-std::size_t VoxelDownsample(Cloud& cloud, float leaf_m, const Executor& exec, VoxelWorkspace& ws);
+/// extent over leaf_m exceeds 2^21 voxels per axis (crop the workspace first). If `deadline`
+/// passes first (checked between the passes of the sort), the cloud is left as it was: a caller
+/// that passes a deadline checks deadline.Expired() before using it.
+std::size_t VoxelDownsample(Cloud& cloud, float leaf_m, const Executor& exec, VoxelWorkspace& ws,
+                            const Deadline& deadline = Deadline::Never());
 
 /// Plain serial reference (std::map over voxel coordinates): same points, same order.
 Cloud VoxelDownsampleReference(const Cloud& cloud, float leaf_m);

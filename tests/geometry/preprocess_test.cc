@@ -265,6 +265,22 @@ TEST(Outliers, RemovesInjectedFarPoints) {
   for (std::size_t i = 0; i < c.size(); ++i) EXPECT_LT(c.x[i], 0.2f);
 }
 
+TEST(Voxel, PassedDeadlineLeavesTheCloudUnchanged) {
+  // Both sort paths (packed keys and wide keys, as in PackedAndWideKeysMatchReference).
+  const Cloud in = ReadCloud(Cloud_("table_mug.pcd"));
+  for (float leaf : {0.003f, 0.0005f}) {  // table_mug spans ~3 m: 0.5 mm voxels need wide keys
+    SCOPED_TRACE(leaf);
+    VoxelWorkspace ws;
+    Cloud late = in;
+    EXPECT_EQ(VoxelDownsample(late, leaf, SerialExecutor(), ws, Deadline::In(-1.0)), in.size());
+    ExpectSameColumns(late, in, false);
+    Cloud ahead = in, never = in;
+    EXPECT_EQ(VoxelDownsample(ahead, leaf, SerialExecutor(), ws, Deadline::In(60'000.0)),
+              VoxelDownsample(never, leaf, SerialExecutor(), ws));
+    ExpectSameColumns(ahead, never, false);
+  }
+}
+
 TEST(Outliers, PassedDeadlineLeavesTheCloudUnchanged) {
   // The same cloud as above: with the deadline gone before the distances, nothing is removed,
   // in the serial and the TBB executor; with one far ahead, the five far points go.
