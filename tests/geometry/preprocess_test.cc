@@ -254,11 +254,17 @@ TEST(Outliers, GroupedKernelTiesBlobsAndTinyClouds) {
   }
 }
 
-TEST(Outliers, RemovesInjectedFarPoints) {
+// A 12 cm square of 1,600 points at 3 mm and five points far from it.
+Cloud SquareAndFiveFarPoints() {
   Cloud c;
   for (int i = 0; i < 40; ++i)
     for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0f));
   for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(0.5f + 0.1f * k, 0.5f, 0.3f));
+  return c;
+}
+
+TEST(Outliers, RemovesInjectedFarPoints) {
+  Cloud c = SquareAndFiveFarPoints();
   OutlierConfig cfg;
   OutlierWorkspace ws;
   EXPECT_EQ(RemoveStatisticalOutliers(c, cfg, SerialExecutor(), ws), 5u);
@@ -284,10 +290,7 @@ TEST(Voxel, PassedDeadlineLeavesTheCloudUnchanged) {
 TEST(Outliers, PassedDeadlineLeavesTheCloudUnchanged) {
   // The same cloud as above: with the deadline gone before the distances, nothing is removed,
   // in the serial and the TBB executor; with one far ahead, the five far points go.
-  Cloud c;
-  for (int i = 0; i < 40; ++i)
-    for (int j = 0; j < 40; ++j) c.PushBack(Vec3f(0.003f * i, 0.003f * j, 0.0f));
-  for (int k = 0; k < 5; ++k) c.PushBack(Vec3f(0.5f + 0.1f * k, 0.5f, 0.3f));
+  const Cloud c = SquareAndFiveFarPoints();
   OutlierConfig cfg;
   const Executor tbb(Backend::kTbb, 2);
   for (const Executor* ex : {&SerialExecutor(), &tbb}) {
