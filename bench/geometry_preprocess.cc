@@ -87,13 +87,16 @@ void RunStage(benchmark::State& state, std::string name, Stage stage, int thread
   ws.Reserve(in.cfg, src.size());
   std::vector<uint8_t> keep;
   keep.reserve(src.size());
+  PreprocessConfig first_pass = in.cfg;
+  first_pass.voxel.enabled = first_pass.outliers.enabled = first_pass.plane.enabled = false;
+  first_pass.normals.enabled = false;
   std::size_t out = 0;
   for (auto _ : state) {
     state.PauseTiming();
     c = src;  // same capacity: no allocation
     state.ResumeTiming();
     switch (stage) {
-      case Stage::kCrop: CropToWorkspace(c, in.cfg.workspace, ex, keep); break;
+      case Stage::kCrop: Preprocess(c, first_pass, ex, ws); break;  // its first pass: finite filter + crop
       case Stage::kVoxel: VoxelDownsample(c, in.cfg.voxel.leaf_m, ex, ws.voxel); break;
       case Stage::kOutliers: RemoveStatisticalOutliers(c, in.cfg.outliers, ex, ws.outliers); break;
       case Stage::kPlane: {

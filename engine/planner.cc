@@ -295,10 +295,12 @@ void Planner::Workspace::LoadInput(const Observation& obs) {
   cloud.set_has_normals(false);
   cloud.viewpoints.assign(1, obs.viewpoint);
   viewpoint = obs.viewpoint;
-  std::size_t finite = 0;
-  for (std::size_t i = 0; i < v.n; ++i)
-    finite += std::isfinite(v.x[i]) && std::isfinite(v.y[i]) && std::isfinite(v.z[i]);
-  TONGS_CHECK(finite > 0, "observation.cloud has no finite point (", v.n, " points, all NaN or Inf)");
+  // One finite point is enough here (preprocessing drops the others): stop at the first.
+  std::size_t first_finite = 0;
+  while (first_finite < v.n &&
+         !(std::isfinite(v.x[first_finite]) && std::isfinite(v.y[first_finite]) && std::isfinite(v.z[first_finite])))
+    ++first_finite;
+  TONGS_CHECK(first_finite < v.n, "observation.cloud has no finite point (", v.n, " points, all NaN or Inf)");
 }
 
 void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {

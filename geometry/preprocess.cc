@@ -60,6 +60,50 @@ std::size_t CropToWorkspace(Cloud& cloud, const WorkspaceConfig& cfg, const Exec
 
 namespace {
 double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+// The first pass over the raw cloud, all in one read of each point (it was four: the view
+// index check, the finite filter, the crop test and the compaction): points with a non-finite
+// coordinate are dropped, and with `box` those not strictly inside it (GPD SPEC (b)), kept in
+// order and compacted in place. Every point is written to its slot and the slot advances only if
+// the point is kept, so the loop has no data-dependent branch. Returns the finite count; a view
+// index out of range is reported after the pass (the cloud is then of no use), with its first point.
+template <bool kNormals>
+std::size_t FilterFirstPass(Cloud& cloud, const WorkspaceConfig* box) {
+  const std::size_t n = cloud.size();
+  const std::size_t n_views = cloud.viewpoints.size();
+  float *x = cloud.x.data(), *y = cloud.y.data(), *z = cloud.z.data();
+  float *nx = cloud.nx.data(), *ny = cloud.ny.data(), *nz = cloud.nz.data(), *cv = cloud.curvature.data();
+  uint16_t* vi = cloud.view_index.data();
+  std::size_t o = 0, finite = 0, bad_view = n;
+  uint16_t bad_index = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float px = x[i], py = y[i], pz = z[i];
+    const uint16_t v = vi[i];
+    if (v >= n_views && bad_view == n) {
+      bad_view = i;
+      bad_index = v;
+    }
+    const bool fin = std::isfinite(px) && std::isfinite(py) && std::isfinite(pz);
+    finite += fin;
+    const bool keep = fin && (box == nullptr || box->Contains(px, py, pz));
+    x[o] = px;
+    y[o] = py;
+    z[o] = pz;
+    vi[o] = v;
+    if constexpr (kNormals) {
+      nx[o] = nx[i];
+      ny[o] = ny[i];
+      nz[o] = nz[i];
+      cv[o] = cv[i];
+    }
+    o += keep;
+  }
+  TONGS_CHECK(bad_view == n, "Preprocess: point ", bad_view, " has view_index ", bad_index, " but the cloud has ",
+              n_views, " viewpoints");
+  cloud.Resize(o);
+  return finite;
+}
+
 }  // namespace
 
 PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Executor& exec, PreprocessWorkspace& ws,
@@ -67,28 +111,14 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   // The config is validated once by the owner (Planner, tools); here only the cloud is checked,
   // without allocating.
   TONGS_CHECK(!cloud.viewpoints.empty(), "Preprocess: cloud has no viewpoint");
-  for (std::size_t i = 0; i < cloud.size(); ++i)
-    TONGS_CHECK(cloud.view_index[i] < cloud.viewpoints.size(), "Preprocess: point ", i, " has view_index ",
-                cloud.view_index[i], " but the cloud has ", cloud.viewpoints.size(), " viewpoints");
   PreprocessResult res;
   const auto t0 = Clock::now();
   res.counts.input = cloud.size();
 
-  // Non-finite points never enter the pipeline (readers drop them already; raw views may not).
-  {
-    const std::size_t n = cloud.size();
-    ws.keep.resize(n);
-    std::size_t bad = 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      ws.keep[i] = std::isfinite(cloud.x[i]) && std::isfinite(cloud.y[i]) && std::isfinite(cloud.z[i]);
-      bad += !ws.keep[i];
-    }
-    if (bad) cloud.Compact(ws.keep);
-  }
-  res.counts.finite = cloud.size();
-
-  // Workspace crop (GPD SPEC (b): strict inequalities).
-  if (cfg.workspace.enabled) CropToWorkspace(cloud, cfg.workspace, exec, ws.keep);
+  // Non-finite points never enter the pipeline (readers drop them already; raw views may not),
+  // and the workspace crop (GPD SPEC (b): strict inequalities), in one pass.
+  const WorkspaceConfig* box = cfg.workspace.enabled ? &cfg.workspace : nullptr;
+  res.counts.finite = cloud.has_normals() ? FilterFirstPass<true>(cloud, box) : FilterFirstPass<false>(cloud, box);
   res.counts.cropped = cloud.size();
   const auto t1 = Clock::now();
   res.times.crop_ms = Ms(t0, t1);

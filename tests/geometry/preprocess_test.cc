@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -737,6 +738,52 @@ TEST(Preprocess, NonFiniteAndBadViewIndex) {
   EXPECT_THROW(Preprocess(c, cfg, SerialExecutor(), ws), Error);
   Cloud empty;
   EXPECT_NO_THROW(Preprocess(empty, PreprocessConfig{}, SerialExecutor(), ws));
+}
+
+// Preprocess's first pass (finite filter and workspace crop in one read of each point) keeps
+// what the two steps kept one after the other: non-finite coordinates in each axis, points on
+// and just inside the box's faces (the crop is strict), normals carried when the cloud has them.
+TEST(Preprocess, FirstPassEqualsFiniteFilterThenCrop) {
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::nanf("");
+  const float lo = -0.5f, hi = 0.5f, in_lo = std::nextafter(lo, 0.0f), in_hi = std::nextafter(hi, 0.0f);
+  const float values[] = {0.0f, 0.25f, lo, hi, in_lo, in_hi, -0.7f, 0.9f, nan, inf, -inf};
+  for (bool normals : {false, true}) {
+    for (bool crop : {true, false}) {
+      SCOPED_TRACE(testing::Message() << "normals " << normals << " crop " << crop);
+      Cloud c;
+      c.viewpoints = {Vec3f::Zero(), Vec3f(0, 0, 1)};
+      for (float x : values)
+        for (float y : values)
+          for (float z : values) {
+            const std::size_t i = c.size();
+            c.PushBack(Vec3f(x, y, z), static_cast<uint16_t>(i % 2));
+            c.set_normal(i, Vec3f(0.1f * static_cast<float>(i % 7), 1.0f, -0.5f));
+            c.curvature[i] = 0.001f * static_cast<float>(i % 13);
+          }
+      c.set_has_normals(normals);
+      PreprocessConfig cfg;
+      cfg.workspace.enabled = crop;
+      cfg.workspace.min_x = cfg.workspace.min_y = cfg.workspace.min_z = lo;
+      cfg.workspace.max_x = cfg.workspace.max_y = cfg.workspace.max_z = hi;
+      cfg.voxel.enabled = cfg.outliers.enabled = cfg.plane.enabled = cfg.normals.enabled = false;
+      Cloud ref = c;
+      std::vector<uint8_t> keep(ref.size());
+      std::size_t finite = 0;
+      for (std::size_t i = 0; i < ref.size(); ++i) {
+        keep[i] = std::isfinite(ref.x[i]) && std::isfinite(ref.y[i]) && std::isfinite(ref.z[i]);
+        finite += keep[i];
+      }
+      ref.Compact(keep);
+      if (crop) CropToWorkspace(ref, cfg.workspace, SerialExecutor(), keep);
+      PreprocessWorkspace ws;
+      const PreprocessResult r = Preprocess(c, cfg, SerialExecutor(), ws);
+      EXPECT_EQ(r.counts.input, std::size(values) * std::size(values) * std::size(values));
+      EXPECT_EQ(r.counts.finite, finite);
+      EXPECT_EQ(r.counts.cropped, ref.size());
+      EXPECT_EQ(ref.size(), crop ? 4u * 4u * 4u : 8u * 8u * 8u);  // 0, 0.25 and the two just inside
+      ExpectSameColumns(c, ref, normals);
+    }
+  }
 }
 
 std::string ValidateMessage(const PreprocessConfig& c) {
