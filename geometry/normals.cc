@@ -5,20 +5,9 @@
 #include <cstring>
 
 #include "geometry/error.h"
+#include "geometry/point_block.h"
 #include "geometry/simd.h"
 
-#if defined(__x86_64__) || defined(_M_X64)
-#include <immintrin.h>
-
-#include "geometry/simd_avx2.h"
-#define TONGS_GEOMETRY_X86 1
-// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
-// -Wuninitialized reports at every inlined use: a header false positive.
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#else
-#define TONGS_GEOMETRY_X86 0
-#endif
 
 namespace tongs {
 
@@ -94,12 +83,7 @@ constexpr std::size_t kLanes = 8;
 constexpr std::size_t kListCap = 768;
 constexpr std::size_t kListStride = kListCap + 16;  // one lane's list and its store slack
 
-struct alignas(64) NormalCandidates {
-  float x[kMaxCand + 16];
-  float y[kMaxCand + 16];
-  float z[kMaxCand + 16];
-  std::size_t n = 0;
-};
+using NormalCandidates = PointBlock<kMaxCand>;
 
 struct alignas(64) NeighbourLists {
   float x[kLanes * kListStride];
@@ -343,38 +327,10 @@ void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud,
     // or zeros), masked out anyway.
     std::memset(static_cast<void*>(&lists), 0, sizeof(lists));
     for (std::size_t g = b; g < e;) {
-      const uint32_t i0 = order[g];
-      float lo[3] = {x[i0], y[i0], z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
-      std::size_t ge = g + 1;
-      for (; ge < e && ge - g < kMaxGroup; ++ge) {
-        const uint32_t i = order[ge];
-        const float p[3] = {x[i], y[i], z[i]};
-        float nlo[3], nhi[3];
-        for (int a = 0; a < 3; ++a) {
-          nlo[a] = std::min(lo[a], p[a]);
-          nhi[a] = std::max(hi[a], p[a]);
-        }
-        if (nhi[0] - nlo[0] > extent_x || nhi[1] - nlo[1] > extent_yz || nhi[2] - nlo[2] > extent_yz) break;
-        std::copy(nlo, nlo + 3, lo);
-        std::copy(nhi, nhi + 3, hi);
-      }
+      float lo[3], hi[3];
+      const std::size_t ge = GreedyGroup(x, y, z, order.data(), g, e, kMaxGroup, extent_x, extent_yz, lo, hi);
       // Every point within r of a query lies in [lo - r, hi + r] (inflated against rounding).
-      const float reach = r * 1.001f + 1e-6f;
-      cand.n = 0;
-      bool overflow = false;
-      index.ForEachRunInBox(Vec3f(lo[0] - reach, lo[1] - reach, lo[2] - reach),
-                            Vec3f(hi[0] + reach, hi[1] + reach, hi[2] + reach),
-                            [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
-                              const std::size_t len = re - rb;
-                              if (overflow || cand.n + len > kMaxCand) {
-                                overflow = true;
-                                return;
-                              }
-                              std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
-                              std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
-                              std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
-                              cand.n += len;
-                            });
+      GatherBox(index, lo, hi, r * 1.001f + 1e-6f, cand);
       for (std::size_t j0 = g; j0 < ge; j0 += kLanes) {
         const std::size_t lanes = std::min(kLanes, ge - j0);
         alignas(32) float qx[kLanes] = {}, qy[kLanes] = {}, qz[kLanes] = {};
@@ -384,7 +340,7 @@ void EstimateNormalsGrouped(FilterFn filter, SumLanesFn sum_lanes, Cloud& cloud,
           if (l >= lanes) continue;
           const uint32_t i = order[j0 + l];
           qx[l] = x[i]; qy[l] = y[i]; qz[l] = z[i];
-          if (overflow) {
+          if (cand.overflow) {
             fallback[l] = true;
             continue;
           }

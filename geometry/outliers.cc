@@ -7,20 +7,9 @@
 #include <limits>
 
 #include "geometry/error.h"
+#include "geometry/point_block.h"
 #include "geometry/simd.h"
 
-#if defined(__x86_64__) || defined(_M_X64)
-#include <immintrin.h>
-
-#include "geometry/simd_avx2.h"
-#define TONGS_GEOMETRY_X86 1
-// GCC 12's avx512fintrin.h builds _mm512_undefined_*() from self-initialised variables, which
-// -Wuninitialized reports at every inlined use: a header false positive.
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#else
-#define TONGS_GEOMETRY_X86 0
-#endif
 
 namespace tongs {
 
@@ -170,12 +159,7 @@ constexpr std::size_t kMaxCand = 2048;
 constexpr float kRadiusGrowth = 1.2f;
 constexpr float kMaxRadiusCells = 3.0f;  // R cap [index cells]: beyond it the per-point path is cheaper
 
-struct alignas(64) CandidateBlock {
-  float x[kMaxCand + 16];
-  float y[kMaxCand + 16];
-  float z[kMaxCand + 16];
-  std::size_t n = 0;
-};
+using CandidateBlock = PointBlock<kMaxCand>;
 
 // Selection scratch: d2 values (compacted), with room for one full vector past kMaxCand.
 struct alignas(64) SelectScratch {
@@ -444,65 +428,24 @@ void MeanNeighbourDistances(const CloudView& c, const OutlierConfig& cfg, const 
         continue;
       }
       // Greedy group of consecutive sorted points (one index row, a few x cells).
-      const uint32_t i0 = order[g];
-      float lo[3] = {c.x[i0], c.y[i0], c.z[i0]}, hi[3] = {lo[0], lo[1], lo[2]};
-      std::size_t ge = g + 1;
-      for (; ge < e && ge - g < kMaxGroup; ++ge) {
-        const uint32_t i = order[ge];
-        const float p[3] = {c.x[i], c.y[i], c.z[i]};
-        float nlo[3], nhi[3];
-        for (int a = 0; a < 3; ++a) {
-          nlo[a] = std::min(lo[a], p[a]);
-          nhi[a] = std::max(hi[a], p[a]);
-        }
-        if (nhi[0] - nlo[0] > extent_x || nhi[1] - nlo[1] > extent_yz || nhi[2] - nlo[2] > extent_yz) break;
-        std::copy(nlo, nlo + 3, lo);
-        std::copy(nhi, nhi + 3, hi);
-      }
+      float lo[3], hi[3];
+      const std::size_t ge = GreedyGroup(c.x, c.y, c.z, order.data(), g, e, kMaxGroup, extent_x, extent_yz, lo, hi);
       // Every point within R of a query lies in the box [lo - R, hi + R] (inflated against
       // rounding); the index hands over a superset of it.
-      const float reach = radius * 1.001f + 1e-6f;
-      cand.n = 0;
-      bool overflow = false;
-      ws.index.ForEachRunInBox(Vec3f(lo[0] - reach, lo[1] - reach, lo[2] - reach),
-                               Vec3f(hi[0] + reach, hi[1] + reach, hi[2] + reach),
-                               [&](const float* px, const float* py, const float* pz, std::size_t rb, std::size_t re) {
-                                 const std::size_t len = re - rb;
-                                 if (overflow || cand.n + len > kMaxCand) {
-                                   overflow = true;
-                                   return;
-                                 }
-                                 std::memcpy(cand.x + cand.n, px + rb, len * sizeof(float));
-                                 std::memcpy(cand.y + cand.n, py + rb, len * sizeof(float));
-                                 std::memcpy(cand.z + cand.n, pz + rb, len * sizeof(float));
-                                 cand.n += len;
-                               });
+      GatherBox(ws.index, lo, hi, radius * 1.001f + 1e-6f, cand);
       const float t_max = radius * radius;
       float max_kth = 0.0f;
       for (std::size_t j = g; j < ge; ++j) {
         const uint32_t i = order[j];
         const Vec3f q(c.x[i], c.y[i], c.z[i]);
         float mean = 0.0f, kth = 0.0f;
-        const bool selected = !overflow && select(cand, q, kk, t_max, sel, mean, kth);
+        const bool selected = !cand.overflow && select(cand, q, kk, t_max, sel, mean, kth);
         if (!selected) {
           // Fewer than kk within R (sparser surroundings than the previous group's): one own
           // gather of the ball of 1.6 R around q usually holds them; else the per-point path.
           const float r2 = 1.6f * radius;
-          bool own_overflow = false;
-          own.n = 0;
-          ws.index.ForEachRun(q, r2 * 1.001f + 1e-6f, [&](const float* px, const float* py, const float* pz,
-                                                          std::size_t rb, std::size_t re) {
-            const std::size_t len = re - rb;
-            if (own_overflow || own.n + len > kMaxCand) {
-              own_overflow = true;
-              return;
-            }
-            std::memcpy(own.x + own.n, px + rb, len * sizeof(float));
-            std::memcpy(own.y + own.n, py + rb, len * sizeof(float));
-            std::memcpy(own.z + own.n, pz + rb, len * sizeof(float));
-            own.n += len;
-          });
-          if (own_overflow || !select(own, q, kk, r2 * r2, sel, mean, kth)) {
+          ws.index.ForEachRun(q, r2 * 1.001f + 1e-6f, own.Gather());
+          if (own.overflow || !select(own, q, kk, r2 * r2, sel, mean, kth)) {
             hint = 0.0f;
             mean = MeanPerPoint(ws.index, q, k, kk, hint, pp, kth);
           }

@@ -2,6 +2,8 @@
 // binary's operator new/delete are the counting ones of tests/support/count_allocs.h.
 #include <gtest/gtest.h>
 
+#include <string>
+
 #include "engine/planner.h"
 #include "planner_fixture.h"
 #include "sim/render.h"
@@ -10,22 +12,32 @@
 namespace tongs {
 namespace {
 
+// For both modes on 1 and 2 threads: a planner of `samples` samples is warmed up with
+// warm(planner, observation) on two demo frames (its buffers reach their size), then
+// check(planner, observation, label) runs on each frame again.
+template <class Warm, class Check>
+void OnWarmPlanners(int samples, Warm&& warm, Check&& check) {
+  const Cloud frames[2] = {DemoCloud(4), DemoCloud(5)};
+  for (Mode mode : {Mode::kGpd, Mode::kImproved})
+    for (int threads : {1, 2}) {
+      Planner planner(test::TestConfig(mode, samples, threads));
+      for (const Cloud& c : frames) warm(planner, test::ObservationOf(c));
+      const std::string label = std::string(EnumName(kModeNames, mode)) + ", " + std::to_string(threads) + " threads";
+      for (const Cloud& c : frames) check(planner, test::ObservationOf(c), label);
+    }
+}
+
 TEST(PlannerAlloc, PlanMakesNoHeapAllocationAfterWarmUp) {
 #if !TONGS_COUNT_ALLOCS
   GTEST_SKIP() << "allocation counting is off under sanitizers";
 #else
-  const Cloud frames[2] = {DemoCloud(4), DemoCloud(5)};
-  for (Mode mode : {Mode::kGpd, Mode::kImproved})
-    for (int threads : {1, 2}) {
-      Planner planner(test::TestConfig(mode, 16, threads));
-      for (const Cloud& c : frames) planner.plan(test::ObservationOf(c));  // warm-up: buffers reach size
-      for (const Cloud& c : frames) {
+  OnWarmPlanners(
+      16, [](Planner& p, const Observation& obs) { p.plan(obs); },
+      [](Planner& p, const Observation& obs, const std::string& label) {
         const Result* r = nullptr;
-        EXPECT_EQ(test::CountAllocations([&] { r = &planner.plan(test::ObservationOf(c)); }), 0)
-            << EnumName(kModeNames, mode) << ", " << threads << " threads";
+        EXPECT_EQ(test::CountAllocations([&] { r = &p.plan(obs); }), 0) << label;
         EXPECT_FALSE(r->grasps.empty());
-      }
-    }
+      });
 #endif
 }
 
@@ -35,25 +47,22 @@ TEST(PlannerAlloc, PlanUnderADeadlineMakesNoHeapAllocationAfterWarmUp) {
 #if !TONGS_COUNT_ALLOCS
   GTEST_SKIP() << "allocation counting is off under sanitizers";
 #else
-  const Cloud frames[2] = {DemoCloud(4), DemoCloud(5)};
-  for (Mode mode : {Mode::kGpd, Mode::kImproved})
-    for (int threads : {1, 2}) {
-      Planner planner(test::TestConfig(mode, 100, threads));
-      for (const Cloud& c : frames) {  // warm-up: buffers reach size
-        planner.plan(test::ObservationOf(c), Deadline::In(600'000.0));
-        planner.plan(test::ObservationOf(c), Deadline::In(-1.0));
-      }
-      for (const Cloud& c : frames) {
+  OnWarmPlanners(
+      100,
+      [](Planner& p, const Observation& obs) {
+        p.plan(obs, Deadline::In(600'000.0));
+        p.plan(obs, Deadline::In(-1.0));
+      },
+      [](Planner& p, const Observation& obs, const std::string& label) {
         const Result* r = nullptr;
-        EXPECT_EQ(test::CountAllocations([&] { r = &planner.plan(test::ObservationOf(c), Deadline::In(600'000.0)); }), 0)
-            << EnumName(kModeNames, mode) << ", " << threads << " threads, far deadline";
+        EXPECT_EQ(test::CountAllocations([&] { r = &p.plan(obs, Deadline::In(600'000.0)); }), 0)
+            << label << ", far deadline";
         EXPECT_FALSE(r->grasps.empty());
         EXPECT_FALSE(r->partial);
-        EXPECT_EQ(test::CountAllocations([&] { r = &planner.plan(test::ObservationOf(c), Deadline::In(-1.0)); }), 0)
-            << EnumName(kModeNames, mode) << ", " << threads << " threads, passed deadline";
+        EXPECT_EQ(test::CountAllocations([&] { r = &p.plan(obs, Deadline::In(-1.0)); }), 0)
+            << label << ", passed deadline";
         EXPECT_TRUE(r->partial);
-      }
-    }
+      });
 #endif
 }
 

@@ -574,6 +574,17 @@ TEST(Normals, AnalyticSurfaces) {
   }
 }
 
+// A mode's steps on a real cloud: the test workspace (krylon.pcd is centred at the origin, so
+// its floor is lowered), seed 42.
+PreprocessConfig RealCloudConfig(PreprocessMode mode, const char* name) {
+  PreprocessConfig cfg = PreprocessConfigFor(mode);
+  cfg.workspace = TestConfig().workspace;
+  cfg.seed = 42;
+  if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;
+  cfg.Validate("preprocess.");
+  return cfg;
+}
+
 TEST(Preprocess, BitIdenticalSerialAndTwoThreads) {
   const Executor serial(Backend::kSerial, 1);
   const Executor tbb(Backend::kTbb, 2);
@@ -581,12 +592,7 @@ TEST(Preprocess, BitIdenticalSerialAndTwoThreads) {
     SCOPED_TRACE(name);
     const Cloud in = ReadCloud(Cloud_(name));
     for (PreprocessMode mode : {PreprocessMode::kImproved, PreprocessMode::kGpd}) {
-      PreprocessConfig cfg = PreprocessConfigFor(mode);
-      const PreprocessConfig box = TestConfig();
-      cfg.workspace = box.workspace;
-      cfg.seed = 42;
-      if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;  // centred at the origin
-      cfg.Validate("preprocess.");
+      const PreprocessConfig cfg = RealCloudConfig(mode, name);
       Cloud a = in, b = in;
       PreprocessWorkspace wa, wb;
       const PreprocessResult ra = Preprocess(a, cfg, serial, wa);
@@ -672,10 +678,7 @@ TEST(Preprocess, EveryRealCloudMatchesTheReferencePaths) {
     SCOPED_TRACE(name);
     const Cloud in = ReadCloud(Cloud_(name));
     for (PreprocessMode mode : {PreprocessMode::kImproved, PreprocessMode::kGpd}) {
-      PreprocessConfig cfg = PreprocessConfigFor(mode);
-      cfg.workspace = TestConfig().workspace;
-      cfg.seed = 42;
-      if (std::string(name) == "krylon.pcd") cfg.workspace.min_z = -1.0f;
+      const PreprocessConfig cfg = RealCloudConfig(mode, name);
       const Cloud ref = PreprocessByReferencePaths(in, cfg);
       for (const Executor* ex : {&serial, &tbb}) {
         Cloud c = in;
