@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "geometry/error.h"
+#include "geometry/io/ply_format.h"
 
 namespace tongs {
 namespace {
@@ -187,149 +188,30 @@ TriangleMesh ParseStl(std::string_view s, const std::string& name) {
   Fail(name, "not an STL file (" + std::to_string(s.size()) + " bytes, no 'solid ... facet' and too short for binary)");
 }
 
-// ---- PLY -----------------------------------------------------------------------------------
-
-enum class PlyType { kI8, kU8, kI16, kU16, kI32, kU32, kF32, kF64 };
-
-bool PlyTypeOf(std::string_view t, PlyType* out) {
-  static const std::pair<std::string_view, PlyType> kTable[] = {
-      {"char", PlyType::kI8},    {"int8", PlyType::kI8},     {"uchar", PlyType::kU8},   {"uint8", PlyType::kU8},
-      {"short", PlyType::kI16},  {"int16", PlyType::kI16},   {"ushort", PlyType::kU16}, {"uint16", PlyType::kU16},
-      {"int", PlyType::kI32},    {"int32", PlyType::kI32},   {"uint", PlyType::kU32},   {"uint32", PlyType::kU32},
-      {"float", PlyType::kF32},  {"float32", PlyType::kF32}, {"double", PlyType::kF64}, {"float64", PlyType::kF64}};
-  for (const auto& [n, v] : kTable)
-    if (n == t) { *out = v; return true; }
-  return false;
-}
-
-std::size_t PlySize(PlyType t) {
-  switch (t) {
-    case PlyType::kI8: case PlyType::kU8: return 1;
-    case PlyType::kI16: case PlyType::kU16: return 2;
-    case PlyType::kI32: case PlyType::kU32: case PlyType::kF32: return 4;
-    case PlyType::kF64: return 8;
-  }
-  return 1;
-}
-
-struct PlyProperty {
-  std::string name;
-  PlyType type = PlyType::kF32;
-  bool is_list = false;
-  PlyType count_type = PlyType::kU8;
-};
-struct PlyElement {
-  std::string name;
-  uint64_t count = 0;
-  std::vector<PlyProperty> props;
-};
-
-// Sequential reader of PLY values (ASCII tokens or binary of either endianness).
-class PlyBody {
- public:
-  PlyBody(std::string_view s, int format, const std::string& name) : s_(s), tk_{s}, format_(format), name_(name) {}
-  double Read(PlyType t) {
-    if (format_ == 0) {
-      double v;
-      const std::string_view tok = tk_.Next();
-      if (tok.empty()) Fail(name_, "truncated ASCII PLY body");
-      if (!ParseDouble(tok, &v)) Fail(name_, "bad ASCII PLY value '" + std::string(tok.substr(0, 32)) + "'");
-      return v;
-    }
-    const std::size_t n = PlySize(t);
-    if (pos_ + n > s_.size()) Fail(name_, "truncated binary PLY body");
-    unsigned char b[8];
-    std::memcpy(b, s_.data() + pos_, n);
-    pos_ += n;
-    const bool file_big = format_ == 2;
-    if (file_big != (std::endian::native == std::endian::big)) std::reverse(b, b + n);
-    switch (t) {
-      case PlyType::kI8: { int8_t v; std::memcpy(&v, b, 1); return v; }
-      case PlyType::kU8: return b[0];
-      case PlyType::kI16: { int16_t v; std::memcpy(&v, b, 2); return v; }
-      case PlyType::kU16: { uint16_t v; std::memcpy(&v, b, 2); return v; }
-      case PlyType::kI32: { int32_t v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kU32: { uint32_t v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kF32: { float v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kF64: { double v; std::memcpy(&v, b, 8); return v; }
-    }
-    return 0;
-  }
-  std::size_t remaining() const { return format_ == 0 ? s_.size() - std::min(s_.size(), tk_.pos) : s_.size() - pos_; }
-  bool ascii() const { return format_ == 0; }
-
- private:
-  std::string_view s_;
-  Tokens tk_;
-  std::size_t pos_ = 0;
-  int format_;  // 0 ascii, 1 binary_little_endian, 2 binary_big_endian
-  const std::string& name_;
-};
+// ---- PLY (the cloud reader's parser, geometry/io/ply_format.h) ------------------------------
 
 TriangleMesh ParsePly(std::string_view s, const std::string& name) {
-  if (s.substr(0, 3) != "ply") Fail(name, "not a PLY file (no 'ply' magic)");
-  const std::size_t end = s.find("end_header");
-  if (end == std::string_view::npos) Fail(name, "PLY header without end_header");
-  std::size_t body = s.find('\n', end);
-  if (body == std::string_view::npos) Fail(name, "PLY header not terminated by a newline");
-  ++body;
-  int format = -1;
-  std::vector<PlyElement> elems;
-  std::size_t pos = 0;
-  while (pos < end) {
-    std::size_t e = s.find('\n', pos);
-    if (e == std::string_view::npos || e > end) e = end;
-    Tokens tk{s.substr(pos, e - pos)};
-    pos = e + 1;
-    const std::string_view key = tk.Next();
-    if (key == "format") {
-      const std::string_view f = tk.Next();
-      format = f == "ascii" ? 0 : f == "binary_little_endian" ? 1 : f == "binary_big_endian" ? 2 : -1;
-      if (format < 0) Fail(name, "unknown PLY format '" + std::string(f) + "'");
-    } else if (key == "element") {
-      PlyElement el;
-      el.name = std::string(tk.Next());
-      long long n;
-      if (!ParseInt(tk.Next(), &n) || n < 0) Fail(name, "bad PLY element count for '" + el.name + "'");
-      el.count = static_cast<uint64_t>(n);
-      elems.push_back(std::move(el));
-    } else if (key == "property") {
-      if (elems.empty()) Fail(name, "PLY property before any element");
-      PlyProperty p;
-      std::string_view t = tk.Next();
-      if (t == "list") {
-        p.is_list = true;
-        if (!PlyTypeOf(tk.Next(), &p.count_type)) Fail(name, "bad PLY list count type");
-        t = tk.Next();
-      }
-      if (!PlyTypeOf(t, &p.type)) Fail(name, "unknown PLY property type '" + std::string(t) + "'");
-      p.name = std::string(tk.Next());
-      elems.back().props.push_back(std::move(p));
-    }
-  }
-  if (format < 0) Fail(name, "PLY header has no format line");
-  PlyBody rd(s.substr(body), format, name);
+  const std::string context = "mesh file " + name;
+  const ply::Header h = ply::ParseHeader(s, context);
+  ply::Body rd(s, h, context);
   TriangleMesh m;
   std::vector<uint32_t> poly;
   uint64_t n_vertices = 0;
   bool have_vertices = false;
-  for (const PlyElement& el : elems) {
+  for (const ply::Element& el : h.elements) {
     // Every value takes at least 1 byte (binary) or 2 (ASCII digit + separator): reject counts
     // the remaining bytes cannot hold before reserving anything.
     std::size_t min_bytes = 0;
-    for (const auto& p : el.props) min_bytes += p.is_list ? PlySize(p.count_type) : PlySize(p.type);
+    for (const auto& p : el.props) min_bytes += ply::SizeOf(p.is_list() ? p.list_count : p.type);
     if (rd.ascii()) min_bytes = 2 * el.props.size();
     if (min_bytes > 0 && el.count > rd.remaining() / min_bytes)
       Fail(name, "truncated PLY: element '" + el.name + "' declares " + std::to_string(el.count) + " entries");
     const bool is_vertex = el.name == "vertex", is_face = el.name == "face";
-    int ix = -1, iy = -1, iz = -1, iface = -1;
-    for (std::size_t k = 0; k < el.props.size(); ++k) {
-      const auto& p = el.props[k];
-      if (!p.is_list && p.name == "x") ix = static_cast<int>(k);
-      if (!p.is_list && p.name == "y") iy = static_cast<int>(k);
-      if (!p.is_list && p.name == "z") iz = static_cast<int>(k);
-      if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) iface = static_cast<int>(k);
-    }
+    const int ix = el.Scalar("x"), iy = el.Scalar("y"), iz = el.Scalar("z");
+    int iface = -1;
+    for (std::size_t k = 0; k < el.props.size(); ++k)
+      if (el.props[k].is_list() && (el.props[k].name == "vertex_indices" || el.props[k].name == "vertex_index"))
+        iface = static_cast<int>(k);
     if (is_vertex) {
       if (ix < 0 || iy < 0 || iz < 0) Fail(name, "PLY vertex element lacks x, y or z");
       m.vertices.reserve(el.count);
@@ -340,18 +222,20 @@ TriangleMesh ParsePly(std::string_view s, const std::string& name) {
       if (iface < 0) Fail(name, "PLY face element lacks vertex_indices");
       if (!have_vertices) Fail(name, "PLY face element before the vertex element");
     }
+    if (!is_vertex && !is_face) {
+      for (uint64_t r = 0; r < el.count; ++r) rd.SkipEntry(el);
+      continue;
+    }
     for (uint64_t r = 0; r < el.count; ++r) {
       double xyz[3] = {0, 0, 0};
       for (std::size_t k = 0; k < el.props.size(); ++k) {
         const auto& p = el.props[k];
-        if (p.is_list) {
-          const double cnt = rd.Read(p.count_type);
-          if (!(cnt >= 0 && cnt <= 1e6) || cnt != std::floor(cnt)) Fail(name, "bad PLY list length");
-          const auto c = static_cast<std::size_t>(cnt);
+        if (p.is_list()) {
+          const uint64_t c = rd.ListLength(p.list_count, 1'000'000);
           if (is_face && static_cast<int>(k) == iface) {
             poly.clear();
-            for (std::size_t j = 0; j < c; ++j) {
-              const double id = rd.Read(p.type);
+            for (uint64_t j = 0; j < c; ++j) {
+              const double id = rd.Next(p.type);
               if (!(id >= 0 && id < static_cast<double>(n_vertices)) || id != std::floor(id))
                 Fail(name, "PLY face " + std::to_string(r) + " has vertex index " + std::to_string(id) +
                                " out of range (" + std::to_string(n_vertices) + " vertices)");
@@ -360,10 +244,10 @@ TriangleMesh ParsePly(std::string_view s, const std::string& name) {
             if (c < 3) Fail(name, "PLY face " + std::to_string(r) + " has fewer than 3 vertices");
             AddPolygon(m, poly);
           } else {
-            for (std::size_t j = 0; j < c; ++j) rd.Read(p.type);
+            rd.Skip(p.type, c);
           }
         } else {
-          const double v = rd.Read(p.type);
+          const double v = rd.Next(p.type);
           if (static_cast<int>(k) == ix) xyz[0] = v;
           if (static_cast<int>(k) == iy) xyz[1] = v;
           if (static_cast<int>(k) == iz) xyz[2] = v;

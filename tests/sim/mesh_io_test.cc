@@ -2,12 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 
 #include "geometry/error.h"
+#include "geometry/io/cloud_io.h"
 #include "geometry/random.h"
 
 namespace tongs {
@@ -108,6 +110,79 @@ TEST(MeshIo, AsciiStlObjAndPly) {
     ASSERT_EQ(pb.num_triangles(), 1u) << big;
     EXPECT_FLOAT_EQ(pb.vertices[1].x(), 0.5f) << big;
     EXPECT_FLOAT_EQ(pb.vertices[2].y(), 0.25f) << big;
+  }
+}
+
+// One PLY parser serves both readers (geometry/io/ply_format.h): a mesh file read as a point
+// cloud gives its vertices, in every encoding, with an element before "vertex" and the faces
+// after it; the same header error reads the same in both.
+TEST(MeshIo, PlyVerticesAreWhatTheCloudReaderReads) {
+  const TriangleMesh box = MakeBox(Vec3(0.1, 0.2, 0.3));
+  for (const char* format : {"ascii", "binary_little_endian", "binary_big_endian"}) {
+    SCOPED_TRACE(format);
+    const bool ascii = std::string(format) == "ascii", big = std::string(format) == "binary_big_endian";
+    std::string ply = std::string("ply\nformat ") + format + " 1.0\ncomment viewpoint 0 0 1\nelement camera 1\n" +
+                      "property list uchar float params\nelement vertex " + std::to_string(box.vertices.size()) +
+                      "\nproperty float x\nproperty float y\nproperty float z\nelement face " +
+                      std::to_string(box.num_triangles()) + "\nproperty list uchar int vertex_indices\nend_header\n";
+    auto put = [&](auto v) {
+      if (ascii) {
+        ply += std::to_string(+v) + " ";
+        return;
+      }
+      char b[sizeof(v)];
+      std::memcpy(b, &v, sizeof(v));
+      if (big) std::reverse(b, b + sizeof(v));
+      ply.append(b, sizeof(v));
+    };
+    put(uint8_t{2});
+    put(1.5f);
+    put(-2.0f);
+    for (const Vec3f& v : box.vertices)
+      for (int a = 0; a < 3; ++a) put(v[a]);
+    for (const auto& t : box.triangles) {
+      put(uint8_t{3});
+      for (uint32_t i : t) put(static_cast<int32_t>(i));
+    }
+    const TriangleMesh m = ParseMesh(ply, MeshFormat::kPly);
+    const std::string path = (std::filesystem::temp_directory_path() / "tongs_mesh_as_cloud.ply").string();
+    {
+      std::ofstream f(path, std::ios::binary | std::ios::trunc);
+      f << ply;
+    }
+    const Cloud c = ReadCloud(path);
+    ASSERT_EQ(c.size(), m.vertices.size());
+    ASSERT_EQ(m.num_triangles(), box.num_triangles());
+    EXPECT_EQ(c.viewpoints[0], Vec3f(0, 0, 1));
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      EXPECT_EQ(c.point(i), m.vertices[i]) << i;
+      if (!ascii) EXPECT_EQ(m.vertices[i], box.vertices[i]) << i;
+    }
+    std::filesystem::remove(path);
+  }
+  for (const std::string bad : {"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nsize 3\nend_header\n",
+                                "ply\nformat binary 1.0\nend_header\n", "ply\nelement vertex 1\nend_header\n"}) {
+    std::string mesh_error, cloud_error;
+    try {
+      ParseMesh(bad, MeshFormat::kPly, "m");
+    } catch (const Error& e) {
+      mesh_error = e.what();
+    }
+    const std::string path = (std::filesystem::temp_directory_path() / "tongs_bad_header.ply").string();
+    {
+      std::ofstream f(path, std::ios::binary | std::ios::trunc);
+      f << bad;
+    }
+    try {
+      ReadCloud(path);
+    } catch (const Error& e) {
+      cloud_error = e.what();
+    }
+    std::filesystem::remove(path);
+    const std::size_t m = mesh_error.find("invalid PLY header"), c = cloud_error.find("invalid PLY header");
+    ASSERT_NE(m, std::string::npos) << mesh_error;
+    ASSERT_NE(c, std::string::npos) << cloud_error;
+    EXPECT_EQ(mesh_error.substr(m), cloud_error.substr(c));
   }
 }
 
