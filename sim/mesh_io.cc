@@ -12,6 +12,7 @@
 
 #include "geometry/error.h"
 #include "geometry/io/ply_format.h"
+#include "geometry/io/words.h"
 
 namespace tongs {
 namespace {
@@ -20,19 +21,8 @@ namespace {
   throw IoError("mesh file ", name, ": ", what);
 }
 
-bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
-
-// Whitespace tokenizer over a line or a whole buffer.
-struct Tokens {
-  std::string_view s;
-  std::size_t pos = 0;
-  std::string_view Next() {
-    while (pos < s.size() && IsSpace(s[pos])) ++pos;
-    const std::size_t b = pos;
-    while (pos < s.size() && !IsSpace(s[pos])) ++pos;
-    return s.substr(b, pos - b);
-  }
-};
+using io_text::IsSpace;
+using Tokens = io_text::Words;  // over a line or a whole buffer
 
 bool ParseDouble(std::string_view t, double* v) {
   if (t.empty()) return false;

@@ -8,25 +8,15 @@
 #include <limits>
 
 #include "geometry/error.h"
+#include "geometry/io/words.h"
 
 namespace tongs::ply {
 namespace {
 
 static_assert(std::endian::native == std::endian::little, "PLY reader assumes a little-endian host");
 
-bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n' || c == '\f' || c == '\v'; }
-
-// Whitespace-separated words of one header line.
-struct Words {
-  std::string_view s;
-  std::size_t pos = 0;
-  std::string_view Next() {
-    while (pos < s.size() && IsSpace(s[pos])) ++pos;
-    const std::size_t b = pos;
-    while (pos < s.size() && !IsSpace(s[pos])) ++pos;
-    return s.substr(b, pos - b);
-  }
-};
+using io_text::IsSpace;
+using io_text::Words;
 
 std::string Cut(std::string_view s) { return std::string(s.substr(0, 32)); }
 
