@@ -18,7 +18,7 @@ void VoxelWorkspace::Reserve(std::size_t n) {
   key.reserve(n); key_tmp.reserve(n);
   order.reserve(n); order_tmp.reserve(n);
   voxel_start.reserve(n + 1);
-  hist.reserve(std::size_t{1} << 13);  // the packed sort's largest digit (13 bits)
+  hist.reserve(std::size_t{3} << 13);  // the packed sort's histograms: up to 3 passes of up to 13 bits
   ox.reserve(PadToBlock(n)); oy.reserve(PadToBlock(n)); oz.reserve(PadToBlock(n));
   oview.reserve(n);
 }
@@ -99,19 +99,23 @@ std::size_t VoxelDownsample(Cloud& c, float leaf_m, const Executor& exec, VoxelW
     ws.hist.resize(buckets);
     uint64_t* src = ws.key.data();
     uint64_t* dst = ws.key_tmp.data();
+    // Every pass's histogram from one read of the keys (a digit's counts do not depend on the
+    // order the earlier passes left), then one scatter per pass.
+    const uint64_t mask = buckets - 1;
+    ws.hist.assign(buckets * static_cast<std::size_t>(passes), 0u);
+    for (std::size_t i = 0; i < n; ++i)
+      for (int p = 0; p < passes; ++p) ++ws.hist[static_cast<std::size_t>(p) * buckets + ((src[i] >> (32 + p * digit)) & mask)];
     for (int p = 0; p < passes; ++p) {
       if (deadline.Expired()) return n;  // the cloud is still the input
       const int shift = 32 + p * digit;
-      const uint64_t mask = buckets - 1;
-      std::fill(ws.hist.begin(), ws.hist.end(), 0u);
-      for (std::size_t i = 0; i < n; ++i) ++ws.hist[(src[i] >> shift) & mask];
+      uint32_t* hist = ws.hist.data() + static_cast<std::size_t>(p) * buckets;
       uint32_t sum = 0;
       for (std::size_t bk = 0; bk < buckets; ++bk) {
-        const uint32_t h = ws.hist[bk];
-        ws.hist[bk] = sum;
+        const uint32_t h = hist[bk];
+        hist[bk] = sum;
         sum += h;
       }
-      for (std::size_t i = 0; i < n; ++i) dst[ws.hist[(src[i] >> shift) & mask]++] = src[i];
+      for (std::size_t i = 0; i < n; ++i) dst[hist[(src[i] >> shift) & mask]++] = src[i];
       std::swap(src, dst);
     }
     sorted = src;
