@@ -551,7 +551,20 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
   {
     // HCR'18 §3.1: crop, voxel grid, outliers, support plane found and removed, normals.
     ScopedStage t(r.times, Stage::kPreprocess);
+    const Clock::time_point pre_start = Clock::now();
     const PreprocessResult pr = Preprocess(w.cloud, w.cfg.preprocess, w.exec, w.pre, deadline);
+    // Its enabled steps, one after the other from the start, for the trace.
+    const PreprocessConfig& pc = w.cfg.preprocess;
+    const double step_ms[] = {pr.times.crop_ms, pr.times.voxel_ms, pr.times.outliers_ms, pr.times.plane_ms,
+                              pr.times.normals_ms};
+    const bool enabled[] = {true, pc.voxel.enabled, pc.outliers.enabled, pc.plane.enabled, pc.normals.enabled};
+    Clock::time_point at = pre_start;
+    for (uint8_t k = 0; k < std::size(step_ms); ++k) {
+      if (!enabled[k] || step_ms[k] <= 0) continue;
+      const Clock::time_point end = at + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double, std::milli>(step_ms[k]));
+      r.times.Add(Stage::kPreprocess, at, end, static_cast<uint8_t>(k + 1));
+      at = end;
+    }
     counts = pr.counts;
     stopped = pr.stopped;
     if (stopped) w.cloud.Resize(0);  // half-preprocessed: nothing of it is usable (processed_cloud() is empty)

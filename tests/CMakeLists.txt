@@ -26,7 +26,7 @@ endfunction()
 tongs_add_test_suite(geometry DEPS TBB::tbb)
 tongs_add_test_suite(kernels DEPS TBB::tbb embree)
 tongs_add_test_suite(nn DEPS hwy::hwy)
-tongs_add_test_suite(engine DEPS tongs::sim yaml-cpp)
+tongs_add_test_suite(engine DEPS tongs::sim yaml-cpp nlohmann_json::nlohmann_json)
 tongs_add_test_suite(robot)  # std::thread code: the tsan preset runs it
 tongs_add_test_suite(sim DEPS mujoco::mujoco embree)
 tongs_add_test_suite(fuzz)  # replays fuzz/regressions/ through the fuzz check functions
