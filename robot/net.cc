@@ -50,14 +50,23 @@ void Socket::Close() {
   }
 }
 
-RobotResult<Socket> Connect(const std::string& host, uint16_t port, Millis timeout) {
-  sockaddr_in addr{};
+// A non-blocking TCP socket and the IPv4 address of host:port (`role` names the host in errors).
+RobotResult<Socket> TcpSocket(const std::string& host, uint16_t port, const char* role, sockaddr_in& addr) {
+  addr = sockaddr_in{};
   addr.sin_family = AF_INET;
   addr.sin_port = htons(port);
   if (!ResolveIpv4(host, &addr.sin_addr))
-    return MakeRobotError(RobotErrorCode::kInvalidArgument, "host '", host, "' is not a numeric IPv4 address");
+    return MakeRobotError(RobotErrorCode::kInvalidArgument, role, " '", host, "' is not a numeric IPv4 address");
   Socket s(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0));
   if (!s.valid()) return MakeRobotError(RobotErrorCode::kConnection, "socket(): ", std::strerror(errno));
+  return s;
+}
+
+RobotResult<Socket> Connect(const std::string& host, uint16_t port, Millis timeout) {
+  sockaddr_in addr;
+  RobotResult<Socket> made = TcpSocket(host, port, "host", addr);
+  if (!made) return made.error();
+  Socket s = std::move(*made);
   int rc = ::connect(s.fd(), reinterpret_cast<sockaddr*>(&addr), sizeof addr);
   if (rc != 0 && errno != EINPROGRESS)
     return MakeRobotError(RobotErrorCode::kConnection, "connect ", host, ":", port, ": ", std::strerror(errno));
@@ -160,13 +169,10 @@ RobotResult<std::string> LineReader::ReadLine(int fd, Millis timeout, size_t max
 }
 
 RobotStatus Listener::Listen(const std::string& host, uint16_t port, int backlog) {
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  if (!ResolveIpv4(host, &addr.sin_addr))
-    return MakeRobotError(RobotErrorCode::kInvalidArgument, "bind host '", host, "' is not a numeric IPv4 address");
-  Socket s(::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0));
-  if (!s.valid()) return MakeRobotError(RobotErrorCode::kConnection, "socket(): ", std::strerror(errno));
+  sockaddr_in addr;
+  RobotResult<Socket> made = TcpSocket(host, port, "bind host", addr);
+  if (!made) return made.error();
+  Socket s = std::move(*made);
   int one = 1;
   ::setsockopt(s.fd(), SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
   if (::bind(s.fd(), reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0)

@@ -16,16 +16,7 @@
 namespace tongs::robot::robotiq {
 namespace {
 
-std::string Hex(std::string_view s) {
-  std::string out;
-  char b[4];
-  for (unsigned char c : s) {
-    std::snprintf(b, sizeof b, "%02X ", c);
-    out += b;
-  }
-  if (!out.empty()) out.pop_back();
-  return out;
-}
+using testing_util::Hex;
 std::string Bytes(std::initializer_list<int> v) {
   std::string s;
   for (int x : v) s.push_back(static_cast<char>(x));
