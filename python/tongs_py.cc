@@ -643,14 +643,7 @@ PYBIND11_MODULE(tongs, m) {
             f = MakeDemoFrame(seed);
           }
           PyCloud p = ToPy(f.render.cloud, nullptr);
-          cli::ViewCamera cam;
-          cam.width = f.render.intrinsics.width;
-          cam.height = f.render.intrinsics.height;
-          cam.fx = f.render.intrinsics.fx;
-          cam.fy = f.render.intrinsics.fy;
-          cam.cx = f.render.intrinsics.cx;
-          cam.cy = f.render.intrinsics.cy;
-          cam.T_base_camera = f.render.T_base_camera;
+          const cli::ViewCamera cam = cli::ViewThrough(f.render.intrinsics, f.render.T_base_camera);
           py::dict d;
           d["points"] = p.points;
           d["viewpoint"] = p.viewpoint;

@@ -53,17 +53,7 @@ std::vector<std::string> SplitComma(const std::string& s) {
   return out;
 }
 
-ViewCamera ViewOf(const Camera& c) {
-  ViewCamera v;
-  v.width = c.intrinsics.width;
-  v.height = c.intrinsics.height;
-  v.fx = c.intrinsics.fx;
-  v.fy = c.intrinsics.fy;
-  v.cx = c.intrinsics.cx;
-  v.cy = c.intrinsics.cy;
-  v.T_base_camera = c.T_base_camera;
-  return v;
-}
+ViewCamera ViewOf(const Camera& c) { return ViewThrough(c.intrinsics, c.T_base_camera); }
 
 std::string AttemptTitle(const AttemptRecord& a) {
   std::string who;

@@ -84,15 +84,7 @@ Input LoadInput(const CommonFlags& f, const DepthFlags& d) {
     DemoFrame frame = MakeDemoFrame(seed);
     in.cloud = std::move(frame.render.cloud);
     in.name = "demo scene (seed " + std::to_string(seed) + ")";
-    ViewCamera cam;
-    cam.width = frame.render.intrinsics.width;
-    cam.height = frame.render.intrinsics.height;
-    cam.fx = frame.render.intrinsics.fx;
-    cam.fy = frame.render.intrinsics.fy;
-    cam.cx = frame.render.intrinsics.cx;
-    cam.cy = frame.render.intrinsics.cy;
-    cam.T_base_camera = frame.render.T_base_camera;
-    in.camera = cam;
+    in.camera = ViewThrough(frame.render.intrinsics, frame.render.T_base_camera);
     return in;
   }
   const std::string ext = Lower(std::filesystem::path(f.input).extension().string());
@@ -107,16 +99,9 @@ Input LoadInput(const CommonFlags& f, const DepthFlags& d) {
   in.cloud = ReadCloud(f.input, opt);
   in.name = std::filesystem::path(f.input).filename().string();
   if (ext == ".png" || ext == ".npy") {
-    ViewCamera cam;
     const DepthImage img = ReadDepthImage(f.input, d.depth_scale_m);
-    cam.width = img.width;
-    cam.height = img.height;
-    cam.fx = opt.intrinsics.fx;
-    cam.fy = opt.intrinsics.fy;
-    cam.cx = opt.intrinsics.cx;
-    cam.cy = opt.intrinsics.cy;
-    cam.T_base_camera = T_base_camera;
-    in.camera = cam;
+    const Intrinsics& k = opt.intrinsics;
+    in.camera = ViewCamera{img.width, img.height, k.fx, k.fy, k.cx, k.cy, T_base_camera};
   }
   return in;
 }

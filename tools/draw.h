@@ -17,6 +17,13 @@ struct ViewCamera {
   Isometry3 T_base_camera = Isometry3::Identity();  ///< camera looks along its +z
 };
 
+/// The view through a camera whose intrinsics K have width, height, fx, fy, cx, cy [px]
+/// (sim::CameraIntrinsics), at pose T_base_camera.
+template <class K>
+ViewCamera ViewThrough(const K& k, const Isometry3& T_base_camera) {
+  return {k.width, k.height, k.fx, k.fy, k.cx, k.cy, T_base_camera};
+}
+
 /// A camera at the cloud's first viewpoint looking at its centroid, focal length fitted so
 /// every point is in view.
 ViewCamera FitCamera(const Cloud& cloud, int width = 640, int height = 480);
