@@ -75,6 +75,9 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
 
   constexpr std::size_t kS = StageTimes::kStages;
   std::vector<std::vector<double>> stage(kS);
+  constexpr std::size_t kSteps = kPreprocessStepNames.size();
+  std::vector<std::vector<double>> step(kSteps);  // preprocessing's steps, inside its stage
+  std::vector<bool> step_ran(kSteps, false);
   std::vector<double> total, overrun;  // overrun: how long after the deadline plan() returned (0: in time)
   std::size_t partial = 0, empty = 0, late = 0;
   Progress progress("bench", static_cast<std::size_t>(b.runs));
@@ -82,6 +85,14 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
     const Deadline deadline = f.deadline_ms ? Deadline::In(*f.deadline_ms) : Deadline::Never();
     const Result& r = planner.plan(obs, deadline);
     for (std::size_t s = 0; s < kS; ++s) stage[s].push_back(r.times.ms[s]);
+    double step_ms[kSteps] = {};
+    for (std::size_t k = 0; k < r.times.num_spans; ++k) {
+      const StageTimes::Span& sp = r.times.spans[k];
+      if (sp.step == 0) continue;
+      step_ms[sp.step - 1u] += static_cast<double>(sp.dur_ns) * 1e-6;
+      step_ran[sp.step - 1u] = true;
+    }
+    for (std::size_t k = 0; k < kSteps; ++k) step[k].push_back(step_ms[k]);
     total.push_back(r.times.total_ms);
     if (f.deadline_ms) {
       const double past = std::chrono::duration<double, std::milli>(Clock::now() - deadline.at()).count();
@@ -111,6 +122,8 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
                             {"max", *std::max_element(v.begin(), v.end())}};
     };
     for (std::size_t s = 0; s < kS; ++s) j["stages_ms"][kStageNames[s]] = row(stage[s]);
+    for (std::size_t k = 0; k < kSteps; ++k)
+      if (step_ran[k]) j["preprocess_steps_ms"][kPreprocessStepNames[k]] = row(step[k]);
     j["total_ms"] = row(total);
     if (f.deadline_ms) {
       j["deadline_ms"] = *f.deadline_ms;
@@ -124,11 +137,17 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
               in.name.c_str(), mode, EnumName(kPrecisionNames, planner.precision()).data(),
               cfg.candidates.sampler.num_samples, threads, b.runs, b.warmup);
   std::printf("  %-16s %9s %9s %9s %9s\n", "stage [ms]", "p50", "p90", "p99", "max");
-  for (std::size_t s = 0; s < kS; ++s)
-    std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", kStageNames[s], Percentile(stage[s], 50),
-                Percentile(stage[s], 90), Percentile(stage[s], 99), *std::max_element(stage[s].begin(), stage[s].end()));
-  std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", "total", Percentile(total, 50), Percentile(total, 90),
-              Percentile(total, 99), *std::max_element(total.begin(), total.end()));
+  auto print_row = [](const std::string& name, const std::vector<double>& v) {
+    std::printf("  %-16s %9.3f %9.3f %9.3f %9.3f\n", name.c_str(), Percentile(v, 50), Percentile(v, 90),
+                Percentile(v, 99), *std::max_element(v.begin(), v.end()));
+  };
+  for (std::size_t s = 0; s < kS; ++s) {
+    print_row(kStageNames[s], stage[s]);
+    if (static_cast<Stage>(s) == Stage::kPreprocess)
+      for (std::size_t k = 0; k < kSteps; ++k)
+        if (step_ran[k]) print_row(std::string("  ") + kPreprocessStepNames[k], step[k]);
+  }
+  print_row("total", total);
   if (partial) std::printf("  %zu of %d runs hit the deadline (partial results)\n", partial, b.runs);
   if (f.deadline_ms)
     std::printf("  %zu of %d runs returned after the %.1f ms deadline; overrun p50 %.3f p99 %.3f max %.3f ms\n", late,

@@ -2,7 +2,7 @@
 if(TARGET tongs)
   get_filename_component(_shared ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
   set(_krylon ${_shared}/data/clouds/krylon.pcd)
-  foreach(case truncated_file missing_file bad_flag unknown_config_key config_dump threads_identical eval_shard_merge_replay eval_bad_variant)
+  foreach(case truncated_file missing_file bad_flag unknown_config_key config_dump threads_identical bench_and_trace eval_shard_merge_replay eval_bad_variant)
     # -D definitions must precede -P in script mode.
     add_test(NAME cli.${case}
              COMMAND ${CMAKE_COMMAND} -DCASE=${case} -DTONGS=$<TARGET_FILE:tongs> -DWORK=${CMAKE_CURRENT_BINARY_DIR}

@@ -44,6 +44,17 @@ elseif(CASE STREQUAL "threads_identical")
   if(NOT ha STREQUAL hb)
     message(FATAL_ERROR "grasps.json differs between --threads 1 and --threads 2")
   endif()
+elseif(CASE STREQUAL "bench_and_trace")
+  # The preprocessing steps as rows of the bench table and keys of its JSON, and as spans of the
+  # trace (gpd mode: no outlier step).
+  expect_rc(0 ${TONGS} bench --input ${KRYLON} --mode gpd --runs 2 --warmup 0)
+  expect_match("${last_out}" "\n  preprocess +[0-9.]+ [^\n]*\n    crop +[0-9.]+[^\n]*\n    voxel +[0-9.]+[^\n]*\n    plane ")
+  expect_rc(0 ${TONGS} bench --input ${KRYLON} --mode improved --runs 2 --warmup 0 --json)
+  expect_match("${last_out}" "\"preprocess_steps_ms\":{\"crop\":{[^}]*},\"normals\":{[^}]*},\"outliers\"")
+  expect_rc(0 ${TONGS} detect --input ${KRYLON} --out ${dir}/out --trace ${dir}/trace.json)
+  file(READ ${dir}/trace.json trace)
+  expect_match("${trace}" "\"name\":\"voxel\",\"cat\":\"step\"")
+  expect_match("${trace}" "\"name\":\"score\",\"cat\":\"stage\"")
 elseif(CASE STREQUAL "eval_shard_merge_replay")
   # A tiny clutter run (procedural toys, 2 rounds of 2 objects): sharded + merged = unsharded,
   # and a recorded attempt replays to its recorded outcome.
