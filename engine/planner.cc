@@ -521,6 +521,7 @@ Planner& Planner::operator=(Planner&&) noexcept = default;
 
 const PlannerConfig& Planner::config() const noexcept { return ws_->cfg; }
 Precision Planner::precision() const noexcept { return ws_->precision; }
+int Planner::threads() const noexcept { return ws_->cfg.threads == 1 ? 1 : ws_->exec.threads(); }
 const Cloud& Planner::processed_cloud() const noexcept { return ws_->cloud; }
 const CandidateBatch& Planner::candidates() const noexcept { return ws_->cands; }
 

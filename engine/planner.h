@@ -157,6 +157,8 @@ class Planner {
   const PlannerConfig& config() const noexcept;
   /// The scoring precision this planner runs (model.precision with auto resolved for this CPU).
   Precision precision() const noexcept;
+  /// The worker threads it runs (threads: 0 resolved to the hardware's; 1 = the serial backend).
+  int threads() const noexcept;
   /// The preprocessed cloud of the last call (base frame, with normals), e.g. for drawing.
   const Cloud& processed_cloud() const noexcept;
   /// The scored candidates of the last call (valid ones, with S_cnn).

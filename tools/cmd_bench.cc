@@ -106,7 +106,7 @@ int RunBench(const CommonFlags& f, const BenchFlags& b) {
   progress.Finish();
 
   const char* mode = EnumName(kModeNames, cfg.mode).data();
-  const int threads = cfg.threads;
+  const int threads = planner.threads();
   if (f.json) {
     nlohmann::json j;
     j["input"] = in.name;

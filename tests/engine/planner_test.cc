@@ -245,6 +245,14 @@ TEST(Planner, ConfigErrorsNameTheField) {
   }
 }
 
+TEST(Planner, ReportsTheThreadsItRuns) {
+  EXPECT_EQ(Planner(test::TestConfig(Mode::kGpd, 4, 1)).threads(), 1);
+  EXPECT_EQ(Planner(test::TestConfig(Mode::kGpd, 4, 2)).threads(), 2);
+  const int all = Planner(test::TestConfig(Mode::kGpd, 4, 0)).threads();  // 0: the hardware's
+  EXPECT_GE(all, 1);
+  EXPECT_EQ(all, Executor(Backend::kTbb, 0).threads());
+}
+
 TEST(Planner, ModeSelectsTheDefaultsAndDumpRoundTrips) {
   const PlannerConfig gpd = ParseConfig("mode: gpd\n");
   EXPECT_EQ(gpd.candidates.sampler.mode, SamplingMode::kUniform);
