@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
 #include "geometry/random.h"
 
 namespace tongs {
@@ -64,7 +65,7 @@ Hypothesis MakeHypothesis(const CloudView& c, const Vec3f& vp, uint64_t seed, ui
 // so every clone rounds as the portable code does.
 #pragma GCC push_options
 #pragma GCC optimize("fp-contract=off")
-__attribute__((target_clones("avx512f", "avx2", "default"))) void CountBand(
+TONGS_TARGET_CLONES("avx512f", "avx2", "default") void CountBand(
     const float* __restrict sx, const float* __restrict sy, const float* __restrict sz, std::size_t m, float n0,
     float n1, float n2, float d, float thr, uint32_t* count_out, uint32_t* below_out) {
   uint32_t count = 0, below = 0;

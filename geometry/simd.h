@@ -3,6 +3,21 @@
 // choice changes speed, never results; tests force the lower paths to check that.
 #pragma once
 
+// Function multi-versioning: GCC's target_clones builds one clone per ISA and an ifunc resolver
+// that picks one while the program is loaded. Under ThreadSanitizer that resolver runs before
+// the sanitizer's runtime is up and the program crashes before main(), so a TSan build compiles
+// the default clone alone (the kernels compute the same values either way).
+#if defined(__SANITIZE_THREAD__)
+#define TONGS_TARGET_CLONES(...)
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define TONGS_TARGET_CLONES(...)
+#endif
+#endif
+#ifndef TONGS_TARGET_CLONES
+#define TONGS_TARGET_CLONES(...) __attribute__((target_clones(__VA_ARGS__)))
+#endif
+
 namespace tongs {
 
 /// The best kernel set this CPU runs (and tests allow), in increasing order.

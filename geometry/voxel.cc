@@ -7,6 +7,7 @@
 #include <tuple>
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
 
 namespace tongs {
 
@@ -53,7 +54,7 @@ Extent ComputeExtent(const Cloud& c, float leaf_m) {
 // Packed words key << 32 | index of points [b, e) (keys below 2^32, so every coordinate and the
 // linear key fit 32 bits; each coordinate is VoxelCoord's floor((v - min) / leaf), exact in any
 // width). Cloned per ISA: with AVX2 / AVX-512 the floor and the division run 8 / 16 wide.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void PackedKeys(
+TONGS_TARGET_CLONES("avx512f", "avx2", "default") void PackedKeys(
     const float* __restrict x, const float* __restrict y, const float* __restrict z, std::size_t b, std::size_t e,
     float min_x, float min_y, float min_z, uint32_t dim_x, uint32_t dim_y, float leaf_m, uint64_t* __restrict out) {
   for (std::size_t i = b; i < e; ++i) {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "geometry/error.h"
+#include "geometry/simd.h"
 #include "kernels/candidate_batch.h"
 #include "kernels/collision_internal.h"
 #include "kernels/sampler.h"
@@ -220,7 +221,7 @@ typedef float V8 __attribute__((vector_size(32)));
 [[gnu::always_inline]] inline V8 Splat(float f) { return V8{f, f, f, f, f, f, f, f}; }
 
 // z[i] = c . d_i for all i.
-__attribute__((target_clones("avx2", "default"))) void AxisCoords(const float* __restrict c, const float* __restrict dx,
+TONGS_TARGET_CLONES("avx2", "default") void AxisCoords(const float* __restrict c, const float* __restrict dx,
                                                                   const float* __restrict dy,
                                                                   const float* __restrict dz, std::size_t n,
                                                                   float* __restrict z) {
@@ -231,7 +232,7 @@ __attribute__((target_clones("avx2", "default"))) void AxisCoords(const float* _
 }
 
 // x = a . d, y = b . d for all slab points; returns min x.
-__attribute__((target_clones("avx2", "default"))) float HandCoords(const float* __restrict a, const float* __restrict b,
+TONGS_TARGET_CLONES("avx2", "default") float HandCoords(const float* __restrict a, const float* __restrict b,
                                                                    const float* __restrict dx,
                                                                    const float* __restrict dy,
                                                                    const float* __restrict dz, std::size_t n,

@@ -19,7 +19,13 @@ function(tongs_add_test_suite lib)
   # properties unquoted into its generated script, so a second label would become a property name.
   # The tsan test preset selects the suites by these names.
   set(labels ${lib})
-  gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 120
+  # Under ThreadSanitizer the tests are listed when ctest runs (with the tsan preset's
+  # TSAN_OPTIONS and its suppressions of third-party libraries), not at build time.
+  set(discovery POST_BUILD)
+  if(TONGS_SANITIZE MATCHES "thread")
+    set(discovery PRE_TEST)
+  endif()
+  gtest_discover_tests(tongs_${lib}_tests DISCOVERY_TIMEOUT 120 DISCOVERY_MODE ${discovery}
     PROPERTIES LABELS "${labels}" ENVIRONMENT "TONGS_SHARED_DIR=${TONGS_SHARED_DIR}")
 endfunction()
 
