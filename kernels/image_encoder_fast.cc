@@ -1372,6 +1372,19 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
   }
 }
 
+// The hands a shadow region serves (members[0 .. n) of poses), for the AVX2 bitmap kernel's clip
+// of the segments to their boxes; grow_m = voxel + jitter reach (SegmentClip).
+struct RegionHands {
+  std::span<const HandPose> poses;
+  const uint32_t* members;
+  std::size_t n;
+  const ImageGeometry* geometry;
+  double grow_m;
+};
+// Hands per region the clip takes (a region with more clips nothing: improved mode has at most
+// 5 tilts x 8 rotations per sample, GPD 8 orientations).
+constexpr std::size_t kMaxClipHands = 64;
+
 // Sets the bitmap bits of every draw of every neighbour that can land in `region`.
 void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
                        const Vec3& vec, const IBox& region, uint32_t sample) {
@@ -1518,6 +1531,84 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 #endif
 
 #if defined(TONGS_ENC_X86)
+// One hand's clip of the shadow segments (BuildShadowBitmap256): a draw r of neighbour p sets the
+// voxel of p + r * vec, whose jittered point lies within voxel + reach of p + r * vec on every
+// world axis (truncation to the voxel's corner moves it by less than a voxel, the jitter by at
+// most reach), i.e. within g_i = (voxel + reach) * sum_w |R(w, i)| along hand axis i. A draw whose
+// r is outside {r in [0, 1] : R^T (p + r * vec - s) in the box grown by g (+ 1e-7 m for the
+// roundings)} for every hand of the region sets a bit whose point no hand's box can hold, so it
+// changes no image. Along hand axis i the segment's coordinate R_i . p - c_i + r * b_i (c = R^T s,
+// b = R^T vec) crosses the grown box's bound `enter` first and `leave` last, at r = (enter + c_i)
+// / b_i - (R_i / b_i) . p: kept folded (rl = k - m . p), so a hand costs three dot products per
+// segment. |b_i| is kept >= 1e-12 (a line moved by at most 1e-12 m, inside the margin), so the
+// crossings are finite; their rounding errors (~1e-16 |p| / |b_i|) are far inside the margin
+// (1e-7 m / |b_i|).
+struct SegmentClip {
+  double m[3][3];  // m[i][w] = R(w, i) / b_i
+  double k_enter[3], k_leave[3];
+};
+
+SegmentClip MakeSegmentClip(const HandPose& p, const ImageGeometry& g, const Vec3& vec, double grow_m) {
+  const Box box(p, g);
+  const double lo[3] = {box.bottom, box.ylo, box.zlo}, hi[3] = {box.top, box.yhi, box.zhi};
+  SegmentClip c;
+  for (int i = 0; i < 3; ++i) {
+    double b = 0, ga = 0, ci = 0;
+    for (int w = 0; w < 3; ++w) {
+      b += p.R(w, i) * vec[w];
+      ga += std::fabs(p.R(w, i));
+      ci += p.R(w, i) * p.sample[w];
+    }
+    const double grow = grow_m * ga + 1e-7;
+    if (std::fabs(b) < 1e-12) b = std::copysign(1e-12, b);
+    const double inv_b = 1.0 / b;
+    for (int w = 0; w < 3; ++w) c.m[i][w] = p.R(w, i) * inv_b;
+    const double enter = b > 0 ? lo[i] - grow : hi[i] + grow;
+    const double leave = b > 0 ? hi[i] + grow : lo[i] - grow;
+    c.k_enter[i] = (enter + ci) * inv_b;
+    c.k_leave[i] = (leave + ci) * inv_b;
+  }
+  return c;
+}
+
+// The union over the clips of each listed segment's r-interval, as its hull [lo, hi] (lo > hi:
+// no hand can use any of its draws); n is padded to whole vectors (the lanes past it are never
+// read). P: the listed neighbours' world coordinates. Hand by hand over all segments (the
+// hand's constants stay in registers; stopping a group of four once its hulls were [0, 1] was
+// slower: they seldom are).
+void ClipSegments256(const SegmentClip* clips, std::size_t n_clips, const double* const* P, std::size_t n,
+                     double* seg_lo, double* seg_hi) {
+  const __m256d inf = _mm256_set1_pd(INFINITY), ninf = _mm256_set1_pd(-INFINITY);
+  for (std::size_t k = 0; k < n; k += 4) {
+    _mm256_store_pd(seg_lo + k, inf);
+    _mm256_store_pd(seg_hi + k, ninf);
+  }
+  const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0);
+  for (std::size_t h = 0; h < n_clips; ++h) {
+    const SegmentClip& c = clips[h];
+    __m256d m[3][3], ke[3], kl[3];
+    for (int i = 0; i < 3; ++i) {
+      for (int w = 0; w < 3; ++w) m[i][w] = _mm256_set1_pd(c.m[i][w]);
+      ke[i] = _mm256_set1_pd(c.k_enter[i]);
+      kl[i] = _mm256_set1_pd(c.k_leave[i]);
+    }
+    for (std::size_t k = 0; k < n; k += 4) {
+      const __m256d p0 = _mm256_load_pd(P[0] + k), p1 = _mm256_load_pd(P[1] + k), p2 = _mm256_load_pd(P[2] + k);
+      __m256d rl = zero, rh = one;
+      for (int i = 0; i < 3; ++i) {
+        const __m256d a = _mm256_fmadd_pd(m[i][2], p2, _mm256_fmadd_pd(m[i][1], p1, _mm256_mul_pd(m[i][0], p0)));
+        rl = _mm256_max_pd(rl, _mm256_sub_pd(ke[i], a));
+        rh = _mm256_min_pd(rh, _mm256_sub_pd(kl[i], a));
+      }
+      const __m256d some = _mm256_cmp_pd(rl, rh, _CMP_LE_OQ);
+      _mm256_store_pd(seg_lo + k, _mm256_min_pd(_mm256_load_pd(seg_lo + k), _mm256_blendv_pd(inf, rl, some)));
+      _mm256_store_pd(seg_hi + k, _mm256_max_pd(_mm256_load_pd(seg_hi + k), _mm256_blendv_pd(ninf, rh, some)));
+    }
+  }
+}
+#endif
+
+#if defined(TONGS_ENC_X86)
 // BuildShadowBitmap512 in AVX2: the 64-bit words of one neighbour four at a time (Mix64x4: the
 // multiplies from vpmuludq pieces; the draw counters' products with the stream constant by
 // adding l * C, since (i + l) * C = i * C + l * C mod 2^64), their four 15-bit draws as four
@@ -1525,7 +1616,7 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 // each through VoxelOf's IEEE operations and the unsigned range test; the bitmap word index and
 // bit of every lane in lanes, the bit sets of the draws inside the region scalar.
 void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
-                          const Vec3& vec, const IBox& region, uint32_t sample) {
+                          const Vec3& vec, const IBox& region, uint32_t sample, const RegionHands& hands) {
   const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
   const int nzv = region.hi[2] - region.lo[2] + 1;
   const int words = (nzv + 63) / 64;
@@ -1552,11 +1643,12 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
   const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
   uint64_t* bitmap = s.bitmap.data();
-  // The neighbours whose segment can reach the region, then four of them per vector, one draw
-  // word per lane: a word index runs over the neighbour's wpp words only (a neighbour per
-  // vector hashed wpp rounded up to 4 words, e.g. 12 for GPD's 9), and the draw loop's bound is
-  // the same in every lane. The bitmap is an OR of the same bits in another order.
+  // The neighbours whose segment can reach the region, gathered (list order), then clipped to the
+  // hands (ClipSegments256) and listed again; then four of them per vector, one draw word per
+  // lane: a word index runs over the neighbour's wpp words only, and the draw loop's bound is the
+  // same in every lane. The bitmap is an OR of the same bits in another order.
   uint32_t* hit_nn = s.shadow_nn.data();
+  double* Q[3] = {s.seg_p[0].data(), s.seg_p[1].data(), s.seg_p[2].data()};
   std::size_t n_hit = 0;
   for (std::size_t k = 0; k < n_nn; ++k) {
     bool hit = true;
@@ -1566,29 +1658,60 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
       hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
     }
     hit_nn[n_hit] = static_cast<uint32_t>(k);
+    Q[0][n_hit] = p[0];
+    Q[1][n_hit] = p[1];
+    Q[2][n_hit] = p[2];
     n_hit += hit;
   }
-  const double* P[3] = {s.px.data(), s.py.data(), s.pz.data()};
+  double* seg_lo = s.seg_lo.data();
+  double* seg_hi = s.seg_hi.data();
+  if (hands.n <= kMaxClipHands) {
+    SegmentClip clips[kMaxClipHands];
+    for (std::size_t m = 0; m < hands.n; ++m)
+      clips[m] = MakeSegmentClip(hands.poses[hands.members[m]], *hands.geometry, vec, hands.grow_m);
+    ClipSegments256(clips, hands.n, Q, n_hit, seg_lo, seg_hi);
+    std::size_t n_kept = 0;
+    for (std::size_t k = 0; k < n_hit; ++k) {
+      hit_nn[n_kept] = hit_nn[k];
+      for (int a = 0; a < 3; ++a) Q[a][n_kept] = Q[a][k];
+      seg_lo[n_kept] = seg_lo[k];
+      seg_hi[n_kept] = seg_hi[k];
+      n_kept += seg_lo[k] <= seg_hi[k];
+    }
+    n_hit = n_kept;
+  } else {  // more hands than the clip takes: every draw of the listed neighbours
+    for (std::size_t k = 0; k < n_hit; ++k) {
+      seg_lo[k] = 0.0;
+      seg_hi[k] = 1.0;
+    }
+  }
+  // Whole vectors: the lanes past n_hit repeat the last neighbour, whose draws set the same bits.
+  for (std::size_t k = n_hit; n_hit > 0 && k % 4 != 0; ++k) {
+    hit_nn[k] = hit_nn[n_hit - 1];
+    for (int a = 0; a < 3; ++a) Q[a][k] = Q[a][n_hit - 1];
+    seg_lo[k] = seg_lo[n_hit - 1];
+    seg_hi[k] = seg_hi[n_hit - 1];
+  }
+  const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
   for (std::size_t g = 0; g < n_hit; g += 4) {
-    const int n_lanes = static_cast<int>(std::min<std::size_t>(4, n_hit - g));
-    uint32_t kl[4];
-    for (int l = 0; l < 4; ++l) kl[l] = hit_nn[g + static_cast<std::size_t>(std::min(l, n_lanes - 1))];
-    __m256d pa[3];
-    for (int a = 0; a < 3; ++a) pa[a] = _mm256_setr_pd(P[a][kl[0]], P[a][kl[1]], P[a][kl[2]], P[a][kl[3]]);
-    const __m128i lane_ok = _mm_cmpgt_epi32(_mm_set1_epi32(n_lanes), lane_idx);
+    const __m256d pa[3] = {_mm256_load_pd(Q[0] + g), _mm256_load_pd(Q[1] + g), _mm256_load_pd(Q[2] + g)};
+    const __m256d rlo = _mm256_load_pd(seg_lo + g), rhi = _mm256_load_pd(seg_hi + g);
     // Draw word k * wpp + w of lane neighbour k: its counter times kC, the w * kC added per word.
-    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(kl[0] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(kl[1] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(kl[2] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(kl[3] * static_cast<uint64_t>(wpp) * kC));
-    const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
+    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(hit_nn[g] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 1] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 2] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 3] * static_cast<uint64_t>(wpp) * kC));
     for (int w = 0; w < wpp; ++w, ctr = _mm256_add_epi64(ctr, step_c)) {
       const __m256i z = mix(_mm256_xor_si256(base, ctr));
       const int n_draws = std::min(4, sc.steps - 4 * w);  // draws 4w .. 4w + n_draws - 1 of the word
       for (int j = 0; j < n_draws; ++j) {
-        __m128i ok = lane_ok;
         const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
         const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
+        // The clip's lanes (64-bit masks) as 32-bit lanes: the low dword of each.
+        const __m256d in_seg = _mm256_and_pd(_mm256_cmp_pd(r, rlo, _CMP_GE_OQ), _mm256_cmp_pd(r, rhi, _CMP_LE_OQ));
+        __m128i ok = _mm_castps_si128(_mm_shuffle_ps(_mm256_castps256_ps128(_mm256_castpd_ps(in_seg)),
+                                                     _mm256_extractf128_ps(_mm256_castpd_ps(in_seg), 1),
+                                                     _MM_SHUFFLE(2, 0, 2, 0)));
         __m128i rel[3];
         for (int a = 0; a < 3; ++a) {
           const __m256d t = _mm256_add_pd(pa[a], _mm256_mul_pd(r, vv[a]));
@@ -1616,14 +1739,17 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
     }
   }
 }
+
 #endif
 
 // Dispatch: the AVX-512 bitmap kernel where the CPU has it, then the AVX2 one, then the baseline.
 void BuildShadowBitmapAny(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
-                          const Vec3& vec, const IBox& region, uint32_t sample) {
+                          const Vec3& vec, const IBox& region, uint32_t sample, const RegionHands& hands) {
 #if defined(TONGS_ENC_X86)
   if (UseAvx512()) return BuildShadowBitmap512(sc, s, n_nn, vec, region, sample);
-  if (UseAvx2Kernels()) return BuildShadowBitmap256(sc, s, n_nn, vec, region, sample);
+  if (UseAvx2Kernels()) return BuildShadowBitmap256(sc, s, n_nn, vec, region, sample, hands);
+#else
+  (void)hands;
 #endif
   BuildShadowBitmap(sc, s, n_nn, vec, region, sample);
 }
@@ -1878,6 +2004,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
   IBox region{};
   bool shared_region = false;
   const DrawStream jitter(sc.seed, kJitterStream | j);
+  const double grow_m = sc.voxel_m + ws.jitter_reach_m;
   if (generate) {
     vec = ShadowVector(in.cloud, nn, n_nn, in.viewpoint, sc.length_m);
     for (std::size_t m = 0; m < n_members; ++m) {
@@ -1890,7 +2017,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     shared_region = true;
     for (int w = 0; w < 3; ++w) shared_region &= region.hi[w] - region.lo[w] + 1 <= ws.bitmap_axis;
     if (shared_region) {
-      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j, {poses, members, n_members, &cfg.geometry, grow_m});
       JitterRegion(sc, s, region, jitter);
     }
   }
@@ -1899,7 +2026,7 @@ void EncodeGroup(const EncoderInputs& in, std::span<const HandPose> poses, const
     const HandPose& pose = poses[i];
     if (generate && !shared_region) {  // hands of this sample spread too far: one region per hand
       region = HandVoxelBox(pose, cfg.geometry, ws.jitter_reach_m, sc.voxel_m);
-      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j);
+      BuildShadowBitmapAny(sc, s, n_nn, vec, region, j, {poses, members + m, 1, &cfg.geometry, grow_m});
       JitterRegion(sc, s, region, jitter);
     }
     EncodeHand(in, pose, cfg, s, n_nn, generate, out.image(i));
@@ -2031,6 +2158,7 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
     s.shadow_nn.assign(nn, 0);
+    for (auto* v : {&s.seg_p[0], &s.seg_p[1], &s.seg_p[2], &s.seg_lo, &s.seg_hi}) v->assign(nn, 0.0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);

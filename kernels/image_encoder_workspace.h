@@ -49,6 +49,8 @@ struct EncoderWorkspace::Impl {
     AlignedVec<double> block_c[3], block_e[3];  // per block: AABB centre and half extent [m]
     AlignedVec<uint32_t> block_hits;            // blocks that can reach the current hand's box (AVX2 kernel)
     AlignedVec<uint32_t> shadow_nn;             // neighbours whose segment can reach the region (AVX2 bitmap)
+    AlignedVec<double> seg_p[3];                // their world coordinates, in the same order
+    AlignedVec<double> seg_lo, seg_hi;          // the hull of their segments' draws r that some hand can use
     std::size_t n_vox = 0;
     // In-box shadow points of the current hand, in order, before their running-mean updates:
     // per view the pixel (view plane offset included) and the depth coordinate.

@@ -166,6 +166,38 @@ TEST(Encoder, EveryKernelLevelEqualsReferenceOnSparseNeighbourhoods) {
   }
 }
 
+// The AVX2 bitmap kernel keeps only the draws whose segment parameter some hand's box can use,
+// with the box grown by the voxel (truncation to the corner) and the jitter's reach: both terms
+// are made large here (a 4 mm jitter clamped at 4 sigma, so offsets of 4-8 mm are common; 8 mm
+// voxels, 12 draws), so that a clip short of either loses voxels whose points reach a box. Every
+// level against the reference, serial and on 2 threads, on the synthetic scene and GPD's hands.
+TEST(Encoder, EveryKernelLevelEqualsReferenceWithWideJitterAndCoarseVoxels) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  const auto& s = Scene();
+  std::span<const HandPose> gpd(d.poses.data(), 12);
+  ImageEncoderConfig wide, coarse;
+  wide.shadow.jitter_sigma_m = 0.004;
+  wide.shadow.jitter_clamp = 4.0;
+  coarse.shadow.voxel_m = 0.008;
+  coarse.shadow.steps = 12;
+  const LevelCapReset reset;
+  for (const ImageEncoderConfig& cfg : {wide, coarse}) {
+    const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
+    const ImageBatch ref_d = RunRef(d.inputs(), gpd, cfg);
+    encoder_detail::CapKernelLevel(2);
+    const int top = encoder_detail::KernelLevel();
+    for (int level = 0; level <= top; ++level) {
+      encoder_detail::CapKernelLevel(level);
+      for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
+        EXPECT_EQ(DifferingBytes(ref_s, RunFast(s.inputs(), s.poses, cfg, backend, threads), s.poses.size()), 0u)
+            << "level " << level << " threads " << threads << " voxel " << cfg.shadow.voxel_m;
+        EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
+            << "level " << level << " threads " << threads << " voxel " << cfg.shadow.voxel_m;
+      }
+    }
+  }
+}
+
 // The levels agree on larger batches than the reference can afford in a unit test: all 64 GPD
 // hands and 8 samples x 12 hands, every level against the CPU's default (DESIGN.md: determinism);
 // ForceNoAvx512 caps at the AVX2 kernels.
