@@ -1615,22 +1615,30 @@ void ClipSegments256(const SegmentClip* clips, std::size_t n_clips, const double
 // vectors of four, converted exactly (q < 2^15: or-ing into the mantissa of 2^52, minus 2^52),
 // each through VoxelOf's IEEE operations and the unsigned range test; the bitmap word index and
 // bit of every lane in lanes, the bit sets of the draws inside the region scalar.
-void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
-                          const Vec3& vec, const IBox& region, uint32_t sample, const RegionHands& hands) {
+// The draws of the listed neighbours [begin, end) (a multiple of 4 apart), four neighbours per
+// vector, one draw word per lane: a word index runs over the neighbour's wpp words only, and the
+// draw loop's bound is the same in every lane. In two stages per chunk of words: (a) the hash
+// and every draw's r, the draws inside their lane's [seg_lo, seg_hi] appended (r and the lane,
+// by permutation: kCompress) to a list; (b) the voxels of the listed draws, their lanes' points
+// picked by permutation, the range test, and the bits. Less than half of the draws are inside
+// (GPD's hands 43%, PlannerLike 49%), and (b) is most of a draw's work. The bitmap is an OR of
+// the same bits in any order.
+void DrawSegments256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, const Vec3& vec, const IBox& region,
+                     uint32_t sample, std::size_t begin, std::size_t end) {
   const int nx = region.hi[0] - region.lo[0] + 1, ny = region.hi[1] - region.lo[1] + 1;
   const int nzv = region.hi[2] - region.lo[2] + 1;
   const int words = (nzv + 63) / 64;
   const double inv_voxel = 1.0 / sc.voxel_m;
   const DrawStream draws(sc.seed, sample);
   const int wpp = WordsPerPoint(sc.steps);
-  const double v[3] = {vec.x(), vec.y(), vec.z()};
   constexpr uint64_t kC = 0xD1B54A32D192ED03ull;  // DrawStream::Bits' counter constant
+  constexpr int kChunkWords = 16;                 // words per lane per stage (a)
   const Mix64x4 mix;
   const __m256i base = _mm256_set1_epi64x(static_cast<long long>(draws.base));
   const __m256i k15 = _mm256_set1_epi64x(0x7FFF), exp52 = _mm256_set1_epi64x(0x4330000000000000ll);
   const __m256d two52 = _mm256_set1_pd(0x1.0p52);
   const __m256d scale = _mm256_set1_pd(kRandScale), inv = _mm256_set1_pd(inv_voxel);
-  const __m256d vv[3] = {_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]), _mm256_set1_pd(v[2])};
+  const __m256d vv[3] = {_mm256_set1_pd(vec.x()), _mm256_set1_pd(vec.y()), _mm256_set1_pd(vec.z())};
   const int dims[3] = {nx, ny, nzv};
   __m128i lo[3], lim[3];
   for (int a = 0; a < 3; ++a) {
@@ -1640,13 +1648,92 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   const __m128i kny = _mm_set1_epi32(ny), kwords = _mm_set1_epi32(words), k63 = _mm_set1_epi32(63);
   const __m128i lane_idx = _mm_setr_epi32(0, 1, 2, 3);
   const __m256i one64 = _mm256_set1_epi64x(1);
+  // Each lane's dword pair (2l, 2l + 1): compacted with the draws, it is the vpermd index that
+  // brings the draw's lane of a point vector to it.
+  const __m256i lane_pairs = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const int first_spare = static_cast<int>(s.bitmap.size() - EncoderWorkspace::Impl::kBitmapSpare);
   const __m128i spare = _mm_add_epi32(_mm_set1_epi32(first_spare), lane_idx);
   uint64_t* bitmap = s.bitmap.data();
+  const uint32_t* hit_nn = s.shadow_nn.data();
+  const double* Q[3] = {s.seg_p[0].data(), s.seg_p[1].data(), s.seg_p[2].data()};
+  const double* seg_lo = s.seg_lo.data();
+  const double* seg_hi = s.seg_hi.data();
+  const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
+  alignas(32) double list_r[4 * 4 * kChunkWords + 4];
+  alignas(32) __m256i list_lane_v[(4 * 4 * kChunkWords + 4) / 4];
+  int32_t* list_lane = reinterpret_cast<int32_t*>(list_lane_v);  // two dwords per listed draw
+  for (std::size_t g = begin; g < end; g += 4) {
+    const __m256d pa[3] = {_mm256_load_pd(Q[0] + g), _mm256_load_pd(Q[1] + g), _mm256_load_pd(Q[2] + g)};
+    const __m256d rlo = _mm256_load_pd(seg_lo + g), rhi = _mm256_load_pd(seg_hi + g);
+    // Draw word k * wpp + w of lane neighbour k: its counter times kC, the w * kC added per word.
+    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(hit_nn[g] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 1] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 2] * static_cast<uint64_t>(wpp) * kC),
+                                     static_cast<long long>(hit_nn[g + 3] * static_cast<uint64_t>(wpp) * kC));
+    for (int w0 = 0; w0 < wpp; w0 += kChunkWords) {
+      // (a) The draws of words w0 .. w0 + kChunkWords - 1 inside their segment's hull, listed.
+      std::size_t n = 0;
+      for (int w = w0; w < std::min(wpp, w0 + kChunkWords); ++w, ctr = _mm256_add_epi64(ctr, step_c)) {
+        const __m256i z = mix(_mm256_xor_si256(base, ctr));
+        const int n_draws = std::min(4, sc.steps - 4 * w);  // draws 4w .. 4w + n_draws - 1 of the word
+        for (int j = 0; j < n_draws; ++j) {
+          const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
+          const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
+          const int m = _mm256_movemask_pd(
+              _mm256_and_pd(_mm256_cmp_pd(r, rlo, _CMP_GE_OQ), _mm256_cmp_pd(r, rhi, _CMP_LE_OQ)));
+          const __m256i sel = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+          _mm256_storeu_pd(list_r + n, Compress64(r, sel));
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(list_lane + 2 * n),
+                              _mm256_castps_si256(_mm256_permutevar8x32_ps(_mm256_castsi256_ps(lane_pairs), sel)));
+          n += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+        }
+      }
+      if (n == 0) continue;
+      // Whole vectors: the tail repeats the last listed draw (the same bit).
+      for (std::size_t k = n; k % 4 != 0; ++k) {
+        list_r[k] = list_r[n - 1];
+        list_lane[2 * k] = list_lane[2 * n - 2];
+        list_lane[2 * k + 1] = list_lane[2 * n - 1];
+      }
+      // (b) Their voxels and bits.
+      for (std::size_t k = 0; k < n; k += 4) {
+        const __m256d r = _mm256_load_pd(list_r + k);
+        const __m256i pick = _mm256_load_si256(reinterpret_cast<const __m256i*>(list_lane + 2 * k));
+        __m128i ok = _mm_set1_epi32(-1);
+        __m128i rel[3];
+        for (int a = 0; a < 3; ++a) {
+          const __m256d p = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(pa[a]), pick));
+          const __m256d t = _mm256_add_pd(p, _mm256_mul_pd(r, vv[a]));
+          rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
+          ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
+        }
+        // Most in-region draws land in another word than the lane's draw before: a loop over
+        // the set lanes mispredicts its exit, so all four lanes OR into memory, the
+        // out-of-region lanes 0 into a spare word of their own (one spare shared by all of them
+        // chained their read-modify-writes).
+        alignas(16) int32_t wi[4];
+        alignas(32) uint64_t bv[4];
+        const __m128i word = _mm_add_epi32(
+            _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords), _mm_srli_epi32(rel[2], 6));
+        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_blendv_epi8(spare, word, ok));
+        _mm256_store_si256(reinterpret_cast<__m256i*>(bv),
+                           _mm256_and_si256(_mm256_sllv_epi64(one64, _mm256_cvtepi32_epi64(_mm_and_si128(rel[2], k63))),
+                                            _mm256_cvtepi32_epi64(ok)));
+        bitmap[wi[0]] |= bv[0];
+        bitmap[wi[1]] |= bv[1];
+        bitmap[wi[2]] |= bv[2];
+        bitmap[wi[3]] |= bv[3];
+      }
+    }
+  }
+}
+
+void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
+                          const Vec3& vec, const IBox& region, uint32_t sample, const RegionHands& hands) {
+  const double inv_voxel = 1.0 / sc.voxel_m;
+  const double v[3] = {vec.x(), vec.y(), vec.z()};
   // The neighbours whose segment can reach the region, gathered (list order), then clipped to the
-  // hands (ClipSegments256) and listed again; then four of them per vector, one draw word per
-  // lane: a word index runs over the neighbour's wpp words only, and the draw loop's bound is the
-  // same in every lane. The bitmap is an OR of the same bits in another order.
+  // hands (ClipSegments256) and listed again; then their draws (DrawSegments256).
   uint32_t* hit_nn = s.shadow_nn.data();
   double* Q[3] = {s.seg_p[0].data(), s.seg_p[1].data(), s.seg_p[2].data()};
   std::size_t n_hit = 0;
@@ -1692,54 +1779,8 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
     seg_lo[k] = seg_lo[n_hit - 1];
     seg_hi[k] = seg_hi[n_hit - 1];
   }
-  const __m256i step_c = _mm256_set1_epi64x(static_cast<long long>(kC));
-  for (std::size_t g = 0; g < n_hit; g += 4) {
-    const __m256d pa[3] = {_mm256_load_pd(Q[0] + g), _mm256_load_pd(Q[1] + g), _mm256_load_pd(Q[2] + g)};
-    const __m256d rlo = _mm256_load_pd(seg_lo + g), rhi = _mm256_load_pd(seg_hi + g);
-    // Draw word k * wpp + w of lane neighbour k: its counter times kC, the w * kC added per word.
-    __m256i ctr = _mm256_setr_epi64x(static_cast<long long>(hit_nn[g] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(hit_nn[g + 1] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(hit_nn[g + 2] * static_cast<uint64_t>(wpp) * kC),
-                                     static_cast<long long>(hit_nn[g + 3] * static_cast<uint64_t>(wpp) * kC));
-    for (int w = 0; w < wpp; ++w, ctr = _mm256_add_epi64(ctr, step_c)) {
-      const __m256i z = mix(_mm256_xor_si256(base, ctr));
-      const int n_draws = std::min(4, sc.steps - 4 * w);  // draws 4w .. 4w + n_draws - 1 of the word
-      for (int j = 0; j < n_draws; ++j) {
-        const __m256i q = _mm256_and_si256(_mm256_srl_epi64(z, _mm_cvtsi32_si128(16 * j)), k15);
-        const __m256d r = _mm256_mul_pd(_mm256_sub_pd(_mm256_castsi256_pd(_mm256_or_si256(q, exp52)), two52), scale);
-        // The clip's lanes (64-bit masks) as 32-bit lanes: the low dword of each.
-        const __m256d in_seg = _mm256_and_pd(_mm256_cmp_pd(r, rlo, _CMP_GE_OQ), _mm256_cmp_pd(r, rhi, _CMP_LE_OQ));
-        __m128i ok = _mm_castps_si128(_mm_shuffle_ps(_mm256_castps256_ps128(_mm256_castpd_ps(in_seg)),
-                                                     _mm256_extractf128_ps(_mm256_castpd_ps(in_seg), 1),
-                                                     _MM_SHUFFLE(2, 0, 2, 0)));
-        __m128i rel[3];
-        for (int a = 0; a < 3; ++a) {
-          const __m256d t = _mm256_add_pd(pa[a], _mm256_mul_pd(r, vv[a]));
-          rel[a] = _mm_sub_epi32(_mm256_cvttpd_epi32(_mm256_mul_pd(t, inv)), lo[a]);
-          ok = _mm_and_si128(ok, _mm_cmpeq_epi32(_mm_min_epu32(rel[a], lim[a]), rel[a]));
-        }
-        // Half (GPD's hands) to two thirds (PlannerLike) of the lanes are in the region, most of
-        // them in another word than the lane's draw before: a loop over the set lanes
-        // mispredicts its exit, so all four lanes OR into memory, the out-of-region lanes 0 into
-        // a spare word of their own (one spare shared by all of them chained their
-        // read-modify-writes; with it, the all-miss test measured no gain).
-        alignas(16) int32_t wi[4];
-        alignas(32) uint64_t bv[4];
-        const __m128i word = _mm_add_epi32(
-            _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(rel[0], kny), rel[1]), kwords), _mm_srli_epi32(rel[2], 6));
-        _mm_store_si128(reinterpret_cast<__m128i*>(wi), _mm_blendv_epi8(spare, word, ok));
-        _mm256_store_si256(reinterpret_cast<__m256i*>(bv),
-                           _mm256_and_si256(_mm256_sllv_epi64(one64, _mm256_cvtepi32_epi64(_mm_and_si128(rel[2], k63))),
-                                            _mm256_cvtepi32_epi64(ok)));
-        bitmap[wi[0]] |= bv[0];
-        bitmap[wi[1]] |= bv[1];
-        bitmap[wi[2]] |= bv[2];
-        bitmap[wi[3]] |= bv[3];
-      }
-    }
-  }
+  DrawSegments256(sc, s, vec, region, sample, 0, n_hit);
 }
-
 #endif
 
 // Dispatch: the AVX-512 bitmap kernel where the CPU has it, then the AVX2 one, then the baseline.
