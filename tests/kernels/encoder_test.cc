@@ -111,12 +111,15 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
   const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
   const ImageBatch ref_w = RunRef(w.inputs(), w.poses, cfg);
   const LevelCapReset reset;
-  // Draw counts whose last word group is partial (18: 5 words, 2 draws in the last; 7: 2 words).
-  ImageEncoderConfig odd = cfg, few = cfg;
+  // Draw counts whose last word group is partial (18: 5 words, 2 draws in the last; 7: 2 words;
+  // 70: 18 words, more than the AVX2 bitmap kernel's chunk of 16 words per stage).
+  ImageEncoderConfig odd = cfg, few = cfg, many = cfg;
   odd.shadow.steps = 18;
   few.shadow.steps = 7;
+  many.shadow.steps = 70;
   const ImageBatch ref_odd = RunRef(s.inputs(), s.poses, odd);
   const ImageBatch ref_few = RunRef(s.inputs(), s.poses, few);
+  const ImageBatch ref_many = RunRef(s.inputs(), s.poses, many);
   encoder_detail::CapKernelLevel(2);
   const int top = encoder_detail::KernelLevel();
   for (int level = 0; level <= top; ++level) {
@@ -126,6 +129,8 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
         << "level " << level << " steps 18";
     EXPECT_EQ(DifferingBytes(ref_few, RunFast(s.inputs(), s.poses, few, Backend::kSerial, 1), s.poses.size()), 0u)
         << "level " << level << " steps 7";
+    EXPECT_EQ(DifferingBytes(ref_many, RunFast(s.inputs(), s.poses, many, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level << " steps 70";
     for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
       EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
           << "level " << level << " threads " << threads;
