@@ -1233,10 +1233,13 @@ void EncodeHand(const EncoderInputs& in, const HandPose& pose, const ImageEncode
     uint16_t* ccount = s.cell_count.data();
     uint32_t* hist = s.rank_start.data();  // [rank * kWays + way]
     uint32_t max_rank = 0;
+    uint64_t* occ_rows = s.occ.data();
     for (std::size_t i = 0; i < n_in; ++i) {
-      const int pix = (kSize - 1 - cr[i]) * kSize + cc[i];
+      // The cells read once: a store through any pointer may alias the uint8_t cell arrays.
+      const int row = kSize - 1 - cr[i], col = cc[i];
+      const int pix = row * kSize + col;
       pixv[i] = static_cast<uint16_t>(pix);
-      s.occ[kSize - 1 - cr[i]] |= uint64_t{1} << cc[i];
+      occ_rows[row] |= uint64_t{1} << col;
       const uint32_t r = ccount[pix]++;
       rank[i] = r;
       ++hist[r * kWays + (i & (kWays - 1))];
