@@ -21,7 +21,11 @@
 //  2. a neighbour whose whole segment [p, p + L] truncates to voxels outside that region is
 //     skipped without drawing (truncation is monotone along the segment); the others draw their
 //     `steps` values (4 per 64-bit word, GPD's 15-bit resolution) and set bits of a dense bitmap
-//     over the region: the dedup of GPD's hash set without hashing (BuildShadowBitmap);
+//     over the region: the dedup of GPD's hash set without hashing (BuildShadowBitmap). The AVX2
+//     kernel also clips every segment to the hands' boxes grown by voxel + jitter reach: the
+//     neighbours whose clipped segment is empty draw nothing, and a draw outside its segment's
+//     clip hull sets no bit (SegmentClip: 15% fewer neighbours drawn on PlannerLike, 11% on
+//     GPD's hands, and JitterRegion's work down 37% and 23%);
 //  3. per sample, every set voxel becomes its jittered point once (the jitter is keyed by sample
 //     and voxel, so all hands of the set share it), in lexicographic (ix, iy, iz) order, the
 //     order of the reference's sorted set, with an AABB per block of 8 points (JitterRegion);
@@ -1617,7 +1621,9 @@ void ClipSegments256(const SegmentClip* clips, std::size_t n_clips, const double
 // adding l * C, since (i + l) * C = i * C + l * C mod 2^64), their four 15-bit draws as four
 // vectors of four, converted exactly (q < 2^15: or-ing into the mantissa of 2^52, minus 2^52),
 // each through VoxelOf's IEEE operations and the unsigned range test; the bitmap word index and
-// bit of every lane in lanes, the bit sets of the draws inside the region scalar.
+// bit of every lane in lanes (DrawSegments256), for the neighbours and draws that the clip to the
+// hands' boxes keeps (SegmentClip; BuildShadowBitmap256).
+//
 // The draws of the listed neighbours [begin, end) (a multiple of 4 apart), four neighbours per
 // vector, one draw word per lane: a word index runs over the neighbour's wpp words only, and the
 // draw loop's bound is the same in every lane. In two stages per chunk of words: (a) the hash
