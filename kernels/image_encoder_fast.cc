@@ -1745,19 +1745,37 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
   // hands (ClipSegments256) and listed again; then their draws (DrawSegments256).
   uint32_t* hit_nn = s.shadow_nn.data();
   double* Q[3] = {s.seg_p[0].data(), s.seg_p[1].data(), s.seg_p[2].data()};
+  // Four neighbours per vector: the two ends' voxels (VoxelOf's operations with r = 0 and 1) on
+  // each axis against the region, the hit lanes appended by permutation (kCompress); the arrays
+  // have 8 entries of slack past max_neighbours for the whole-vector stores.
   std::size_t n_hit = 0;
-  for (std::size_t k = 0; k < n_nn; ++k) {
-    bool hit = true;
-    const double p[3] = {s.px[k], s.py[k], s.pz[k]};
-    for (int w = 0; w < 3 && hit; ++w) {
-      const int a = VoxelOf(p[w], 0.0, v[w], inv_voxel), b = VoxelOf(p[w], 1.0, v[w], inv_voxel);
-      hit = std::max(a, b) >= region.lo[w] && std::min(a, b) <= region.hi[w];
+  {
+    const double* P[3] = {s.px.data(), s.py.data(), s.pz.data()};
+    const __m256d zero = _mm256_setzero_pd(), one = _mm256_set1_pd(1.0), vinv = _mm256_set1_pd(inv_voxel);
+    const __m256d vw[3] = {_mm256_set1_pd(v[0]), _mm256_set1_pd(v[1]), _mm256_set1_pd(v[2])};
+    __m128i below[3], above[3];
+    for (int w = 0; w < 3; ++w) {
+      below[w] = _mm_set1_epi32(region.lo[w] - 1);
+      above[w] = _mm_set1_epi32(region.hi[w] + 1);
     }
-    hit_nn[n_hit] = static_cast<uint32_t>(k);
-    Q[0][n_hit] = p[0];
-    Q[1][n_hit] = p[1];
-    Q[2][n_hit] = p[2];
-    n_hit += hit;
+    const __m128i lane = _mm_setr_epi32(0, 1, 2, 3), four = _mm_set1_epi32(4);
+    __m128i idx = lane;
+    for (std::size_t k = 0; k < n_nn; k += 4, idx = _mm_add_epi32(idx, four)) {
+      const __m256d p[3] = {_mm256_load_pd(P[0] + k), _mm256_load_pd(P[1] + k), _mm256_load_pd(P[2] + k)};
+      __m128i hit = _mm_cmpgt_epi32(_mm_set1_epi32(static_cast<int>(n_nn - k)), lane);  // lanes past n_nn out
+      for (int w = 0; w < 3; ++w) {
+        const __m128i a = _mm256_cvttpd_epi32(_mm256_mul_pd(_mm256_add_pd(p[w], _mm256_mul_pd(zero, vw[w])), vinv));
+        const __m128i b = _mm256_cvttpd_epi32(_mm256_mul_pd(_mm256_add_pd(p[w], _mm256_mul_pd(one, vw[w])), vinv));
+        hit = _mm_and_si128(hit, _mm_and_si128(_mm_cmpgt_epi32(_mm_max_epi32(a, b), below[w]),
+                                               _mm_cmpgt_epi32(above[w], _mm_min_epi32(a, b))));
+      }
+      const int m = _mm_movemask_ps(_mm_castsi128_ps(hit));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hit_nn + n_hit),
+                       Compress32(idx, _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]))));
+      const __m256i sel = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+      for (int w = 0; w < 3; ++w) _mm256_storeu_pd(Q[w] + n_hit, Compress64(p[w], sel));
+      n_hit += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
+    }
   }
   double* seg_lo = s.seg_lo.data();
   double* seg_hi = s.seg_hi.data();
@@ -2207,8 +2225,8 @@ void EncoderWorkspace::Impl::Reserve(const ImageEncoderConfig& config, int n_slo
     s.bitmap.assign(static_cast<std::size_t>(bitmap_axis) * bitmap_axis * bitmap_words + kBitmapSpare, 0);
     for (auto* v : {&s.vx, &s.vy, &s.vz}) v->assign(max_voxels, 0.0);
     s.block_hits.assign(max_voxels / kVoxelBlock + 8, 0);
-    s.shadow_nn.assign(nn, 0);
-    for (auto* v : {&s.seg_p[0], &s.seg_p[1], &s.seg_p[2], &s.seg_lo, &s.seg_hi}) v->assign(nn, 0.0);
+    s.shadow_nn.assign(nn + 8, 0);
+    for (auto* v : {&s.seg_p[0], &s.seg_p[1], &s.seg_p[2], &s.seg_lo, &s.seg_hi}) v->assign(nn + 8, 0.0);
     for (int a = 0; a < 3; ++a) {
       s.block_c[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
       s.block_e[a].assign(max_voxels / kVoxelBlock + 8, 0.0);
