@@ -1784,13 +1784,22 @@ void BuildShadowBitmap256(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& 
     for (std::size_t m = 0; m < hands.n; ++m)
       clips[m] = MakeSegmentClip(hands.poses[hands.members[m]], *hands.geometry, vec, hands.grow_m);
     ClipSegments256(clips, hands.n, Q, n_hit, seg_lo, seg_hi);
+    // The segments some hand can use, kept in place four at a time (a group's four entries are
+    // loaded before its stores, which land at or before them).
     std::size_t n_kept = 0;
-    for (std::size_t k = 0; k < n_hit; ++k) {
-      hit_nn[n_kept] = hit_nn[k];
-      for (int a = 0; a < 3; ++a) Q[a][n_kept] = Q[a][k];
-      seg_lo[n_kept] = seg_lo[k];
-      seg_hi[n_kept] = seg_hi[k];
-      n_kept += seg_lo[k] <= seg_hi[k];
+    for (std::size_t k = 0; k < n_hit; k += 4) {
+      const __m256d lo4 = _mm256_load_pd(seg_lo + k), hi4 = _mm256_load_pd(seg_hi + k);
+      const int live = n_hit - k >= 4 ? 0xF : (1 << (n_hit - k)) - 1;
+      const int m = _mm256_movemask_pd(_mm256_cmp_pd(lo4, hi4, _CMP_LE_OQ)) & live;
+      const __m128i nn4 = _mm_load_si128(reinterpret_cast<const __m128i*>(hit_nn + k));
+      const __m256d q4[3] = {_mm256_load_pd(Q[0] + k), _mm256_load_pd(Q[1] + k), _mm256_load_pd(Q[2] + k)};
+      const __m256i sel = _mm256_load_si256(reinterpret_cast<const __m256i*>(kCompress.d64[m]));
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(hit_nn + n_kept),
+                       Compress32(nn4, _mm_load_si128(reinterpret_cast<const __m128i*>(kCompress.d32[m]))));
+      for (int a = 0; a < 3; ++a) _mm256_storeu_pd(Q[a] + n_kept, Compress64(q4[a], sel));
+      _mm256_storeu_pd(seg_lo + n_kept, Compress64(lo4, sel));
+      _mm256_storeu_pd(seg_hi + n_kept, Compress64(hi4, sel));
+      n_kept += static_cast<std::size_t>(__builtin_popcount(static_cast<unsigned>(m)));
     }
     n_hit = n_kept;
   } else {  // more hands than the clip takes: every draw of the listed neighbours
