@@ -1388,9 +1388,6 @@ struct RegionHands {
   const ImageGeometry* geometry;
   double grow_m;
 };
-// Hands per region the clip takes (a region with more clips nothing: improved mode has at most
-// 5 tilts x 8 rotations per sample, GPD 8 orientations).
-constexpr std::size_t kMaxClipHands = 64;
 
 // Sets the bitmap bits of every draw of every neighbour that can land in `region`.
 void BuildShadowBitmap(const ShadowConfig& sc, EncoderWorkspace::Impl::Slot& s, std::size_t n_nn,
@@ -1550,6 +1547,9 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 // segment. |b_i| is kept >= 1e-12 (a line moved by at most 1e-12 m, inside the margin), so the
 // crossings are finite; their rounding errors (~1e-16 |p| / |b_i|) are far inside the margin
 // (1e-7 m / |b_i|).
+// Hands per region the clip takes (a region with more clips nothing: improved mode has at most
+// 5 tilts x 8 rotations per sample, GPD 8 orientations).
+constexpr std::size_t kMaxClipHands = 64;
 struct SegmentClip {
   double m[3][3];  // m[i][w] = R(w, i) / b_i
   double k_enter[3], k_leave[3];
