@@ -203,6 +203,22 @@ TEST(Encoder, EveryKernelLevelEqualsReferenceWithWideJitterAndCoarseVoxels) {
   }
 }
 
+// One sample with more hands (70) than the AVX2 bitmap kernel's clip takes (64): its region is
+// drawn unclipped, every level equal to the reference.
+TEST(Encoder, RegionWithMoreHandsThanTheClipTakesEqualsReference) {
+  const auto s = test::MakeSyntheticEncoderScene(1, 70, 31);
+  ImageEncoderConfig cfg;
+  const ImageBatch ref = RunRef(s.inputs(), s.poses, cfg);
+  const LevelCapReset reset;
+  encoder_detail::CapKernelLevel(2);
+  const int top = encoder_detail::KernelLevel();
+  for (int level = 0; level <= top; ++level) {
+    encoder_detail::CapKernelLevel(level);
+    EXPECT_EQ(DifferingBytes(ref, RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level;
+  }
+}
+
 // The levels agree on larger batches than the reference can afford in a unit test: all 64 GPD
 // hands and 8 samples x 12 hands, every level against the CPU's default (DESIGN.md: determinism);
 // ForceNoAvx512 caps at the AVX2 kernels.
