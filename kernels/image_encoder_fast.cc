@@ -1535,6 +1535,10 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 #endif
 
 #if defined(TONGS_ENC_X86)
+// Hands per region the clip takes (a region with more clips nothing: improved mode has at most
+// 5 tilts x 8 rotations per sample, GPD 8 orientations).
+constexpr std::size_t kMaxClipHands = 64;
+
 // One hand's clip of the shadow segments (BuildShadowBitmap256): a draw r of neighbour p sets the
 // voxel of p + r * vec, whose jittered point lies within voxel + reach of p + r * vec on every
 // world axis (truncation to the voxel's corner moves it by less than a voxel, the jitter by at
@@ -1547,9 +1551,6 @@ __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma"))) void Buil
 // segment. |b_i| is kept >= 1e-12 (a line moved by at most 1e-12 m, inside the margin), so the
 // crossings are finite; their rounding errors (~1e-16 |p| / |b_i|) are far inside the margin
 // (1e-7 m / |b_i|).
-// Hands per region the clip takes (a region with more clips nothing: improved mode has at most
-// 5 tilts x 8 rotations per sample, GPD 8 orientations).
-constexpr std::size_t kMaxClipHands = 64;
 struct SegmentClip {
   double m[3][3];  // m[i][w] = R(w, i) / b_i
   double k_enter[3], k_leave[3];
