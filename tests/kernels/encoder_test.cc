@@ -111,12 +111,15 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
   const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
   const ImageBatch ref_w = RunRef(w.inputs(), w.poses, cfg);
   const LevelCapReset reset;
-  // Draw counts whose last word group is partial (18: 5 words, 2 draws in the last; 7: 2 words).
-  ImageEncoderConfig odd = cfg, few = cfg;
+  // Draw counts whose last word group is partial (18: 5 words, 2 draws in the last; 7: 2 words;
+  // 70: 18 words, more than the AVX2 bitmap kernel's chunk of 16 words per stage).
+  ImageEncoderConfig odd = cfg, few = cfg, many = cfg;
   odd.shadow.steps = 18;
   few.shadow.steps = 7;
+  many.shadow.steps = 70;
   const ImageBatch ref_odd = RunRef(s.inputs(), s.poses, odd);
   const ImageBatch ref_few = RunRef(s.inputs(), s.poses, few);
+  const ImageBatch ref_many = RunRef(s.inputs(), s.poses, many);
   encoder_detail::CapKernelLevel(2);
   const int top = encoder_detail::KernelLevel();
   for (int level = 0; level <= top; ++level) {
@@ -126,6 +129,8 @@ TEST(Encoder, EveryKernelLevelEqualsReference) {
         << "level " << level << " steps 18";
     EXPECT_EQ(DifferingBytes(ref_few, RunFast(s.inputs(), s.poses, few, Backend::kSerial, 1), s.poses.size()), 0u)
         << "level " << level << " steps 7";
+    EXPECT_EQ(DifferingBytes(ref_many, RunFast(s.inputs(), s.poses, many, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level << " steps 70";
     for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
       EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
           << "level " << level << " threads " << threads;
@@ -163,6 +168,54 @@ TEST(Encoder, EveryKernelLevelEqualsReferenceOnSparseNeighbourhoods) {
     for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}})
       EXPECT_EQ(DifferingBytes(ref, RunFast(in, s.poses, cfg, backend, threads), s.poses.size()), 0u)
           << "level " << level << " threads " << threads;
+  }
+}
+
+// The AVX2 bitmap kernel keeps only the draws whose segment parameter some hand's box can use,
+// with the box grown by the voxel (truncation to the corner) and the jitter's reach: both terms
+// are made large here (a 4 mm jitter clamped at 4 sigma, so offsets of 4-8 mm are common; 8 mm
+// voxels, 12 draws), so that a clip short of either loses voxels whose points reach a box. Every
+// level against the reference, serial and on 2 threads, on the synthetic scene and GPD's hands.
+TEST(Encoder, EveryKernelLevelEqualsReferenceWithWideJitterAndCoarseVoxels) {
+  const auto d = test::LoadEncoderConformance(std::string(TONGS_SHARED_DIR) + "/reference/gpd/conformance");
+  const auto& s = Scene();
+  std::span<const HandPose> gpd(d.poses.data(), 12);
+  ImageEncoderConfig wide, coarse;
+  wide.shadow.jitter_sigma_m = 0.004;
+  wide.shadow.jitter_clamp = 4.0;
+  coarse.shadow.voxel_m = 0.008;
+  coarse.shadow.steps = 12;
+  const LevelCapReset reset;
+  for (const ImageEncoderConfig& cfg : {wide, coarse}) {
+    const ImageBatch ref_s = RunRef(s.inputs(), s.poses, cfg);
+    const ImageBatch ref_d = RunRef(d.inputs(), gpd, cfg);
+    encoder_detail::CapKernelLevel(2);
+    const int top = encoder_detail::KernelLevel();
+    for (int level = 0; level <= top; ++level) {
+      encoder_detail::CapKernelLevel(level);
+      for (const auto& [backend, threads] : {std::pair{Backend::kSerial, 1}, std::pair{Backend::kTbb, 2}}) {
+        EXPECT_EQ(DifferingBytes(ref_s, RunFast(s.inputs(), s.poses, cfg, backend, threads), s.poses.size()), 0u)
+            << "level " << level << " threads " << threads << " voxel " << cfg.shadow.voxel_m;
+        EXPECT_EQ(DifferingBytes(ref_d, RunFast(d.inputs(), gpd, cfg, backend, threads), gpd.size()), 0u)
+            << "level " << level << " threads " << threads << " voxel " << cfg.shadow.voxel_m;
+      }
+    }
+  }
+}
+
+// One sample with more hands (70) than the AVX2 bitmap kernel's clip takes (64): its region is
+// drawn unclipped, every level equal to the reference.
+TEST(Encoder, RegionWithMoreHandsThanTheClipTakesEqualsReference) {
+  const auto s = test::MakeSyntheticEncoderScene(1, 70, 31);
+  ImageEncoderConfig cfg;
+  const ImageBatch ref = RunRef(s.inputs(), s.poses, cfg);
+  const LevelCapReset reset;
+  encoder_detail::CapKernelLevel(2);
+  const int top = encoder_detail::KernelLevel();
+  for (int level = 0; level <= top; ++level) {
+    encoder_detail::CapKernelLevel(level);
+    EXPECT_EQ(DifferingBytes(ref, RunFast(s.inputs(), s.poses, cfg, Backend::kSerial, 1), s.poses.size()), 0u)
+        << "level " << level;
   }
 }
 
