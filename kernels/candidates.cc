@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <type_traits>
 
@@ -95,6 +96,10 @@ struct CandidateWorkspace::Impl {
   SpatialIndex grid;
   SpatialIndex lrf_grid;        // 1 cm cells for the local-frame queries (vector pipeline, one hand axis)
   AlignedVec<float> grid_n[3];  // cloud normals in the grid's sorted order (vector pipeline)
+  // The grid's positions in its sorted order with chunk and group boxes (detail::SlabSource),
+  // for the slab gather of GPD's 2D grid on the AVX2 pipeline (BuildSlabSource).
+  AlignedVec<float> src_col[3], src_box[6], src_group[6];
+  detail::SlabSource slab_src{};
   std::size_t index_points = 0;  // cloud size of the last index build (a check for reuse_index)
   CandidateBatch slots;
   std::vector<HandRotationFactors> rotations;  // per grid cell (ky * num_orientations + iz)
@@ -290,6 +295,7 @@ const uint32_t* SortLrf(uint32_t* v, std::size_t n, uint32_t* out, uint64_t* bit
 // The kernel sets of the vector pipeline (collision_internal.h): one per ISA level, each the same
 // contracts and results, so ProcessSampleSimd is written once.
 struct Avx512Kernels {
+  static constexpr bool kSlabChunks = false;  // slabs from the grid's runs (GatherSlabRun)
   static constexpr auto GatherBallRun = detail::GatherBallRunAvx512;
   static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx512;
   static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx512;
@@ -314,6 +320,9 @@ struct Avx512Kernels {
   }
 };
 struct Avx2Kernels {
+  // GPD's 2D grid gathers its slabs over the chunk boxes of the sorted cloud (BuildSlabSource).
+  static constexpr bool kSlabChunks = true;
+  static constexpr auto GatherSlabChunks = detail::GatherSlabChunksAvx2;
   static constexpr auto GatherBallRun = detail::GatherBallRunAvx2;
   static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx2;
   static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx2;
@@ -452,12 +461,16 @@ void ProcessSampleSimd(const CandidateConfig& cfg, const HandSearchParams& hp, c
         // differs in any bit, so the result never depends on the sharing.
         if (!slab_valid || ax.c[0] != slab_axis[0] || ax.c[1] != slab_axis[1] || ax.c[2] != slab_axis[2]) {
           if (one_axis && !have_ball && !slab_valid) {
-            slab_n = 0;
-            ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b,
-                                             std::size_t e) {
-              slab_n = K::GatherSlabRun(hp, sorted_points(px, py, pz), b, e, sv, r2, ax.c, slab_out, slab_n,
-                                                   &fused_n);
-            });
+            if constexpr (K::kSlabChunks) {
+              slab_n = K::GatherSlabChunks(hp, ws.slab_src, sv, r2, ax.c, slab_out, &fused_n);
+            } else {
+              slab_n = 0;
+              ws.grid.ForEachRun(s, reach, [&](const float* px, const float* py, const float* pz, std::size_t b,
+                                               std::size_t e) {
+                slab_n = K::GatherSlabRun(hp, sorted_points(px, py, pz), b, e, sv, r2, ax.c, slab_out, slab_n,
+                                          &fused_n);
+              });
+            }
             counted = true;
           } else {
             if (!have_ball) gather_ball(-1.0f);
@@ -570,6 +583,40 @@ void ProcessSample(const CandidateConfig& cfg, const HandSearchParams& hp, const
 
 static_assert(std::is_trivially_copyable_v<CandidateConfig>);
 
+#if defined(__x86_64__)
+// ws.slab_src for this frame: the grid's points in its sorted order, with their normals and
+// boxes. GPD's 2D grid gathers one slab per sample over the whole hand ball (the krylon ball
+// holds the whole cloud); the boxes of 32 consecutive points let the gather skip or only count
+// the chunks off the slab (GatherSlabChunksAvx2). The grid's runs of a ball come in ascending
+// order of the sorted points, so the slab is the same points in the same order.
+void BuildSlabSource(const CloudView& cloud, CandidateWorkspace::Impl& ws) {
+  const std::vector<uint32_t>& order = ws.grid.sorted_index();
+  const std::size_t m = order.size();
+  const std::size_t cap = PadToBlock(std::max(m, ws.max_points)) + kSimdPad;
+  const float* cols[3] = {cloud.x, cloud.y, cloud.z};
+  for (int k = 0; k < 3; ++k) {
+    if (ws.src_col[k].size() < PadToBlock(m) + kSimdPad) ws.src_col[k].resize(cap);
+    float* out = ws.src_col[k].data();
+    for (std::size_t q = 0; q < m; ++q) out[q] = cols[k][order[q]];
+  }
+  const std::size_t nc = detail::BallChunks(m), ng = (nc + 7) / 8;
+  for (int k = 0; k < 6; ++k) {
+    if (ws.src_box[k].size() < PadToBlock(nc) + kSimdPad)
+      ws.src_box[k].resize(PadToBlock(detail::BallChunks(cap)) + kSimdPad);
+    if (ws.src_group[k].size() < PadToBlock(ng) + kSimdPad) ws.src_group[k].resize(PadToBlock(ng) + kSimdPad);
+  }
+  ws.slab_src = detail::SlabSource{
+      detail::PointColumns{ws.src_col[0].data(), ws.src_col[1].data(), ws.src_col[2].data(), ws.grid_n[0].data(),
+                           ws.grid_n[1].data(), ws.grid_n[2].data(), nullptr},
+      detail::ChunkBoxes{{ws.src_box[0].data(), ws.src_box[1].data(), ws.src_box[2].data()},
+                         {ws.src_box[3].data(), ws.src_box[4].data(), ws.src_box[5].data()}},
+      detail::ChunkBoxes{{ws.src_group[0].data(), ws.src_group[1].data(), ws.src_group[2].data()},
+                         {ws.src_group[3].data(), ws.src_group[4].data(), ws.src_group[5].data()}},
+      m};
+  detail::SlabSourceBoxesAvx2(ws.slab_src);
+}
+#endif
+
 // out must hold every orientation of the samples a call evaluates (max_samples of them).
 void CheckInputs(const CandidateConfig& config, const CloudView& cloud, const SupportPlane& plane,
                  std::size_t max_samples, const CandidateBatch& out, CandidateWorkspace::Impl* ws = nullptr) {
@@ -630,6 +677,9 @@ void GenerateCandidatesAt(const CandidateConfig& config, const CloudView& cloud,
       // Local-frame queries (1 cm) through the hand grid (cells of reach / 2) would scan whole
       // 5 cm cells; the pipeline that skips the hand ball queries a fine grid instead.
       if (OneHandAxis(config, plane)) ws.lrf_grid.Build(cloud, static_cast<float>(config.frames.nn_radius_m));
+#if defined(__x86_64__)
+      if (OneHandAxis(config, plane) && hp.isa == CollisionIsa::kAvx2) BuildSlabSource(cloud, ws);
+#endif
     }
   }
   if (!(reuse_index && ws.index_points == cloud.n) && config.collision.backend == NeighbourBackend::kEmbree)

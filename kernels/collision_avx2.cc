@@ -280,14 +280,25 @@ TONGS_AVX2 AntipodalLabel LabelInPlace(const HandSearchParams& p, const float* x
 }
 
 // Count and extremes of y of the points of (x, y)[0, m) with ylo < y < yhi and xlo < x < xhi
-// (LabelInPlace's region), without moving them.
+// (LabelInPlace's region), without moving them. kFinger: the same pass also takes FingerMin(x,
+// y, m, f[0], f[1], f[2], f[3]) into *fmin (GPD's deepening: the region is measured at the depth
+// the palm allows, which the fingers cut short for ~2 % of the krylon hands, so a pass of
+// FingerMin's own is saved for the others). The count is kept per lane (an all-ones lane is -1):
+// a popcount per block made a chain of dependent adds.
+template <bool kFinger = false>
 TONGS_AVX2 std::size_t RegionExtent(const float* x, const float* y, std::size_t m, float ylo, float yhi, float xlo,
-                                    float xhi, float* ymin, float* ymax) {
+                                    float xhi, float* ymin, float* ymax, const float* f = nullptr,
+                                    float* fmin = nullptr) {
   const __m256 vylo = _mm256_set1_ps(ylo), vyhi = _mm256_set1_ps(yhi);
   const __m256 vxlo = _mm256_set1_ps(xlo), vxhi = _mm256_set1_ps(xhi);
   constexpr float kInf = std::numeric_limits<float>::infinity();
-  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf);
-  std::size_t c = 0;
+  __m256 ymn = _mm256_set1_ps(kInf), ymx = _mm256_set1_ps(-kInf), fmn = ymn;
+  __m256 vll = ymn, vlh = ymn, vrl = ymn, vrh = ymn;
+  if constexpr (kFinger) {
+    vll = _mm256_set1_ps(f[0]); vlh = _mm256_set1_ps(f[1]);
+    vrl = _mm256_set1_ps(f[2]); vrh = _mm256_set1_ps(f[3]);
+  }
+  __m256i cnt = _mm256_setzero_si256();
   for (std::size_t q = 0; q < m; q += 8) {
     const Block live = Live(q, m);
     const __m256 vx = Load(x + q, live);
@@ -295,10 +306,17 @@ TONGS_AVX2 std::size_t RegionExtent(const float* x, const float* y, std::size_t 
     const __m256 k = Inside(Inside(live.live, vy, vylo, vyhi), vx, vxlo, vxhi);
     ymn = MinIn(ymn, k, vy);
     ymx = MaxIn(ymx, k, vy);
-    c += Count(Bits(k));
+    cnt = _mm256_sub_epi32(cnt, _mm256_castps_si256(k));
+    if constexpr (kFinger)
+      fmn = MinIn(fmn, _mm256_or_ps(Inside(live.live, vy, vll, vlh), Inside(live.live, vy, vrl, vrh)), vx);
   }
   *ymin = ReduceMin(ymn);
   *ymax = ReduceMax(ymx);
+  if constexpr (kFinger) *fmin = ReduceMin(fmn);
+  alignas(32) uint32_t t[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(t), cnt);
+  std::size_t c = 0;
+  for (int i = 0; i < 8; ++i) c += t[i];
   return c;
 }
 
@@ -792,6 +810,63 @@ TONGS_AVX2 std::size_t GatherBallRunNormalsAvx2(const PointColumns& pts, std::si
   return m;
 }
 
+namespace {
+// The constants of the slab gather: sample s, ball radius^2, hand axis c, half height.
+struct SlabConsts {
+  __m256 sx, sy, sz, vr2, c0, c1, c2, vh, vnh;
+};
+TONGS_AVX2 inline SlabConsts MakeSlabConsts(const HandSearchParams& p, const float s[3], float r2, const float c[3]) {
+  return {_mm256_set1_ps(s[0]), _mm256_set1_ps(s[1]), _mm256_set1_ps(s[2]), _mm256_set1_ps(r2),
+          _mm256_set1_ps(c[0]), _mm256_set1_ps(c[1]), _mm256_set1_ps(c[2]), _mm256_set1_ps(p.half_height_m),
+          _mm256_set1_ps(-p.half_height_m)};
+}
+// The slab points of pts[b, e) appended to out at m (returns the new m); the ball's points
+// counted per lane into nb_lanes (an all-ones lane is -1, so subtracting the mask counts).
+// kInBall: every point of [b, e) is known to lie in the ball (GatherSlabChunksAvx2's boxes), so
+// the distance test is left out and the caller counts them.
+template <bool kInBall = false>
+TONGS_AVX2 inline std::size_t SlabBlocks(const SlabConsts& k, const PointColumns& pts, std::size_t b, std::size_t e,
+                                         const SlabColumns& out, std::size_t m, __m256i& nb_lanes) {
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), k.sx);
+    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), k.sy);
+    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), k.sz);
+    __m256 in = live.live;
+    if constexpr (!kInBall) {
+      in = And(in, Le(Dist2(ex, ey, ez), k.vr2));
+      nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(in));
+    }
+    const __m256 z = Dot8(k.c0, k.c1, k.c2, ex, ey, ez);  // CropToSlab's z of d = p - s
+    const unsigned bits = Bits(Inside(in, z, k.vnh, k.vh));
+    if (!bits) continue;
+    const __m256i perm = CompressIndices8(bits);
+    AppendSlab(out, m, perm, ex, ey, ez, z, Load(pts.nx + j, live), Load(pts.ny + j, live),
+               Load(pts.nz + j, live));
+    m += Count(bits);
+  }
+  return m;
+}
+// The ball's points of pts[b, e) counted per lane into nb_lanes (SlabBlocks without the slab).
+TONGS_AVX2 inline void BallCountBlocks(const SlabConsts& k, const PointColumns& pts, std::size_t b, std::size_t e,
+                                       __m256i& nb_lanes) {
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), k.sx);
+    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), k.sy);
+    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), k.sz);
+    nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(And(live.live, Le(Dist2(ex, ey, ez), k.vr2))));
+  }
+}
+TONGS_AVX2 inline std::size_t SumLanes(__m256i v) {
+  alignas(32) uint32_t t[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(t), v);
+  std::size_t n = 0;
+  for (int i = 0; i < 8; ++i) n += t[i];
+  return n;
+}
+}  // namespace
+
 TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointColumns& pts_in, std::size_t b,
                                          std::size_t e, const float s[3], float r2, const float c[3],
                                          const SlabColumns& out_in, std::size_t m, std::size_t* ball_n) {
@@ -799,32 +874,10 @@ TONGS_AVX2 std::size_t GatherSlabRunAvx2(const HandSearchParams& p, const PointC
   // reload the fields of the referenced structs after each one.
   const PointColumns pts = pts_in;
   const SlabColumns out = out_in;
-  const __m256 sx = _mm256_set1_ps(s[0]), sy = _mm256_set1_ps(s[1]), sz = _mm256_set1_ps(s[2]);
-  const __m256 vr2 = _mm256_set1_ps(r2);
-  const __m256 c0 = _mm256_set1_ps(c[0]), c1 = _mm256_set1_ps(c[1]), c2 = _mm256_set1_ps(c[2]);
-  const __m256 vh = _mm256_set1_ps(p.half_height_m), vnh = _mm256_set1_ps(-p.half_height_m);
-  // The ball's size (a statistic) per lane: an all-ones lane is -1, so subtracting the mask counts.
+  // The ball's size (a statistic) per lane.
   __m256i nb_lanes = _mm256_setzero_si256();
-  for (std::size_t j = b; j < e; j += 8) {
-    const Block live = Live(j, e);
-    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), sx);
-    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), sy);
-    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), sz);
-    const __m256 in = And(live.live, Le(Dist2(ex, ey, ez), vr2));
-    nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(in));
-    const __m256 z = Dot8(c0, c1, c2, ex, ey, ez);  // CropToSlab's z of d = p - s
-    const unsigned bits = Bits(Inside(in, z, vnh, vh));
-    if (!bits) continue;
-    const __m256i perm = CompressIndices8(bits);
-    AppendSlab(out, m, perm, ex, ey, ez, z, Load(pts.nx + j, live), Load(pts.ny + j, live),
-               Load(pts.nz + j, live));
-    m += Count(bits);
-  }
-  alignas(32) uint32_t t[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(t), nb_lanes);
-  std::size_t nb = *ball_n;
-  for (int i = 0; i < 8; ++i) nb += t[i];
-  *ball_n = nb;
+  m = SlabBlocks(MakeSlabConsts(p, s, r2, c), pts, b, e, out, m, nb_lanes);
+  *ball_n += SumLanes(nb_lanes);
   return m;
 }
 
@@ -992,6 +1045,123 @@ TONGS_AVX2 std::size_t BallRangesAvx2(const HandSearchParams& p, const float c[3
   return count;
 }
 
+TONGS_AVX2 void SlabSourceBoxesAvx2(const SlabSource& src) {
+  const std::size_t n = src.n, nc = BallChunks(n);
+  ChunkBoxesAvx2(BallView{src.pts.x, src.pts.y, src.pts.z, src.pts.nx, src.pts.ny, src.pts.nz, n}, src.chunks);
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  for (std::size_t g = 0, q = 0; q < nc; ++g, q += 8) {
+    const std::size_t e = std::min(nc, q + 8);
+    for (int k = 0; k < 3; ++k) {
+      float lo = kInf, hi = -kInf;
+      for (std::size_t i = q; i < e; ++i) {
+        lo = std::min(lo, src.chunks.lo[k][i]);
+        hi = std::max(hi, src.chunks.hi[k][i]);
+      }
+      src.groups.lo[k][g] = lo;
+      src.groups.hi[k][g] = hi;
+    }
+  }
+}
+
+namespace {
+// What a box (per lane: 8 boxes [lo, hi] of points p, cloud coordinates) can hold of the slab
+// gather of sample s: some point of the ball (meets), only points of the ball (inside), some
+// point with |Dot(c, p - s)| < h (slab). Every bound errs on the side of visiting: the float
+// d = p - s of a point of the box lies in [lo - s, hi - s] as rounded (rounding is monotonic);
+// its SquaredDistance() is within ~5 ulp of |d|^2, its Dot() within a few ulp of |c| |d| of c . d
+// (BallRangesAvx2), far inside the margins (relative 1e-4 on r^2, 1e-5 m + 1e-4 reach on z).
+struct BoxClass {
+  unsigned meets, inside, slab;
+};
+struct BoxTest {
+  __m256 sx, sy, sz, c0, c1, c2, r2_out, r2_in, vh, vnh;
+};
+TONGS_AVX2 inline BoxTest MakeBoxTest(const HandSearchParams& p, const float s[3], float r2, const float c[3]) {
+  const float margin = 1e-5f + 1e-4f * p.reach_m;
+  return {_mm256_set1_ps(s[0]), _mm256_set1_ps(s[1]), _mm256_set1_ps(s[2]),
+          _mm256_set1_ps(c[0]), _mm256_set1_ps(c[1]), _mm256_set1_ps(c[2]),
+          _mm256_set1_ps(r2 * (1.0f + 1e-4f)), _mm256_set1_ps(r2 * (1.0f - 1e-4f)),
+          _mm256_set1_ps(p.half_height_m + margin), _mm256_set1_ps(-(p.half_height_m + margin))};
+}
+TONGS_AVX2 inline BoxClass ClassifyBoxes(const BoxTest& t, const ChunkBoxes& boxes, std::size_t q) {
+  const __m256 lo[3] = {_mm256_sub_ps(_mm256_loadu_ps(boxes.lo[0] + q), t.sx),
+                        _mm256_sub_ps(_mm256_loadu_ps(boxes.lo[1] + q), t.sy),
+                        _mm256_sub_ps(_mm256_loadu_ps(boxes.lo[2] + q), t.sz)};
+  const __m256 hi[3] = {_mm256_sub_ps(_mm256_loadu_ps(boxes.hi[0] + q), t.sx),
+                        _mm256_sub_ps(_mm256_loadu_ps(boxes.hi[1] + q), t.sy),
+                        _mm256_sub_ps(_mm256_loadu_ps(boxes.hi[2] + q), t.sz)};
+  const __m256 zero = _mm256_setzero_ps();
+  __m256 near[3], far[3];
+  for (int k = 0; k < 3; ++k) {
+    // Distance of s to the box along axis k (0 inside its interval) and to its farther face.
+    const __m256 g = _mm256_max_ps(_mm256_max_ps(lo[k], _mm256_sub_ps(zero, hi[k])), zero);
+    near[k] = _mm256_mul_ps(g, g);
+    far[k] = _mm256_max_ps(_mm256_mul_ps(lo[k], lo[k]), _mm256_mul_ps(hi[k], hi[k]));
+  }
+  const __m256 mind2 = _mm256_add_ps(_mm256_add_ps(near[0], near[1]), near[2]);
+  const __m256 maxd2 = _mm256_add_ps(_mm256_add_ps(far[0], far[1]), far[2]);
+  __m256 zmn, zmx;
+  BoxRange(t.c0, t.c1, t.c2, lo, hi, zmn, zmx);
+  return {Bits(Le(mind2, t.r2_out)), Bits(Le(maxd2, t.r2_in)), Bits(And(Lt(zmn, t.vh), Gt(zmx, t.vnh)))};
+}
+}  // namespace
+
+TONGS_AVX2 std::size_t GatherSlabChunksAvx2(const HandSearchParams& p, const SlabSource& src_in, const float s[3],
+                                            float r2, const float c[3], const SlabColumns& out_in,
+                                            std::size_t* ball_n) {
+  const SlabSource src = src_in;  // local copies: see GatherSlabRunAvx2
+  const SlabColumns out = out_in;
+  const SlabConsts k = MakeSlabConsts(p, s, r2, c);
+  const BoxTest t = MakeBoxTest(p, s, r2, c);
+  const std::size_t n = src.n, nc = BallChunks(n), ng = (nc + 7) / 8;
+  constexpr std::size_t kGroup = 8 * kBallChunk;
+  __m256i nb_lanes = _mm256_setzero_si256();
+  std::size_t m = 0, counted = 0;  // counted: points of boxes inside the ball and off the slab
+  for (std::size_t g0 = 0; g0 < ng; g0 += 8) {
+    const BoxClass gc = ClassifyBoxes(t, src.groups, g0);
+    const unsigned live_g = ng - g0 < 8 ? (1u << (ng - g0)) - 1u : 0xffu;  // lanes past the last group: padding
+    for (unsigned gb = gc.meets & live_g; gb; gb &= gb - 1) {
+      const std::size_t g = g0 + static_cast<std::size_t>(__builtin_ctz(gb));
+      const unsigned bit = 1u << (g - g0);
+      const std::size_t gb0 = g * kGroup, ge = std::min(n, gb0 + kGroup);
+      if (!(gc.slab & bit)) {  // no slab point: the ball's points only
+        if (gc.inside & bit) counted += ge - gb0;
+        else BallCountBlocks(k, src.pts, gb0, ge, nb_lanes);
+        continue;
+      }
+      const std::size_t q0 = 8 * g;
+      const BoxClass cc = ClassifyBoxes(t, src.chunks, q0);
+      const unsigned live_c = nc - q0 < 8 ? (1u << (nc - q0)) - 1u : 0xffu;
+      const unsigned meets = cc.meets & live_c;
+      // Chunks off the slab: counted whole, or point by point where the box crosses the sphere.
+      for (unsigned b = meets & ~cc.slab; b; b &= b - 1) {
+        const std::size_t q = q0 + static_cast<std::size_t>(__builtin_ctz(b));
+        const std::size_t cb = q * kBallChunk, ce = std::min(n, cb + kBallChunk);
+        if ((cc.inside >> (q - q0)) & 1u) counted += ce - cb;
+        else BallCountBlocks(k, src.pts, cb, ce, nb_lanes);
+      }
+      // Chunks that may hold slab points, in order, adjacent ones as one run when they are all
+      // inside the ball or all not (inside: no distance test).
+      for (unsigned b = meets & cc.slab; b;) {
+        const unsigned sh = static_cast<unsigned>(__builtin_ctz(b));
+        const bool inside = (cc.inside >> sh) & 1u;
+        const unsigned same = inside ? (b & cc.inside) : (b & ~cc.inside);
+        const unsigned len = static_cast<unsigned>(__builtin_ctz(~(same >> sh)));
+        const std::size_t rb = (q0 + sh) * kBallChunk, re = std::min(n, (q0 + sh + len) * kBallChunk);
+        if (inside) {
+          m = SlabBlocks<true>(k, src.pts, rb, re, out, m, nb_lanes);
+          counted += re - rb;
+        } else {
+          m = SlabBlocks(k, src.pts, rb, re, out, m, nb_lanes);
+        }
+        b &= ~(((1u << len) - 1u) << sh);
+      }
+    }
+  }
+  *ball_n += counted + SumLanes(nb_lanes);
+  return m;
+}
+
 namespace {
 
 // collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
@@ -1115,7 +1285,10 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   int count = 0;
   float fmin_jm = 0;
   int jm;
-  const bool fused_finger_min = p.bins_ok && p.depth_mode == DepthMode::kConservative;
+  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  // HCR'18's conservative depth takes FingerMin in the region's first compaction
+  // (FirstStepCounts), GPD's deepening on a slab in the region's measuring pass (RegionExtent).
+  const bool fused_finger_min = p.bins_ok && (conservative || !kCrop);
   if (p.bins_ok) {
     const uint32_t hit = FingerHitsAtBite(p, x, y, m1);
     for (int j = 0; j < nf; ++j)
@@ -1125,7 +1298,6 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
       return res;
     }
     jm = MiddleOf(feasible, count);
-    // HCR'18's conservative depth takes it in the region's first compaction (FirstStepCounts).
     if (!fused_finger_min)
       fmin_jm = FingerMin(x, y, m1, p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]);
   } else {
@@ -1146,7 +1318,33 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   // interval compacted first for HCR'18's conservative count). GPD's deepening on a slab
   // measures and labels the region in place (RegionExtent, LabelInPlace) instead.
   const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
-  const bool conservative = p.depth_mode == DepthMode::kConservative;
+  if constexpr (!kCrop) {
+    if (!conservative) {  // the region measured and labelled in place (LabelInPlace)
+      float ymin, ymax;
+      std::size_t c;
+      int k;
+      if (fused_finger_min) {
+        // The region at the depth the palm and the plane allow (ApproachDepth without the
+        // fingers), FingerMin in the same pass; measured again where the fingers stop earlier.
+        HandResult palm;
+        const int kp = ApproachDepth(p, plane, jm, min_x, kInf, [](int) { return std::size_t{0}; }, palm);
+        const float f[4] = {p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]};
+        c = RegionExtent<true>(x, y, m1, cl_lo, cl_hi, p.bottom[kp], p.top[kp], &ymin, &ymax, f, &fmin_jm);
+        k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
+        if (k != kp) c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+      } else {
+        k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
+        c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+      }
+      res.closing_count = static_cast<uint32_t>(c);
+      if (c == 0) return res;
+      res.width_m = ymax - ymin;
+      res.flags = cand::kValid | AntipodalFlags(LabelInPlace(p, x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo,
+                                                             cl_hi, p.bottom[k], p.top[k], ymin, ymax, sc.label[0],
+                                                             sc.label[1], sc.label[3], sc.label[5]));
+      return res;
+    }
+  }
   // On a slab, the first compaction also drops the points at or beyond x_cut that pass 1 kept
   // (the conservative interval bounds x by x_cut, as pass 1 on a ball did).
   auto compact_first = [&](float xlo, float xhi, float* ymin, float* ymax, FirstStepCounts* steps) {
@@ -1166,18 +1364,6 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
     return kk < FirstStepCounts::kFirstSteps ? first.count[kk] : CountInside(x, m2, p.bottom[kk], p.top[kk]);
   }, res);
   float ymin, ymax;
-  if constexpr (!kCrop) {
-    if (!conservative) {  // the region measured and labelled in place (LabelInPlace)
-      const std::size_t c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
-      res.closing_count = static_cast<uint32_t>(c);
-      if (c == 0) return res;
-      res.width_m = ymax - ymin;
-      res.flags = cand::kValid | AntipodalFlags(LabelInPlace(p, x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo,
-                                                             cl_hi, p.bottom[k], p.top[k], ymin, ymax, sc.label[0],
-                                                             sc.label[1], sc.label[3], sc.label[5]));
-      return res;
-    }
-  }
   const std::size_t c = conservative ? CompactRegion(x, y, z, nyh, m2, -kInf, kInf, p.bottom[k], p.top[k], &ymin, &ymax)
                                      : compact_first(p.bottom[k], p.top[k], &ymin, &ymax, nullptr);
   res.closing_count = static_cast<uint32_t>(c);

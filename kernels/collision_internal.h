@@ -183,6 +183,26 @@ std::size_t BallRangesAvx2(const HandSearchParams& p, const float c[3], const fl
 /// the same slab.
 std::size_t CropToSlabNormalsRangesAvx2(const HandSearchParams& p, const float c[3], const BallView& ball,
                                         const BallRanges& ranges, const SlabColumns& out);
+/// The cloud's points for the slab gather of GPD's 2D grid (GatherSlabChunksAvx2), built once
+/// per frame: positions and normals in the grid's sorted order (idx unused), the boxes of every
+/// kBallChunk consecutive points (chunks) and of every 8 consecutive chunks (groups), in cloud
+/// coordinates. Box columns have room for PadToBlock of their count.
+struct SlabSource {
+  PointColumns pts;
+  ChunkBoxes chunks, groups;
+  std::size_t n;
+};
+/// Chunk and group boxes of src's n points (absolute coordinates; lanes past the last box are
+/// left as they are: every reader masks them).
+void SlabSourceBoxesAvx2(const SlabSource& src);
+/// GatherSlabRunAvx2 over the whole of src, i.e. over the grid's runs of the ball in ascending
+/// order (the same points in the same order): appends to `out` from 0 the points with
+/// SquaredDistance(p, s) <= r2 and |Dot(c, p - s)| < half height, and adds the count of points
+/// with SquaredDistance(p, s) <= r2 to *ball_n. A group or chunk whose box lies outside the ball
+/// is skipped, one inside the ball that cannot meet the slab only counted (its box bounds, with
+/// a margin far above their rounding). Returns the slab's size.
+std::size_t GatherSlabChunksAvx2(const HandSearchParams& p, const SlabSource& src, const float s[3], float r2,
+                                 const float c[3], const SlabColumns& out, std::size_t* ball_n);
 /// Scratch: x, y, label[0] to label[5] (the label's viable points in label[0, 1, 3, 5]).
 /// palm_hint (nullptr: none): a block start in `pts` tested first for the palm collision (any
 /// value gives the same result); set to the block where this orientation found one. Reset it

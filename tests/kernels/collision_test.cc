@@ -640,6 +640,153 @@ TEST(Collision, Avx2ChunkBoxesSkipOnlyChunksWithoutSlabPoints) {
   EXPECT_GT(near_face, 1000u);
 }
 
+// The slab gather of GPD's 2D grid over the chunk boxes of the sorted cloud (SlabSourceBoxesAvx2,
+// GatherSlabChunksAvx2) against the grid's runs (ForEachRun + GatherSlabRunAvx2, the gather it
+// replaces): the same slab points in the same order (7 columns bit for bit) and the same ball
+// count, on samples of the gpd-mode clouds (their LRF's hand axes and random ones) and on
+// synthetic clouds (1-700 points: partial chunks and groups of 8 chunks) with runs of nearby
+// points, some in sheets within a few float steps of the slab faces or of the sphere. The box
+// lanes past the last chunk and group hold a box around the sample (a reader that does not mask
+// them counts or gathers points that do not exist).
+TEST(Collision, Avx2SlabChunksEqualGridRuns) {
+  if (CpuCollisionIsa() < CollisionIsa::kAvx2) GTEST_SKIP() << "CPU without AVX2";
+  const CandidateConfig cfg = Config(CandidateMode::kGpd, 1);
+  HandSearchParams hp = MakeHandSearchParams(cfg.gripper, cfg.grid, cfg.collision, cfg.antipodal);
+  hp.isa = CollisionIsa::kAvx2;
+  const float reach = hp.reach_m, r2 = reach * reach, h = hp.half_height_m;
+  std::size_t gathers = 0, slab_points = 0, ball_points = 0, near_face = 0, near_sphere = 0;
+  auto check = [&](const CloudView& cloud, const std::vector<Vec3f>& samples, const std::vector<Vec3f>& axes,
+                   const std::string& what) {
+    SpatialIndex grid;
+    grid.Build(cloud, reach * 0.5f);  // the pipeline's grid for GPD's 2D grid
+    const std::vector<uint32_t>& order = grid.sorted_index();
+    const std::size_t n = order.size(), nc = detail::BallChunks(n), ng = (nc + 7) / 8;
+    const std::size_t cap = PadToBlock(std::max<std::size_t>(n, 1)) + kSimdPad;
+    std::vector<float> col[6], box[6], grp[6], o0[7], o1[7];
+    const float* src[6] = {cloud.x, cloud.y, cloud.z, cloud.nx, cloud.ny, cloud.nz};
+    for (int k = 0; k < 6; ++k) {
+      col[k].resize(cap);
+      for (std::size_t j = 0; j < n; ++j) col[k][j] = src[k][order[j]];
+      box[k].resize(PadToBlock(nc) + kSimdPad);
+      grp[k].resize(PadToBlock(ng) + kSimdPad);
+    }
+    for (auto& v : o0) v.resize(cap);
+    for (auto& v : o1) v.resize(cap);
+    const detail::PointColumns pc{col[0].data(), col[1].data(), col[2].data(), col[3].data(), col[4].data(),
+                                  col[5].data(), order.data()};
+    const detail::SlabSource ss{pc,
+                                {{box[0].data(), box[1].data(), box[2].data()}, {box[3].data(), box[4].data(), box[5].data()}},
+                                {{grp[0].data(), grp[1].data(), grp[2].data()}, {grp[3].data(), grp[4].data(), grp[5].data()}},
+                                n};
+    detail::SlabSourceBoxesAvx2(ss);
+    const detail::SlabColumns out0{o0[0].data(), o0[1].data(), o0[2].data(), o0[3].data(), o0[4].data(), o0[5].data(), o0[6].data()};
+    const detail::SlabColumns out1{o1[0].data(), o1[1].data(), o1[2].data(), o1[3].data(), o1[4].data(), o1[5].data(), o1[6].data()};
+    for (const Vec3f& sp : samples) {
+      const float sv[3] = {sp.x(), sp.y(), sp.z()};
+      for (int k = 0; k < 3; ++k) {  // padding lanes: a box around the sample, in the slab
+        for (std::size_t q = nc; q < box[k].size(); ++q) box[k][q] = sv[k] - 0.01f, box[k + 3][q] = sv[k] + 0.01f;
+        for (std::size_t g = ng; g < grp[k].size(); ++g) grp[k][g] = sv[k] - 0.01f, grp[k + 3][g] = sv[k] + 0.01f;
+      }
+      std::size_t ball = 0;
+      for (std::size_t j = 0; j < n; ++j) ball += SquaredDistance(col[0][j], col[1][j], col[2][j], sv[0], sv[1], sv[2]) <= r2;
+      for (const Vec3f& axis : axes) {
+        const float c[3] = {axis.x(), axis.y(), axis.z()};
+        std::size_t m0 = 0, nb0 = 0;
+        grid.ForEachRun(sp, reach, [&](const float* px, const float* py, const float* pz, std::size_t b, std::size_t e) {
+          m0 = detail::GatherSlabRunAvx2(hp, detail::PointColumns{px, py, pz, pc.nx, pc.ny, pc.nz, pc.idx}, b, e, sv,
+                                         r2, c, out0, m0, &nb0);
+        });
+        std::size_t nb1 = 7;  // added to
+        const std::size_t m1 = detail::GatherSlabChunksAvx2(hp, ss, sv, r2, c, out1, &nb1);
+        ASSERT_EQ(nb0, ball) << what;
+        ASSERT_EQ(nb1, ball + 7) << what;
+        ASSERT_EQ(m0, m1) << what;
+        for (int k = 0; k < 7; ++k) ASSERT_EQ(0, std::memcmp(o0[k].data(), o1[k].data(), m0 * sizeof(float))) << what << " column " << k;
+        for (std::size_t j = 0; j < n; ++j) {
+          const float dx = col[0][j] - sv[0], dy = col[1][j] - sv[1], dz = col[2][j] - sv[2];
+          near_face += std::abs(std::abs(detail::Dot(c, dx, dy, dz)) - h) < 1e-5f;
+          near_sphere += std::abs(std::sqrt(dx * dx + dy * dy + dz * dz) - reach) < 1e-5f;
+        }
+        ++gathers;
+        slab_points += m0;
+        ball_points += ball;
+      }
+    }
+  };
+  auto random_axes = [](uint64_t seed, uint64_t t, std::size_t count) {
+    std::vector<Vec3f> v;
+    for (std::size_t k = 0; k < count; ++k) {
+      const Vec3 a(RandomNormal(seed, t, 3 * k), RandomNormal(seed, t, 3 * k + 1), RandomNormal(seed, t, 3 * k + 2));
+      v.push_back(a.normalized().cast<float>());
+    }
+    return v;
+  };
+  // The gpd-mode clouds: the hand axis of each sample's LRF (as the pipeline's cells share it) and
+  // random axes.
+  for (const Case& c : Cases()) {
+    if (c.cfg.grid.num_y_rotations != 1) continue;
+    const CloudView cloud = c.cloud->view();
+    const float nn_r = static_cast<float>(c.cfg.frames.nn_radius_m);
+    std::vector<Vec3f> axes = random_axes(17, cloud.n, 4);
+    std::vector<Vec3f> samples;
+    for (std::size_t si = 0; si < cloud.n; si += cloud.n / 24 + 1) {
+      const Vec3f sp(cloud.x[si], cloud.y[si], cloud.z[si]);
+      samples.push_back(sp);
+      std::vector<uint32_t> lrf;
+      RadiusSearchBruteForce(cloud, sp, nn_r, lrf);
+      Mat3 F;
+      if (!EstimateLocalFrame(cloud.nx, cloud.ny, cloud.nz, lrf.data(), lrf.size(), F)) continue;
+      const HandAxes ax = ToHandAxes(HandRotation(F, GridTheta(c.cfg.grid, 0), GridPhi(c.cfg.grid, 0)));
+      if (axes.size() < 40) axes.push_back(Vec3f(ax.c[0], ax.c[1], ax.c[2]));
+    }
+    check(cloud, samples, axes, c.name);
+  }
+  // Synthetic clouds: runs of 1-40 nearby points (the cloud's order is the grid's), some in a
+  // sheet at a slab face of the first axis or on the sphere around the first sample.
+  for (uint64_t t = 0; t < 300; ++t) {
+    constexpr uint64_t seed = 23;
+    auto u = [&](uint64_t draw) { return RandomUniform(seed, t, draw); };
+    const std::vector<Vec3f> axes = random_axes(seed + 1, t, 3);
+    const Vec3f s0(0.3f * u(0) - 0.15f, 0.3f * u(1) - 0.15f, 0.5f + 0.3f * u(2));
+    const std::size_t count = 1 + RandomBelow(700, seed, t, 3);
+    Cloud cloud(count);
+    Vec3 anchor(0, 0, 0);
+    int band = 0;
+    std::size_t run_end = 0;
+    for (std::size_t k = 0; k < count; ++k) {
+      const uint64_t d = 16 + 8 * k;
+      const Vec3 c0 = axes[0].cast<double>();
+      if (k == run_end) {
+        band = static_cast<int>(RandomBelow(6, seed, t, d + 1));
+        run_end = k + 1 + RandomBelow(band >= 4 ? 100 : 40, seed, t, d);
+        anchor = Vec3(2.6 * u(d + 2) - 1.3, 2.6 * u(d + 3) - 1.3, 2.6 * u(d + 4) - 1.3) * reach;
+        // Bands 4 and 5: a cluster a few um across (whole chunks of it) across the sphere or a
+        // slab face, so that its box ends within the margins.
+        if (band == 4 && anchor.norm() > 0) anchor *= reach / anchor.norm();
+        if (band == 5) anchor += (h * (u(d + 6) < 0.5 ? -1.0 : 1.0) - c0.dot(anchor)) * c0;
+      }
+      Vec3 v = anchor + Vec3(u(d + 2) - 0.5, u(d + 3) - 0.5, u(d + 4) - 0.5) * (band >= 4 ? 4e-6 : 0.02);
+      const double tiny = (u(d + 5) - 0.5) * 4e-7;
+      if (band == 1) v += (h * (u(d + 6) < 0.5 ? -1.0 : 1.0) * (1.0 + tiny) - c0.dot(v)) * c0;  // at a slab face
+      if (band == 2 && v.norm() > 0) v *= reach * (1.0 + tiny) / v.norm();                       // on the sphere
+      const Vec3f p = (s0.cast<double>() + v).cast<float>();
+      cloud.set_point(k, p);
+      cloud.set_normal(k, Vec3(u(d + 6) - 0.5, u(d + 7) - 0.5, 0.3).normalized().cast<float>());
+    }
+    std::vector<Vec3f> samples = {s0};
+    for (int k = 0; k < 2; ++k) {
+      const std::size_t i = RandomBelow(static_cast<uint32_t>(count), seed, t, 5 + k);
+      samples.push_back(Vec3f(cloud.x[i], cloud.y[i], cloud.z[i]));
+    }
+    check(cloud.view(), samples, axes, "synthetic cloud " + std::to_string(t));
+  }
+  std::printf("[collision] slab chunks: %zu gathers == grid runs (%zu slab / %zu ball points), %zu point-axes within "
+              "0.01 mm of a slab face, %zu of the sphere\n",
+              gathers, slab_points, ball_points, near_face, near_sphere);
+  EXPECT_GT(near_face, 1000u);
+  EXPECT_GT(near_sphere, 1000u);
+}
+
 #endif
 
 }  // namespace
