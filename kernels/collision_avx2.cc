@@ -858,6 +858,27 @@ TONGS_AVX2 inline void BallCountBlocks(const SlabConsts& k, const PointColumns& 
     nb_lanes = _mm256_sub_epi32(nb_lanes, _mm256_castps_si256(And(live.live, Le(Dist2(ex, ey, ez), k.vr2))));
   }
 }
+// The points of pts[b, e), all known to lie in the ball and strictly inside the slab
+// (GatherSlabChunksAvx2's boxes), appended to out at m: SlabBlocks without a test or a
+// permutation (a tail block's dead lanes land in the padding past the new end).
+TONGS_AVX2 inline std::size_t SlabCopy(const SlabConsts& k, const PointColumns& pts, std::size_t b, std::size_t e,
+                                       const SlabColumns& out, std::size_t m) {
+  for (std::size_t j = b; j < e; j += 8) {
+    const Block live = Live(j, e);
+    const __m256 ex = _mm256_sub_ps(Load(pts.x + j, live), k.sx);
+    const __m256 ey = _mm256_sub_ps(Load(pts.y + j, live), k.sy);
+    const __m256 ez = _mm256_sub_ps(Load(pts.z + j, live), k.sz);
+    _mm256_storeu_ps(out.dx + m, ex);
+    _mm256_storeu_ps(out.dy + m, ey);
+    _mm256_storeu_ps(out.dz + m, ez);
+    _mm256_storeu_ps(out.z + m, Dot8(k.c0, k.c1, k.c2, ex, ey, ez));
+    _mm256_storeu_ps(out.nx + m, Load(pts.nx + j, live));
+    _mm256_storeu_ps(out.ny + m, Load(pts.ny + j, live));
+    _mm256_storeu_ps(out.nz + m, Load(pts.nz + j, live));
+    m += std::min<std::size_t>(8, e - j);
+  }
+  return m;
+}
 TONGS_AVX2 inline std::size_t SumLanes(__m256i v) {
   alignas(32) uint32_t t[8];
   _mm256_store_si256(reinterpret_cast<__m256i*>(t), v);
@@ -1071,17 +1092,18 @@ namespace {
 // its SquaredDistance() is within ~5 ulp of |d|^2, its Dot() within a few ulp of |c| |d| of c . d
 // (BallRangesAvx2), far inside the margins (relative 1e-4 on r^2, 1e-5 m + 1e-4 reach on z).
 struct BoxClass {
-  unsigned meets, inside, slab;
+  unsigned meets, inside, slab, within;  // within: only points strictly inside the slab
 };
 struct BoxTest {
-  __m256 sx, sy, sz, c0, c1, c2, r2_out, r2_in, vh, vnh;
+  __m256 sx, sy, sz, c0, c1, c2, r2_out, r2_in, vh, vnh, vh_in, vnh_in;
 };
 TONGS_AVX2 inline BoxTest MakeBoxTest(const HandSearchParams& p, const float s[3], float r2, const float c[3]) {
   const float margin = 1e-5f + 1e-4f * p.reach_m;
   return {_mm256_set1_ps(s[0]), _mm256_set1_ps(s[1]), _mm256_set1_ps(s[2]),
           _mm256_set1_ps(c[0]), _mm256_set1_ps(c[1]), _mm256_set1_ps(c[2]),
           _mm256_set1_ps(r2 * (1.0f + 1e-4f)), _mm256_set1_ps(r2 * (1.0f - 1e-4f)),
-          _mm256_set1_ps(p.half_height_m + margin), _mm256_set1_ps(-(p.half_height_m + margin))};
+          _mm256_set1_ps(p.half_height_m + margin), _mm256_set1_ps(-(p.half_height_m + margin)),
+          _mm256_set1_ps(p.half_height_m - margin), _mm256_set1_ps(-(p.half_height_m - margin))};
 }
 TONGS_AVX2 inline BoxClass ClassifyBoxes(const BoxTest& t, const ChunkBoxes& boxes, std::size_t q) {
   const __m256 lo[3] = {_mm256_sub_ps(_mm256_loadu_ps(boxes.lo[0] + q), t.sx),
@@ -1102,7 +1124,8 @@ TONGS_AVX2 inline BoxClass ClassifyBoxes(const BoxTest& t, const ChunkBoxes& box
   const __m256 maxd2 = _mm256_add_ps(_mm256_add_ps(far[0], far[1]), far[2]);
   __m256 zmn, zmx;
   BoxRange(t.c0, t.c1, t.c2, lo, hi, zmn, zmx);
-  return {Bits(Le(mind2, t.r2_out)), Bits(Le(maxd2, t.r2_in)), Bits(And(Lt(zmn, t.vh), Gt(zmx, t.vnh)))};
+  return {Bits(Le(mind2, t.r2_out)), Bits(Le(maxd2, t.r2_in)), Bits(And(Lt(zmn, t.vh), Gt(zmx, t.vnh))),
+          Bits(And(Gt(zmn, t.vnh_in), Lt(zmx, t.vh_in)))};
 }
 }  // namespace
 
@@ -1140,15 +1163,18 @@ TONGS_AVX2 std::size_t GatherSlabChunksAvx2(const HandSearchParams& p, const Sla
         if ((cc.inside >> (q - q0)) & 1u) counted += ce - cb;
         else BallCountBlocks(k, src.pts, cb, ce, nb_lanes);
       }
-      // Chunks that may hold slab points, in order, adjacent ones as one run when they are all
-      // inside the ball or all not (inside: no distance test).
+      // Chunks that may hold slab points, in order, adjacent ones of one kind as one run: inside
+      // the ball and the slab (copied), inside the ball (no distance test), or neither.
+      const unsigned copy = cc.inside & cc.within, in_ball = cc.inside & ~cc.within;
       for (unsigned b = meets & cc.slab; b;) {
         const unsigned sh = static_cast<unsigned>(__builtin_ctz(b));
-        const bool inside = (cc.inside >> sh) & 1u;
-        const unsigned same = inside ? (b & cc.inside) : (b & ~cc.inside);
-        const unsigned len = static_cast<unsigned>(__builtin_ctz(~(same >> sh)));
+        const unsigned kind = (copy >> sh) & 1u ? copy : (in_ball >> sh) & 1u ? in_ball : ~cc.inside;
+        const unsigned len = static_cast<unsigned>(__builtin_ctz(~((b & kind) >> sh)));
         const std::size_t rb = (q0 + sh) * kBallChunk, re = std::min(n, (q0 + sh + len) * kBallChunk);
-        if (inside) {
+        if (kind == copy) {
+          m = SlabCopy(k, src.pts, rb, re, out, m);
+          counted += re - rb;
+        } else if (kind == in_ball) {
           m = SlabBlocks<true>(k, src.pts, rb, re, out, m, nb_lanes);
           counted += re - rb;
         } else {
