@@ -320,12 +320,12 @@ struct Avx512Kernels {
   }
 };
 struct Avx2Kernels {
-  // GPD's 2D grid gathers its slabs over the chunk boxes of the sorted cloud (BuildSlabSource).
+  // GPD's 2D grid gathers its slabs over the chunk boxes of the sorted cloud (BuildSlabSource)
+  // instead of the grid's runs (GatherSlabRunAvx2, which the tests compare it with).
   static constexpr bool kSlabChunks = true;
   static constexpr auto GatherSlabChunks = detail::GatherSlabChunksAvx2;
   static constexpr auto GatherBallRun = detail::GatherBallRunAvx2;
   static constexpr auto GatherBallRunNormals = detail::GatherBallRunNormalsAvx2;
-  static constexpr auto GatherSlabRun = detail::GatherSlabRunAvx2;
   static constexpr auto SortIndices = detail::SortIndicesAvx2;
   static constexpr auto EvaluateHandNormals = detail::EvaluateHandNormalsAvx2;
   // Slabs of the ball are cropped over its chunk boxes' ranges (CropToSlabNormalsRanges).
