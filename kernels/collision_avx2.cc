@@ -1190,6 +1190,43 @@ TONGS_AVX2 std::size_t GatherSlabChunksAvx2(const HandSearchParams& p, const Sla
 
 namespace {
 
+// GPD's deepening on a slab, after the placement jm is chosen (EvaluateHandNormalsImpl<false>):
+// the depth, then the region measured and labelled in place (RegionExtent, LabelInPlace). With
+// fused_finger_min, FingerMin of jm (fmin_jm) is taken in the region's measuring pass at the
+// depth the palm and the plane allow (ApproachDepth without the fingers) and the region measured
+// again where the fingers stop earlier. Out of line: inlined, it changed the register allocation
+// of the conservative passes beside it (+2 % instructions there on table_mug improved).
+__attribute__((noinline)) TONGS_AVX2 HandResult DeepenOnSlab(const HandSearchParams& p, const HandAxes& R,
+                                                             const BallView& pts, const float* slab_z,
+                                                             const HandPlane& plane, const HandScratch& sc,
+                                                             const float* x, const float* y, std::size_t m1,
+                                                             float min_x, int jm, bool fused_finger_min, float fmin_jm,
+                                                             HandResult res) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
+  float ymin, ymax;
+  std::size_t c;
+  int k;
+  if (fused_finger_min) {
+    HandResult palm;
+    const int kp = ApproachDepth(p, plane, jm, min_x, kInf, [](int) { return std::size_t{0}; }, palm);
+    const float f[4] = {p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]};
+    c = RegionExtent<true>(x, y, m1, cl_lo, cl_hi, p.bottom[kp], p.top[kp], &ymin, &ymax, f, &fmin_jm);
+    k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
+    if (k != kp) c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+  } else {
+    k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
+    c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
+  }
+  res.closing_count = static_cast<uint32_t>(c);
+  if (c == 0) return res;  // empty closing region: not a grasp (not a collision either)
+  res.width_m = ymax - ymin;
+  res.flags = cand::kValid | AntipodalFlags(LabelInPlace(p, x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo,
+                                                         cl_hi, p.bottom[k], p.top[k], ymin, ymax, sc.label[0],
+                                                         sc.label[1], sc.label[3], sc.label[5]));
+  return res;
+}
+
 // collision_avx512.cc EvaluateHandNormalsImpl on 8 lanes. kCrop: `pts` is the whole ball and
 // pass 1 crops it to R's slab itself; otherwise `pts` is a slab with its z column.
 template <bool kCrop>
@@ -1345,31 +1382,8 @@ TONGS_AVX2 HandResult EvaluateHandNormalsImpl(const HandSearchParams& p, const H
   // measures and labels the region in place (RegionExtent, LabelInPlace) instead.
   const float cl_lo = p.close_lo[jm], cl_hi = p.close_hi[jm];
   if constexpr (!kCrop) {
-    if (!conservative) {  // the region measured and labelled in place (LabelInPlace)
-      float ymin, ymax;
-      std::size_t c;
-      int k;
-      if (fused_finger_min) {
-        // The region at the depth the palm and the plane allow (ApproachDepth without the
-        // fingers), FingerMin in the same pass; measured again where the fingers stop earlier.
-        HandResult palm;
-        const int kp = ApproachDepth(p, plane, jm, min_x, kInf, [](int) { return std::size_t{0}; }, palm);
-        const float f[4] = {p.left_lo[jm], p.left_hi[jm], p.right_lo[jm], p.right_hi[jm]};
-        c = RegionExtent<true>(x, y, m1, cl_lo, cl_hi, p.bottom[kp], p.top[kp], &ymin, &ymax, f, &fmin_jm);
-        k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
-        if (k != kp) c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
-      } else {
-        k = ApproachDepth(p, plane, jm, min_x, fmin_jm, [](int) { return std::size_t{0}; }, res);
-        c = RegionExtent(x, y, m1, cl_lo, cl_hi, p.bottom[k], p.top[k], &ymin, &ymax);
-      }
-      res.closing_count = static_cast<uint32_t>(c);
-      if (c == 0) return res;
-      res.width_m = ymax - ymin;
-      res.flags = cand::kValid | AntipodalFlags(LabelInPlace(p, x, y, slab_z, pts.nx, pts.ny, pts.nz, R.b, m1, cl_lo,
-                                                             cl_hi, p.bottom[k], p.top[k], ymin, ymax, sc.label[0],
-                                                             sc.label[1], sc.label[3], sc.label[5]));
-      return res;
-    }
+    if (!conservative)  // the region measured and labelled in place (LabelInPlace)
+      return DeepenOnSlab(p, R, pts, slab_z, plane, sc, x, y, m1, min_x, jm, fused_finger_min, fmin_jm, res);
   }
   // On a slab, the first compaction also drops the points at or beyond x_cut that pass 1 kept
   // (the conservative interval bounds x by x_cut, as pass 1 on a ball did).
