@@ -436,7 +436,18 @@ TONGS_AVX2 uint32_t FingerHitsAtBite(const HandSearchParams& p, const float* x, 
   const __m256 vt0 = _mm256_set1_ps(p.top[0]);
   __m256i hits = _mm256_setzero_si256();
   __m256i unseen = _mm256_set1_epi32(static_cast<int>((1u << p.num_fingers) - 1u));  // in every lane
-  for (std::size_t q = 0; q < m; q += 16) {
+  std::size_t q = 0;
+  // Whole pairs of blocks: plain loads, no lane masks.
+  for (; q + 16 <= m; q += 16) {
+    const __m256 low0 = Lt(_mm256_loadu_ps(x + q), vt0), low1 = Lt(_mm256_loadu_ps(x + q + 8), vt0);
+    const __m256 vy0 = _mm256_loadu_ps(y + q), vy1 = _mm256_loadu_ps(y + q + 8);
+    const __m256i cand = _mm256_or_si256(FingerBinCandidates(bins, low0, vy0), FingerBinCandidates(bins, low1, vy1));
+    if (_mm256_testz_si256(cand, unseen)) continue;
+    hits = FingerBinHits(bins, low1, vy1, FingerBinHits(bins, low0, vy0, hits));
+    unseen = _mm256_andnot_si256(OrLanes(hits), unseen);
+    if (_mm256_testz_si256(unseen, unseen)) return FoldBits(hits);  // every placement hit
+  }
+  for (; q < m; q += 16) {  // the last one or two blocks, masked
     const Block l0 = Live(q, m);
     const __m256 low0 = And(l0.live, Lt(Load(x + q, l0), vt0));
     const __m256 vy0 = Load(y + q, l0);
