@@ -842,7 +842,7 @@ TONGS_AVX2 inline SlabConsts MakeSlabConsts(const HandSearchParams& p, const flo
 // The slab points of pts[b, e) appended to out at m (returns the new m); the ball's points
 // counted per lane into nb_lanes (an all-ones lane is -1, so subtracting the mask counts).
 // kInBall: every point of [b, e) is known to lie in the ball (GatherSlabChunksAvx2's boxes), so
-// the distance test is left out and the caller counts them.
+// the distance test is left out and the caller counts them, and every block is stored.
 template <bool kInBall = false>
 TONGS_AVX2 inline std::size_t SlabBlocks(const SlabConsts& k, const PointColumns& pts, std::size_t b, std::size_t e,
                                          const SlabColumns& out, std::size_t m, __m256i& nb_lanes) {
@@ -858,7 +858,11 @@ TONGS_AVX2 inline std::size_t SlabBlocks(const SlabConsts& k, const PointColumns
     }
     const __m256 z = Dot8(k.c0, k.c1, k.c2, ex, ey, ez);  // CropToSlab's z of d = p - s
     const unsigned bits = Bits(Inside(in, z, k.vnh, k.vh));
-    if (!bits) continue;
+    // A block without slab points is skipped on the grid's runs; inside the ball (where the
+    // chunks meet the slab, ~55 % of the points are in it on krylon) the branch mispredicted
+    // more than the permuted stores of an empty block cost (they advance m by 0): ~2 % of a
+    // krylon gpd sample in alternated runs, against +2 % instructions.
+    if constexpr (!kInBall) if (!bits) continue;
     const __m256i perm = CompressIndices8(bits);
     AppendSlab(out, m, perm, ex, ey, ez, z, Load(pts.nx + j, live), Load(pts.ny + j, live),
                Load(pts.nz + j, live));
