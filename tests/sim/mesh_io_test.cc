@@ -156,7 +156,9 @@ TEST(MeshIo, PlyVerticesAreWhatTheCloudReaderReads) {
     EXPECT_EQ(c.viewpoints[0], Vec3f(0, 0, 1));
     for (std::size_t i = 0; i < c.size(); ++i) {
       EXPECT_EQ(c.point(i), m.vertices[i]) << i;
-      if (!ascii) EXPECT_EQ(m.vertices[i], box.vertices[i]) << i;
+      if (!ascii) {
+        EXPECT_EQ(m.vertices[i], box.vertices[i]) << i;
+      }
     }
     std::filesystem::remove(path);
   }
