@@ -10,19 +10,11 @@ namespace tongs {
 void StageTimes::Add(Stage s, Clock::time_point start, Clock::time_point end, uint8_t step) {
   const int64_t b = std::chrono::duration_cast<std::chrono::nanoseconds>(start - call_start).count();
   const int64_t e = std::chrono::duration_cast<std::chrono::nanoseconds>(end - call_start).count();
-  if (step == 0) {
-    const std::size_t k = static_cast<std::size_t>(s);
-    if (ms[k] == 0) start_ns[k] = b;
-    ms[k] += std::chrono::duration<double, std::milli>(end - start).count();
-  }
+  if (step == 0) ms[static_cast<std::size_t>(s)] += std::chrono::duration<double, std::milli>(end - start).count();
   // The chunks of one stage that follow each other (e.g. the neighbour lists and the images of
-  // one encode chunk) are one span; so is everything past the capacity.
+  // one encode chunk) are one span; past the capacity, the last span grows over the rest.
   Span* last = num_spans > 0 ? &spans[num_spans - 1] : nullptr;
-  if (last && last->stage == s && last->step == step && (step == 0 || num_spans == kMaxSpans)) {
-    last->dur_ns = e - last->start_ns;
-    return;
-  }
-  if (num_spans == kMaxSpans) {
+  if (last && (num_spans == kMaxSpans || (step == 0 && last->stage == s && last->step == 0))) {
     last->dur_ns = std::max(last->dur_ns, e - last->start_ns);
     return;
   }

@@ -34,7 +34,6 @@ struct StageTimes {
   static constexpr std::size_t kMaxSpans = 96;  ///< beyond it a stage's spans merge into its last
 
   std::array<double, kStages> ms{};           ///< wall time per stage [ms] (0 if skipped)
-  std::array<int64_t, kStages> start_ns{};    ///< start of the stage's first span [ns]
   double total_ms = 0;                        ///< whole plan() call [ms]
   Clock::time_point call_start{};
   std::array<Span, kMaxSpans> spans{};        ///< in time order (no allocation)

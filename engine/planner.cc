@@ -295,12 +295,8 @@ void Planner::Workspace::LoadInput(const Observation& obs) {
   cloud.set_has_normals(false);
   cloud.viewpoints.assign(1, obs.viewpoint);
   viewpoint = obs.viewpoint;
-  // One finite point is enough here (preprocessing drops the others): stop at the first.
-  std::size_t first_finite = 0;
-  while (first_finite < v.n &&
-         !(std::isfinite(v.x[first_finite]) && std::isfinite(v.y[first_finite]) && std::isfinite(v.z[first_finite])))
-    ++first_finite;
-  TONGS_CHECK(first_finite < v.n, "observation.cloud has no finite point (", v.n, " points, all NaN or Inf)");
+  // Non-finite points: preprocessing's first pass drops and counts them (plan() reports a cloud
+  // without any).
 }
 
 void Planner::Workspace::Candidates(const Deadline& dl, Result& r) {
@@ -554,14 +550,12 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
     ScopedStage t(r.times, Stage::kPreprocess);
     const Clock::time_point pre_start = Clock::now();
     const PreprocessResult pr = Preprocess(w.cloud, w.cfg.preprocess, w.exec, w.pre, deadline);
-    // Its enabled steps, one after the other from the start, for the trace.
-    const PreprocessConfig& pc = w.cfg.preprocess;
+    // Its steps that ran, one after the other from the start, for the trace.
     const double step_ms[] = {pr.times.crop_ms, pr.times.voxel_ms, pr.times.outliers_ms, pr.times.plane_ms,
                               pr.times.normals_ms};
-    const bool enabled[] = {true, pc.voxel.enabled, pc.outliers.enabled, pc.plane.enabled, pc.normals.enabled};
     Clock::time_point at = pre_start;
     for (uint8_t k = 0; k < std::size(step_ms); ++k) {
-      if (!enabled[k] || step_ms[k] <= 0) continue;
+      if (step_ms[k] <= 0) continue;
       const Clock::time_point end = at + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double, std::milli>(step_ms[k]));
       r.times.Add(Stage::kPreprocess, at, end, static_cast<uint8_t>(k + 1));
       at = end;
@@ -577,6 +571,8 @@ const Result& Planner::plan(const Observation& obs, uint64_t seed, Deadline dead
     r.stats.points_kept = w.cloud.size();
     r.stats.plane_removed = pr.plane.found && w.cfg.preprocess.plane.remove;
   }
+  TONGS_CHECK(counts.finite > 0, "observation.cloud has no finite point (", r.stats.points_in,
+              " points, all NaN or Inf)");
   const WorkspaceConfig& box = w.cfg.preprocess.workspace;
   TONGS_CHECK(counts.cropped > 0, "observation.cloud: no point inside preprocess.workspace (", r.stats.points_in,
               " points; box x (", box.min_x, ", ", box.max_x, "), y (", box.min_y, ", ", box.max_y, "), z (", box.min_z,

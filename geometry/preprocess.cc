@@ -133,14 +133,14 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   if (cfg.voxel.enabled) VoxelDownsample(cloud, cfg.voxel.leaf_m, exec, ws.voxel, deadline);
   res.counts.voxelized = cloud.size();
   const auto t2 = Clock::now();
-  res.times.voxel_ms = Ms(t1, t2);
+  res.times.voxel_ms = cfg.voxel.enabled ? Ms(t1, t2) : 0.0;
   if (stop()) return res;
 
   // HCR'18 §3.1: outlier removal.
   if (cfg.outliers.enabled) RemoveStatisticalOutliers(cloud, cfg.outliers, exec, ws.outliers, deadline);
   res.counts.inliers = cloud.size();
   const auto t3 = Clock::now();
-  res.times.outliers_ms = Ms(t2, t3);
+  res.times.outliers_ms = cfg.outliers.enabled ? Ms(t2, t3) : 0.0;
   if (stop()) return res;
 
   // HCR'18 §3.1: the support surface is removed; its normal is kept for §3.2.3.
@@ -152,7 +152,7 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   }
   res.counts.plane_removed = res.counts.inliers - cloud.size();
   const auto t4 = Clock::now();
-  res.times.plane_ms = Ms(t3, t4);
+  res.times.plane_ms = cfg.plane.enabled ? Ms(t3, t4) : 0.0;
   if (stop()) return res;
 
   // Normals + curvature from the local covariance, oriented to each point's camera.
@@ -168,7 +168,7 @@ PreprocessResult Preprocess(Cloud& cloud, const PreprocessConfig& cfg, const Exe
   }
   res.counts.output = cloud.size();
   const auto t5 = Clock::now();
-  res.times.normals_ms = Ms(t4, t5);
+  res.times.normals_ms = cfg.normals.enabled ? Ms(t4, t5) : 0.0;
   res.times.total_ms = Ms(t0, t5);
   return res;
 }

@@ -75,7 +75,7 @@ struct PreprocessConfig {
 /// plane found for later use but not removed); kImproved = HCR'18 §3.1 (all steps, plane removed).
 PreprocessConfig PreprocessConfigFor(PreprocessMode mode);
 
-/// Wall time of each step of one call [ms].
+/// Wall time of each step of one call [ms]; 0 for a step disabled in the config (or not reached).
 struct PreprocessTimes {
   double crop_ms = 0, voxel_ms = 0, outliers_ms = 0, plane_ms = 0, normals_ms = 0, total_ms = 0;
 };
